@@ -69,3 +69,37 @@ def test_bad_frames_and_options_are_refused():
     with pytest.raises(ConfigError, match="aggregate must be 'mean' or 'last'"):
         TimingClassifier(ZeroVelocityForecaster(), MeanScorer(), aggregate="max")
     assert LABELS == ("listen", "speak", "wait")
+
+
+def test_a_saved_timing_model_loads_as_a_policy_that_steps_like_the_classifier(
+    tmp_path, interactions
+):
+    from sayhi.models import ActionScorer, ModelBundle, make_action_classifier, save_bundle
+    from sayhi.timing import Policy, load_policy
+
+    train = [i for i in interactions if i.meta["split"] == "train"]
+    X = np.concatenate([i.features for i in train])
+    y = np.concatenate([i.labels for i in train])
+    action = make_action_classifier("rf", "all", n_estimators=5).fit(X, y)
+    forecaster = ZeroVelocityForecaster().fit([i.features for i in train])
+    save_bundle(ModelBundle(forecaster, action, "rf", "all"), tmp_path / "m")
+
+    policy = load_policy(tmp_path / "m", Smoothing(min_dwell=3))
+    assert isinstance(policy, Policy)
+    x = interactions[0].features
+    reference = TimingClassifier(forecaster, ActionScorer(action), Smoothing(min_dwell=3))
+    assert [policy.step(r).action for r in x] == [reference.step(r).action for r in x]
+
+
+def test_load_policy_names_the_folder_and_the_kinds_it_can_load(tmp_path):
+    import json
+
+    from sayhi.errors import ModelError
+    from sayhi.timing import load_policy, policy_kinds
+
+    with pytest.raises(ModelError, match="no manifest.json"):
+        load_policy(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"kind": "sayhi.other"}))
+    with pytest.raises(ModelError, match=r"'sayhi.other' model, which is not a policy"):
+        load_policy(tmp_path)
+    assert "sayhi.timing-model" in policy_kinds()
