@@ -17,6 +17,7 @@ __all__ = [
     "AnnotationError",
     "VideoError",
     "ConfigError",
+    "RobotError",
 ]
 
 
@@ -50,3 +51,7 @@ class VideoError(SayhiError, OSError):
 
 class ConfigError(SayhiError, ValueError):
     """A configuration value or command-line option is invalid."""
+
+
+class RobotError(SayhiError, ConnectionError):
+    """The robot cannot be reached, refused a command, or dropped the connection."""

@@ -1,0 +1,115 @@
+"""The one robot interface of the live loop, and how a robot URL is opened.
+
+Three implementations: a console robot (prints what it would say, reads the
+visitor's words from standard input or a script file), the Furhat Remote API
+(REST, port 54321) and the Furhat Realtime API (WebSocket). The loop talks to
+a robot only through :class:`Robot`; every call returns at once (the robot
+says and listens asynchronously) and what the robot observes comes back as
+:class:`RobotEvent` from :meth:`Robot.poll`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+from urllib.parse import urlsplit
+
+from sayhi.errors import ConfigError
+
+__all__ = ["ROBOT_KINDS", "Robot", "RobotEvent", "open_robot"]
+
+#: Event kinds a robot reports through :meth:`Robot.poll`.
+EVENT_KINDS = (
+    "heard",  # the visitor's words (ASR result): text, language, confidence
+    "user_speaking",  # the visitor started talking (before the words are known)
+    "user_silent",  # the visitor stopped talking
+    "speech_done",  # the robot finished (or stopped) saying something: text
+    "disconnected",  # the connection dropped: text says why
+    "connected",  # (re)connected
+)
+
+
+@dataclass(frozen=True)
+class RobotEvent:
+    """Something the robot observed.
+
+    Attributes
+    ----------
+    kind : str
+        One of ``EVENT_KINDS``.
+    text : str
+        The words heard or said, or why the connection dropped.
+    language : str or None
+        ISO code of heard words when the robot's ASR says.
+    confidence : float or None
+        ASR confidence of heard words, 0..1.
+    """
+
+    kind: str
+    text: str = ""
+    language: str | None = None
+    confidence: float | None = None
+
+    def __post_init__(self):
+        if self.kind not in EVENT_KINDS:
+            raise ConfigError(f"robot event kind must be one of {EVENT_KINDS}, got {self.kind!r}")
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """What the live loop needs of a robot. Every call returns at once.
+
+    ``connect`` raises :class:`~sayhi.errors.RobotError` when the robot cannot
+    be reached; the other calls raise it when the connection is lost.
+    """
+
+    def connect(self) -> None: ...
+
+    def close(self) -> None: ...
+
+    def say(self, text: str, language: str | None = None) -> None:
+        """Start saying ``text``; a ``speech_done`` event follows when done."""
+
+    def stop_speaking(self) -> None: ...
+
+    def listen(self, language: str | None = None) -> None:
+        """Start listening now (LED, attention); heard words come as ``heard`` events."""
+
+    def stop_listening(self) -> None: ...
+
+    def attend(self, target: str | None = None) -> None:
+        """Look at the visitor (``None``: the nearest user; or a user id)."""
+
+    def led(self, rgb: tuple[int, int, int]) -> None: ...
+
+    def gesture(self, name: str) -> None: ...
+
+    def poll(self) -> list[RobotEvent]:
+        """Events since the last call, oldest first; never blocks."""
+
+
+#: URL scheme -> module that defines ``open_url(url: str, **options) -> Robot``.
+ROBOT_KINDS = {
+    "console": "sayhi.runtime._console",
+    "furhat-remote": "sayhi.runtime._furhat_remote",
+    "furhat-realtime": "sayhi.runtime._furhat_realtime",
+}
+
+
+def open_robot(url: str, **options) -> Robot:
+    """A robot for ``console``, ``furhat-remote://HOST[:PORT]`` or ``furhat-realtime://HOST[:PORT]``.
+
+    Raises
+    ------
+    ConfigError
+        If the URL names no known kind of robot.
+    """
+    scheme = "console" if url == "console" or url.startswith("console:") else urlsplit(url).scheme
+    if scheme not in ROBOT_KINDS:
+        raise ConfigError(
+            f"unknown robot {url!r}; use console, furhat-remote://HOST[:PORT] or "
+            "furhat-realtime://HOST[:PORT]"
+        )
+    module = importlib.import_module(ROBOT_KINDS[scheme])
+    return module.open_url(url, **options)
