@@ -1,0 +1,309 @@
+"""The Furhat Remote API robot: REST on port 54321 through the ``furhat-remote-api`` client.
+
+The Remote API's calls block (``say`` with ``blocking=true`` until the speech
+is over, ``listen`` until the visitor has spoken or stayed silent), and it has
+no path that reports whether the robot is still talking. So every request runs
+on one of three worker threads and the caller returns at once:
+
+- *speech*: ``POST /furhat/say?text=..&blocking=true``; when it returns, the
+  speech is over (or was stopped by ``/furhat/say/stop``): ``speech_done``.
+- *listen*: ``GET /furhat/listen?language=..``, whose ``Status.message`` is
+  the words heard, ``SILENCE``, ``INTERRUPTED`` (``/furhat/listen/stop``) or
+  ``FAILED``: ``heard`` or ``user_silent``.
+- *command*: attend, LED, gesture, the two stops, and every
+  ``users_interval_s`` ``GET /furhat/users`` (the users in view, and a
+  heartbeat that notices a dropped link while the robot is idle).
+
+A request that cannot reach the robot ends in one ``disconnected`` event and
+the next call raises :class:`~sayhi.errors.RobotError` until ``connect()``.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import urllib3
+from furhat_remote_api import FurhatRemoteAPI
+from swagger_client.rest import ApiException
+
+from sayhi.errors import ConfigError, RobotError
+from sayhi.runtime._furhat_common import EventBox, hex_color, locale_of, split_url
+
+__all__ = ["FurhatRemoteOptions", "FurhatRemoteRobot", "open_url"]
+
+log = logging.getLogger(__name__)
+
+#: The Remote API's fixed port (the client library hard-codes it too).
+DEFAULT_PORT = 54321
+#: ``Status.message`` values of ``/furhat/listen`` that are not words.
+NOT_WORDS = ("SILENCE", "INTERRUPTED", "FAILED", "")
+
+
+@dataclass(frozen=True)
+class FurhatRemoteOptions:
+    """How to talk to a robot through the Remote API.
+
+    Attributes
+    ----------
+    host, port : str, int
+        Where the Remote API skill listens.
+    language : str
+        ASR language when ``listen`` is given none (the Remote API's codes, ``de-DE``).
+    timeout_s : float
+        Limit of one command request (connect, attend, LED, gesture, users).
+    listen_timeout_s, speech_timeout_s : float
+        Limits of a blocking listen / say request (the robot ends a listen
+        with ``SILENCE`` itself; these only catch a robot that hangs).
+    users_interval_s : float or None
+        How often to ask ``/furhat/users`` (None: never).
+    listen_led : tuple of int or None
+        LED colour while listening (None: leave the LED alone).
+    voices : dict of str to str
+        Voice name per language (``{"en": "Matthew"}``): ``say(text, language)``
+        first sets that voice (``POST /furhat/voice``) when it is not the current one.
+    """
+
+    host: str = "localhost"
+    port: int = DEFAULT_PORT
+    language: str = "de-DE"
+    timeout_s: float = 3.0
+    listen_timeout_s: float = 60.0
+    speech_timeout_s: float = 120.0
+    users_interval_s: float | None = 1.0
+    listen_led: tuple[int, int, int] | None = (0, 90, 255)
+    voices: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not 0 < self.port < 65536:
+            raise ConfigError(f"robot port must be 1..65535, got {self.port}")
+        for name in ("timeout_s", "listen_timeout_s", "speech_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be a positive number, got {getattr(self, name)}")
+
+
+class _Worker:
+    """A daemon thread that runs jobs in order; ``idle`` runs when none comes for a while."""
+
+    def __init__(self, name: str, run: Callable[[Callable[[], None]], None],
+                 idle: Callable[[], None] | None = None, every_s: float | None = None):
+        self._jobs: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
+        self._run, self._idle, self._every_s = run, idle, every_s
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, job: Callable[[], None]) -> None:
+        self._jobs.put(job)
+
+    def stop(self) -> None:
+        self._jobs.put(None)
+
+    def _loop(self) -> None:
+        timeout = self._every_s if self._idle is not None else None
+        while True:
+            try:
+                job = self._jobs.get(timeout=timeout)
+            except queue.Empty:
+                job = self._idle
+            if job is None:
+                return
+            self._run(job)
+
+
+class FurhatRemoteRobot:
+    """A :class:`~sayhi.runtime.Robot` on the Furhat Remote API. Every call returns at once.
+
+    Parameters
+    ----------
+    options : FurhatRemoteOptions
+    """
+
+    def __init__(self, options: FurhatRemoteOptions):
+        self.options = options
+        self.where = f"furhat-remote://{options.host}:{options.port}"
+        self._box = EventBox(self.where)
+        self._api: FurhatRemoteAPI | None = None
+        self._workers: dict[str, _Worker] = {}
+        self._users: tuple[str, ...] = ()
+        self._speech_epoch = 0  # stop_speaking drops says not yet sent
+        self._voice: str | None = None
+
+    # -- connection ---------------------------------------------------------
+    def connect(self) -> None:
+        """Check that the Remote API answers (``GET /furhat``) and start the workers.
+
+        Raises
+        ------
+        RobotError
+            If nothing answers at ``host:port`` within ``timeout_s``.
+        """
+        if self._api is None:
+            self._api = FurhatRemoteAPI(self.options.host)
+            config = self._api.api_client.configuration
+            # Its Configuration hangs a stderr handler on the urllib3 logger; the
+            # loop reports the link through events, not urllib3's retry chatter.
+            for logger in config.logger.values():
+                logger.removeHandler(config.logger_stream_handler)
+            # The client hard-codes port 54321; a robot (or test) elsewhere is set here.
+            self._api.api_client.configuration.host = f"http://{self.options.host}:{self.options.port}"
+        try:
+            self._api.furhat_get(_request_timeout=self.options.timeout_s)
+        except (urllib3.exceptions.HTTPError, OSError, ApiException) as exc:
+            raise RobotError(
+                f"Furhat Remote API at http://{self.options.host}:{self.options.port} is not "
+                f"reachable ({_reason(exc)}); is the robot on and its Remote API skill running?"
+            ) from exc
+        if not self._workers:
+            self._start_workers()
+        self._box.up()
+
+    def _start_workers(self) -> None:
+        every = self.options.users_interval_s
+        self._workers = {
+            "speech": _Worker("furhat-speech", self._guarded),
+            "listen": _Worker("furhat-listen", self._guarded),
+            "command": _Worker(
+                "furhat-command", self._guarded, self._poll_users if every else None, every
+            ),
+        }
+
+    def close(self) -> None:
+        """Stop speech and listening (best effort) and end the workers."""
+        if self._workers and self._box_ok():
+            self._command(lambda: self._api.say_stop(_request_timeout=self.options.timeout_s))
+            self._command(lambda: self._api.listen_stop(_request_timeout=self.options.timeout_s))
+        for worker in self._workers.values():
+            worker.stop()
+        self._workers = {}
+        self._box.closed()
+
+    def _box_ok(self) -> bool:
+        try:
+            self._box.check()
+        except RobotError:
+            return False
+        return True
+
+    def _guarded(self, job: Callable[[], None]) -> None:
+        """Run one request on a worker; a lost link becomes a ``disconnected`` event."""
+        if not self._box_ok():
+            return  # down: drop queued requests until connect()
+        try:
+            job()
+        except ApiException as exc:  # the robot answered, but refused the request
+            log.warning("%s refused a request: HTTP %s %s", self.where, exc.status, exc.reason)
+        except (urllib3.exceptions.HTTPError, OSError) as exc:
+            self._box.lost(_reason(exc))
+
+    def _command(self, job: Callable[[], None]) -> None:
+        self._box.check()
+        self._workers["command"].submit(job)
+
+    # -- the Robot interface ------------------------------------------------
+    def say(self, text: str, language: str | None = None) -> None:
+        """``POST /furhat/say`` (blocking on the speech worker); ``speech_done`` follows."""
+        self._box.check()
+        epoch = self._speech_epoch
+        voice = self.options.voices.get(language or "")
+
+        def job():
+            if epoch != self._speech_epoch:
+                return  # stopped before it was sent
+            if voice is not None and voice != self._voice:
+                self._api.set_voice(name=voice, _request_timeout=self.options.timeout_s)
+                self._voice = voice
+            self._api.say(text=text, blocking=True, _request_timeout=self.options.speech_timeout_s)
+            self._box.put("speech_done", text)
+
+        self._workers["speech"].submit(job)
+
+    def stop_speaking(self) -> None:
+        """``POST /furhat/say/stop``; the pending say then returns (``speech_done``)."""
+        self._speech_epoch += 1
+        self._command(lambda: self._api.say_stop(_request_timeout=self.options.timeout_s))
+
+    def listen(self, language: str | None = None) -> None:
+        """Attend the closest user, light the LED, and ``GET /furhat/listen`` on the listen worker."""
+        lang = locale_of(language or self.options.language)
+        self.attend(None)
+        if self.options.listen_led is not None:
+            self.led(self.options.listen_led)
+        self._workers["listen"].submit(lambda: self._listen_once(lang))
+
+    def _listen_once(self, lang: str) -> None:
+        status = self._api.listen(language=lang, _request_timeout=self.options.listen_timeout_s)
+        message = (status.message or "").strip() if status is not None else ""
+        if message not in NOT_WORDS:
+            self._box.put("heard", message, language=lang)
+        elif message in ("SILENCE", "FAILED"):
+            self._box.put("user_silent", message)
+        if self.options.listen_led is not None and "command" in self._workers:
+            # through the command worker, so it cannot overtake the "on" queued there
+            self._workers["command"].submit(lambda: self._api.set_led(
+                red=0, green=0, blue=0, _request_timeout=self.options.timeout_s))
+
+    def stop_listening(self) -> None:
+        """``POST /furhat/listen/stop``; the pending listen returns ``INTERRUPTED``."""
+        self._command(lambda: self._api.listen_stop(_request_timeout=self.options.timeout_s))
+
+    def attend(self, target: str | None = None) -> None:
+        """``POST /furhat/attend?user=CLOSEST`` or ``?userid=ID``."""
+        where = {"user": "CLOSEST"} if target is None else {"userid": target}
+        self._command(lambda: self._api.attend(**where, _request_timeout=self.options.timeout_s))
+
+    def led(self, rgb: tuple[int, int, int]) -> None:
+        """``POST /furhat/led?red=..&green=..&blue=..``."""
+        hex_color(rgb)  # validates
+        red, green, blue = rgb
+        self._command(lambda: self._api.set_led(
+            red=red, green=green, blue=blue, _request_timeout=self.options.timeout_s))
+
+    def gesture(self, name: str) -> None:
+        """``POST /furhat/gesture?name=..&blocking=false``."""
+        self._command(lambda: self._api.gesture(
+            name=name, blocking=False, _request_timeout=self.options.timeout_s))
+
+    def poll(self):
+        """Events since the last call, oldest first; never blocks."""
+        return self._box.drain()
+
+    def users(self) -> tuple[str, ...]:
+        """Ids of the users the robot saw at its last ``/furhat/users`` answer (closest first)."""
+        return self._users
+
+    def _poll_users(self) -> None:
+        self._guarded(self._fetch_users)
+
+    def _fetch_users(self) -> None:
+        users = self._api.get_users(_request_timeout=self.options.timeout_s) or []
+        self._users = tuple(str(u.id) for u in users if u.id is not None)
+
+
+def _reason(exc: BaseException) -> str:
+    """A short why for a failed request (urllib3 nests the cause in ``reason``)."""
+    if isinstance(exc, ApiException):
+        return f"HTTP {exc.status} {exc.reason}"
+    inner = getattr(exc, "reason", None)
+    text = str(inner if isinstance(inner, BaseException) else exc)
+    # urllib3 prefixes the connection's repr: "HTTPConnection(host=.., port=..): why"
+    return text.split("): ", 1)[-1] if text.startswith("HTTPConnection(") else text
+
+
+def open_url(url: str, **options) -> FurhatRemoteRobot:
+    """A Remote API robot for ``furhat-remote://HOST[:PORT]`` (port 54321 by default).
+
+    Parameters
+    ----------
+    url : str
+    **options
+        Fields of :class:`FurhatRemoteOptions` other than host and port.
+    """
+    host, port = split_url(url, "furhat-remote", DEFAULT_PORT)
+    try:
+        opts = FurhatRemoteOptions(host=host, port=port, **options)
+    except TypeError as exc:
+        raise ConfigError(f"furhat-remote robot: {exc}") from exc
+    return FurhatRemoteRobot(opts)
