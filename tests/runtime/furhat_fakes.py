@@ -74,7 +74,9 @@ def wait_event(robot, kind: str, timeout: float = WAIT_S) -> list:
 REMOTE_SPEC = {
     ("GET", "/furhat"): ({}, ()),
     ("POST", "/furhat/say"): (
-        {"text": str, "url": str, "blocking": _bool, "lipsync": _bool, "abort": _bool}, ()),
+        {"text": str, "url": str, "blocking": _bool, "lipsync": _bool, "abort": _bool},
+        (),
+    ),
     ("POST", "/furhat/say/stop"): ({}, ()),
     ("GET", "/furhat/listen"): ({"language": str}, ()),
     ("POST", "/furhat/listen/stop"): ({}, ()),
@@ -236,7 +238,8 @@ class FakeRemoteFurhat:
         """The calls to ``path`` once at least ``count`` have arrived."""
         with self._arrived:
             self._arrived.wait_for(
-                lambda: len([c for c in self.calls if c.path == path]) >= count, timeout)
+                lambda: len([c for c in self.calls if c.path == path]) >= count, timeout
+            )
             return [c for c in self.calls if c.path == path]
 
     def paths(self) -> list[str]:
@@ -270,11 +273,23 @@ REALTIME_SPEC = {
     "request.speak.stop": (set(), ()),
     "request.listen.config": ({"languages", "phrases"}, ("languages",)),
     "request.listen.start": (
-        {"partial", "concat", "stop_no_speech", "stop_robot_start", "stop_user_end",
-         "resume_robot_end", "no_speech_timeout", "end_speech_timeout"}, ()),
+        {
+            "partial",
+            "concat",
+            "stop_no_speech",
+            "stop_robot_start",
+            "stop_user_end",
+            "resume_robot_end",
+            "no_speech_timeout",
+            "end_speech_timeout",
+        },
+        (),
+    ),
     "request.listen.stop": (set(), ()),
     "request.voice.config": (
-        {"voice_id", "name", "gender", "language", "provider", "input_language"}, ()),
+        {"voice_id", "name", "gender", "language", "provider", "input_language"},
+        (),
+    ),
     "request.voice.status": ({"voice_id", "voice_list"}, ()),
     "request.attend.user": ({"user_id"}, ("user_id",)),
     "request.attend.location": ({"x", "y", "z"}, ("x", "y", "z")),
@@ -299,8 +314,13 @@ class FakeRealtimeFurhat:
         False: a robot that never answers ``request.auth``.
     """
 
-    def __init__(self, port: int = 0, auth_key: str | None = None, hold_speech: bool = False,
-                 answer_auth: bool = True):
+    def __init__(
+        self,
+        port: int = 0,
+        auth_key: str | None = None,
+        hold_speech: bool = False,
+        answer_auth: bool = True,
+    ):
         self.requests: list[dict] = []
         self.released = threading.Event()  # cleared: requests after auth wait for release()
         self.released.set()
@@ -378,8 +398,13 @@ class FakeRealtimeFurhat:
         elif kind == "request.users.stop":
             self._watching.discard(ws)
         elif kind in ("request.voice.config", "request.voice.status"):
-            await self._send(ws, "response.voice.status", voice_id="fake-voice",
-                             language=event.get("language", "en-US"), **rid)
+            await self._send(
+                ws,
+                "response.voice.status",
+                voice_id="fake-voice",
+                language=event.get("language", "en-US"),
+                **rid,
+            )
 
     def _validate(self, event: dict) -> str | None:
         kind = event.get("type")
@@ -454,7 +479,8 @@ class FakeRealtimeFurhat:
     def wait_for(self, kind: str, count: int = 1, timeout: float = WAIT_S) -> list[dict]:
         with self._arrived:
             self._arrived.wait_for(
-                lambda: len([r for r in self.requests if r["type"] == kind]) >= count, timeout)
+                lambda: len([r for r in self.requests if r["type"] == kind]) >= count, timeout
+            )
             return [r for r in self.requests if r["type"] == kind]
 
     def kinds(self) -> list[str]:
@@ -476,6 +502,9 @@ class FakeRealtimeFurhat:
         self._call(self._serve())
 
     def close(self) -> None:
+        if not self._loop.is_running():
+            return
+
         async def down():
             self._server.close()
             for ws in list(self._connections):

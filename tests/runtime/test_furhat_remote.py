@@ -143,8 +143,16 @@ def test_no_call_waits_for_a_slow_robot(fake, robot):
 def test_the_users_in_view_are_polled():
     fake = FakeRemoteFurhat()
     fake.users = [
-        {"id": "u2", "rotation": {"x": 0, "y": 0, "z": 0}, "location": {"x": 0.1, "y": 0, "z": 1.2}},
-        {"id": "u5", "rotation": {"x": 0, "y": 0, "z": 0}, "location": {"x": 0.5, "y": 0, "z": 2.0}},
+        {
+            "id": "u2",
+            "rotation": {"x": 0, "y": 0, "z": 0},
+            "location": {"x": 0.1, "y": 0, "z": 1.2},
+        },
+        {
+            "id": "u5",
+            "rotation": {"x": 0, "y": 0, "z": 0},
+            "location": {"x": 0.5, "y": 0, "z": 2.0},
+        },
     ]
     robot = open_robot(fake.url, users_interval_s=0.05)
     try:
@@ -166,10 +174,15 @@ def test_a_voice_is_chosen_per_language_when_configured():
         robot.say("Wie geht's?", "de")
         fake.wait_for("/furhat/say", 3)
         assert fake.paths()[1:] == [
-            "/furhat/voice", "/furhat/say", "/furhat/voice", "/furhat/say", "/furhat/say"
+            "/furhat/voice",
+            "/furhat/say",
+            "/furhat/voice",
+            "/furhat/say",
+            "/furhat/say",
         ]
         assert [c.query for c in fake.calls if c.path == "/furhat/voice"] == [
-            {"name": "Matthew"}, {"name": "Vicki"}
+            {"name": "Matthew"},
+            {"name": "Vicki"},
         ]
     finally:
         robot.close()
@@ -180,7 +193,9 @@ def test_an_unreachable_robot_is_a_clear_robot_error(fake):
     port = fake.port
     fake.close()
     robot = open_robot(f"furhat-remote://127.0.0.1:{port}", timeout_s=1.0)
-    with pytest.raises(RobotError, match=rf"Remote API at http://127.0.0.1:{port} is not reachable"):
+    with pytest.raises(
+        RobotError, match=rf"Remote API at http://127.0.0.1:{port} is not reachable"
+    ):
         robot.connect()
     with pytest.raises(RobotError, match="not connected"):
         robot.say("Hallo")
@@ -204,8 +219,9 @@ def test_a_dropped_link_is_reported_and_connect_recovers(fake, robot):
     assert fake.wait_for("/furhat/say")[-1].query["text"] == "Wieder da"
 
 
-@pytest.mark.parametrize("url", ["furhat-remote://", "furhat-remote://host:99999",
-                                 "furhat-remote://host/path"])
+@pytest.mark.parametrize(
+    "url", ["furhat-remote://", "furhat-remote://host:99999", "furhat-remote://host/path"]
+)
 def test_a_bad_robot_url_is_a_config_error(url):
     with pytest.raises(ConfigError, match="furhat-remote://HOST"):
         open_robot(url)

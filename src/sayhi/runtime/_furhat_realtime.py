@@ -109,7 +109,9 @@ class FurhatRealtimeRobot:
         """
         if self._loop is None:
             self._loop = asyncio.new_event_loop()
-            threading.Thread(target=self._loop.run_forever, name="furhat-realtime", daemon=True).start()
+            threading.Thread(
+                target=self._loop.run_forever, name="furhat-realtime", daemon=True
+            ).start()
         future = asyncio.run_coroutine_threadsafe(self._connect(), self._loop)
         try:
             future.result(timeout=self.options.timeout_s + 1)
@@ -217,8 +219,12 @@ class FurhatRealtimeRobot:
                 await client.request_listen_config(languages=[lang])
                 self._listen_language = lang
             await client.request_listen_start(
-                partial=False, concat=True, stop_no_speech=True, stop_robot_start=True,
-                stop_user_end=True, resume_robot_end=False,
+                partial=False,
+                concat=True,
+                stop_no_speech=True,
+                stop_robot_start=True,
+                stop_user_end=True,
+                resume_robot_end=False,
                 no_speech_timeout=self.options.no_speech_timeout_s,
                 end_speech_timeout=self.options.end_speech_timeout_s,
             )

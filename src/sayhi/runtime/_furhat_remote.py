@@ -88,8 +88,13 @@ class FurhatRemoteOptions:
 class _Worker:
     """A daemon thread that runs jobs in order; ``idle`` runs when none comes for a while."""
 
-    def __init__(self, name: str, run: Callable[[Callable[[], None]], None],
-                 idle: Callable[[], None] | None = None, every_s: float | None = None):
+    def __init__(
+        self,
+        name: str,
+        run: Callable[[Callable[[], None]], None],
+        idle: Callable[[], None] | None = None,
+        every_s: float | None = None,
+    ):
         self._jobs: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
         self._run, self._idle, self._every_s = run, idle, every_s
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
@@ -148,7 +153,9 @@ class FurhatRemoteRobot:
             for logger in config.logger.values():
                 logger.removeHandler(config.logger_stream_handler)
             # The client hard-codes port 54321; a robot (or test) elsewhere is set here.
-            self._api.api_client.configuration.host = f"http://{self.options.host}:{self.options.port}"
+            self._api.api_client.configuration.host = (
+                f"http://{self.options.host}:{self.options.port}"
+            )
         try:
             self._api.furhat_get(_request_timeout=self.options.timeout_s)
         except (urllib3.exceptions.HTTPError, OSError, ApiException) as exc:
@@ -242,8 +249,11 @@ class FurhatRemoteRobot:
             self._box.put("user_silent", message)
         if self.options.listen_led is not None and "command" in self._workers:
             # through the command worker, so it cannot overtake the "on" queued there
-            self._workers["command"].submit(lambda: self._api.set_led(
-                red=0, green=0, blue=0, _request_timeout=self.options.timeout_s))
+            self._workers["command"].submit(
+                lambda: self._api.set_led(
+                    red=0, green=0, blue=0, _request_timeout=self.options.timeout_s
+                )
+            )
 
     def stop_listening(self) -> None:
         """``POST /furhat/listen/stop``; the pending listen returns ``INTERRUPTED``."""
@@ -258,13 +268,19 @@ class FurhatRemoteRobot:
         """``POST /furhat/led?red=..&green=..&blue=..``."""
         hex_color(rgb)  # validates
         red, green, blue = rgb
-        self._command(lambda: self._api.set_led(
-            red=red, green=green, blue=blue, _request_timeout=self.options.timeout_s))
+        self._command(
+            lambda: self._api.set_led(
+                red=red, green=green, blue=blue, _request_timeout=self.options.timeout_s
+            )
+        )
 
     def gesture(self, name: str) -> None:
         """``POST /furhat/gesture?name=..&blocking=false``."""
-        self._command(lambda: self._api.gesture(
-            name=name, blocking=False, _request_timeout=self.options.timeout_s))
+        self._command(
+            lambda: self._api.gesture(
+                name=name, blocking=False, _request_timeout=self.options.timeout_s
+            )
+        )
 
     def poll(self):
         """Events since the last call, oldest first; never blocks."""
