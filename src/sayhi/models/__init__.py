@@ -26,6 +26,17 @@ from sayhi.models.forecast import (
     load_forecaster,
     save_forecaster,
 )
+from sayhi.models.greeting import (
+    GREETING_TYPES,
+    Greeting,
+    GreetingClassifier,
+    GreetingEvaluation,
+    choose_greeting,
+    evaluate_greeting_classifier,
+    load_greeting_classifier,
+    save_greeting_classifier,
+    train_greeting_classifier,
+)
 
 __all__ = [
     "read_manifest", "staged_folder", "versions", "write_manifest",
@@ -33,6 +44,10 @@ __all__ = [
     "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",
     "make_action_classifier", "save_action_classifier", "search_action_classifier",
+    # type classifier (greetings)
+    "GREETING_TYPES", "Greeting", "GreetingClassifier", "GreetingEvaluation", "choose_greeting",
+    "evaluate_greeting_classifier", "load_greeting_classifier", "save_greeting_classifier",
+    "train_greeting_classifier",
     # forecast
     "BlockRNNForecaster", "ConstantVelocityForecaster", "ForecastScores",
     "ZeroVelocityForecaster", "forecast_errors", "load_forecaster", "save_forecaster",
