@@ -81,7 +81,7 @@ def choose(
         except ValueError as exc:
             raise ConfigError(f"--at must be a time HH:MM, got {at!r}") from exc
     greeting = choose_greeting(heard, now, locale)
-    out_console.print(f"{greeting.text}\t{greeting.type}\t{greeting.language}", highlight=False)
+    typer.echo(f"{greeting.text}\t{greeting.type}\t{greeting.language}")
 
 
 def _show(evaluation, errors: bool = False) -> None:

@@ -119,11 +119,13 @@ class GreetingClassifier:
 
     def predict(self, texts) -> np.ndarray:
         """Greeting keys (``CATALOGUE``), ``none`` where no greeting is heard."""
-        return self.greeting_.predict(self._features(texts))
+        x = self._features(texts)
+        return self.greeting_.predict(x)
 
     def predict_language(self, texts) -> list[str | None]:
         """``de`` / ``en``, or None where the model is less sure than ``language_threshold``."""
-        proba = self.language_.predict_proba(self._features(texts))
+        x = self._features(texts)
+        proba = self.language_.predict_proba(x)
         best = proba.argmax(axis=1)
         classes = self.language_.classes_
         return [

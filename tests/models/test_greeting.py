@@ -1,0 +1,220 @@
+"""The type classifier: choose_greeting's behaviour, the shipped model and data, their errors."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+
+import numpy as np
+import pytest
+
+from sayhi.cli import main
+from sayhi.errors import ConfigError, DatasetError, ModelError, NotFittedError
+from sayhi.models import (
+    GreetingClassifier,
+    choose_greeting,
+    evaluate_greeting_classifier,
+    load_greeting_classifier,
+    train_greeting_classifier,
+)
+from sayhi.models._greeting_data import keyword_greeting, read_greeting_examples, split_of
+from sayhi.models.greeting import shipped_model_path
+
+
+def at(hour: int, minute: int = 0) -> dt.datetime:
+    return dt.datetime(2026, 5, 4, hour, minute)
+
+
+def said(heard, now, locale="de-DE"):
+    g = choose_greeting(heard, now, locale)
+    return g.text, g.type, g.language
+
+
+# -- the robot opens: time of day and locale ---------------------------------
+@pytest.mark.parametrize(
+    ("time", "locale", "expected"),
+    [
+        (at(4, 59), "de-DE", ("Guten Abend!", "time_of_day", "de")),
+        (at(5, 0), "de-DE", ("Guten Morgen!", "time_of_day", "de")),
+        (at(10, 59), "de-DE", ("Guten Morgen!", "time_of_day", "de")),
+        (at(11, 0), "de-DE", ("Guten Tag!", "formal", "de")),
+        (at(17, 59), "de-DE", ("Guten Tag!", "formal", "de")),
+        (at(18, 0), "de-DE", ("Guten Abend!", "time_of_day", "de")),
+        (at(0, 0), "de-DE", ("Guten Abend!", "time_of_day", "de")),
+        (at(11, 0), "en-GB", ("Good morning!", "time_of_day", "en")),
+        (at(11, 59), "en-GB", ("Good morning!", "time_of_day", "en")),
+        (at(12, 0), "en-GB", ("Good afternoon!", "formal", "en")),
+        (at(18, 0), "en-US", ("Good evening!", "time_of_day", "en")),
+        (at(14, 0), "de-AT", ("Grüß Gott!", "regional", "de")),
+        (at(9, 0), "de_AT", ("Guten Morgen!", "time_of_day", "de")),
+        (at(14, 0), "de-CH", ("Grüezi!", "regional", "de")),
+        (at(14, 0), "en-AU", ("G'day!", "regional", "en")),
+        (at(14, 0), "de", ("Guten Tag!", "formal", "de")),
+    ],
+)
+def test_the_robot_opens_by_time_of_day_and_locale(time, locale, expected):
+    assert said(None, time, locale) == expected
+
+
+def test_blank_words_count_as_the_robot_opening():
+    assert said("  ", at(9)) == said(None, at(9))
+
+
+def test_a_locale_in_another_language_is_a_config_error():
+    with pytest.raises(ConfigError, match="German or English.*'fr-FR'"):
+        choose_greeting(None, at(9), "fr-FR")
+
+
+# -- the visitor opens: mirror register and language -------------------------
+@pytest.mark.parametrize(
+    ("heard", "expected"),
+    [
+        ("Moin!", ("Moin!", "regional", "de")),
+        ("Good evening", ("Good evening!", "time_of_day", "en")),  # at 09:00: mirrored anyway
+        ("guten Tag", ("Guten Tag!", "formal", "de")),
+        ("Good afternoon!", ("Good afternoon!", "formal", "en")),
+        ("hallo, wo sind die Toiletten?", ("Hallo!", "informal", "de")),
+        ("moin moin, wo ist das klo", ("Moin!", "regional", "de")),
+        ("Servus, wo ist die Toilette?", ("Servus!", "regional", "de")),
+        ("grüezi mitenand", ("Grüezi!", "regional", "de")),
+        ("howdy", ("Howdy!", "regional", "en")),
+        ("good morning, wo ist der ausgang", ("Good morning!", "time_of_day", "en")),
+    ],
+)
+def test_the_visitor_s_greeting_is_mirrored(heard, expected):
+    assert said(heard, at(9)) == expected
+
+
+@pytest.mark.parametrize(
+    ("heard", "text"),
+    [
+        ("gutn morgen", "Guten Morgen!"),
+        ("guten moargen", "Guten Morgen!"),
+        ("goood evening", "Good evening!"),
+        ("servuss", "Servus!"),
+        ("hellloo", "Hello!"),
+        ("gooten tag", "Guten Tag!"),
+        ("grüß gott miteinand", "Grüß Gott!"),
+    ],
+)
+def test_asr_misspellings_not_in_the_data_are_still_recognised(heard, text):
+    assert heard not in {e.text for e in read_greeting_examples()}
+    assert choose_greeting(heard, at(9)).text == text
+
+
+def test_hi_and_hey_take_the_language_of_the_sentence_else_the_locale():
+    assert said("Hi!", at(9), "de-DE") == ("Hi!", "informal", "de")
+    assert said("Hi!", at(9), "en-GB") == ("Hi!", "informal", "en")
+    assert said("hi, where are the toilets?", at(9), "de-DE")[2] == "en"
+    assert said("hi, wo sind die Toiletten?", at(9), "en-GB")[2] == "de"
+
+
+def test_a_first_sentence_without_greeting_gets_the_time_greeting_in_its_language():
+    assert said("wo sind die Toiletten?", at(9), "en-GB") == ("Guten Morgen!", "time_of_day", "de")
+    assert said("where is the exit", at(20), "de-DE") == ("Good evening!", "time_of_day", "en")
+    assert said("where is the exit", at(14), "de-AT") == ("Good afternoon!", "formal", "en")
+
+
+# -- the data, its split, the baseline ----------------------------------------
+def test_the_shipped_data_and_its_fixed_split():
+    examples = read_greeting_examples()
+    assert len(examples) == 499
+    assert sum(e.split == "test" for e in examples) == 120
+    assert {e.type for e in examples} == {"informal", "formal", "time_of_day", "regional", "none"}
+    assert {e.language for e in examples} == {"de", "en", "any"}
+    # the split follows the normalised text, not the row order or punctuation
+    assert split_of("Hallo!") == split_of("hallo") == split_of("  HALLO ")
+    assert all(e.split == split_of(e.text) for e in examples)
+
+
+def test_the_keyword_baseline_takes_the_earliest_longest_keyword():
+    assert keyword_greeting("guten morgen, hallo") == "guten_morgen"
+    assert keyword_greeting("Hallo, guten Morgen!") == "hallo"
+    assert keyword_greeting("Wo ist der Ausgang?") == "none"
+    assert keyword_greeting("Morgen komme ich wieder") == "guten_morgen"  # its known weakness
+
+
+def test_bad_rows_are_listed_with_their_line(tmp_path):
+    path = tmp_path / "g.csv"
+    path.write_text("text,greeting,language\nhallo,hallo,de\nmoin,hamburg,de\n,hi,en\nhi,hi,fr\n")
+    with pytest.raises(DatasetError) as err:
+        read_greeting_examples(path)
+    message = str(err.value)
+    assert "line 3: greeting 'hamburg'" in message and "line 4: empty text" in message
+    assert "line 5: language 'fr'" in message
+
+
+def test_missing_or_misshapen_data_files_are_dataset_errors(tmp_path):
+    with pytest.raises(DatasetError, match="cannot be read"):
+        read_greeting_examples(tmp_path / "nope.csv")
+    (tmp_path / "cols.csv").write_text("utterance,label\nhallo,hallo\n")
+    with pytest.raises(DatasetError, match="columns must be text,greeting,language"):
+        read_greeting_examples(tmp_path / "cols.csv")
+
+
+# -- the shipped model ----------------------------------------------------------
+def test_the_shipped_model_reproduces_its_stored_evaluation():
+    stored = json.loads(shipped_model_path().read_text(encoding="utf-8"))["evaluation"]
+    evaluation = evaluate_greeting_classifier(load_greeting_classifier(), read_greeting_examples())
+    assert json.loads(json.dumps(evaluation.to_dict())) == stored
+    assert evaluation.type_accuracy > evaluation.baseline_type_accuracy
+
+
+def test_retraining_on_the_shipped_data_gives_the_shipped_model():
+    examples = read_greeting_examples()
+    fresh = train_greeting_classifier(examples)
+    shipped = load_greeting_classifier()
+    texts = [e.text for e in examples]
+    assert list(fresh.predict(texts)) == list(shipped.predict(texts))
+    np.testing.assert_allclose(fresh.greeting_.coef_, shipped.greeting_.coef_, atol=1e-6)
+
+
+def test_a_saved_model_loads_back_exactly(tmp_path):
+    from sayhi.models import save_greeting_classifier
+
+    shipped = load_greeting_classifier()
+    save_greeting_classifier(shipped, tmp_path / "m.json")
+    again = load_greeting_classifier(tmp_path / "m.json")
+    np.testing.assert_array_equal(again.greeting_.coef_, shipped.greeting_.coef_)
+    np.testing.assert_array_equal(again.vectorizer_.idf_, shipped.vectorizer_.idf_)
+
+
+def test_broken_model_files_are_model_errors(tmp_path):
+    with pytest.raises(ModelError, match="cannot be read"):
+        load_greeting_classifier(tmp_path / "none.json")
+    (tmp_path / "a.json").write_text("{not json")
+    with pytest.raises(ModelError, match="is not JSON"):
+        load_greeting_classifier(tmp_path / "a.json")
+    (tmp_path / "b.json").write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(ModelError, match="not a sayhi-greeting-classifier/1 model"):
+        load_greeting_classifier(tmp_path / "b.json")
+    data = json.loads(shipped_model_path().read_text(encoding="utf-8"))
+    data["greeting"]["coef"] = data["greeting"]["coef"][:400]
+    (tmp_path / "c.json").write_text(json.dumps(data))
+    with pytest.raises(ModelError, match="incomplete or corrupt"):
+        load_greeting_classifier(tmp_path / "c.json")
+
+
+def test_an_unfitted_classifier_says_so():
+    with pytest.raises(NotFittedError, match="not fitted"):
+        GreetingClassifier().predict(["hallo"])
+
+
+# -- the command line -------------------------------------------------------------
+def test_greeting_evaluate_prints_the_figures(capsys):
+    assert main(["greeting", "evaluate"]) == 0
+    out = capsys.readouterr().out
+    stored = json.loads(shipped_model_path().read_text(encoding="utf-8"))["evaluation"]
+    assert f"type accuracy {stored['type_accuracy']:.1%}" in out
+    assert f"type accuracy {stored['baseline_type_accuracy']:.1%}" in out
+    assert "confusion (classifier" in out and "confusion (keywords" in out
+
+
+def test_greeting_choose_and_its_bad_time(capsys):
+    assert main(["greeting", "choose", "Moin!"]) == 0
+    assert capsys.readouterr().out.split("\t")[0] == "Moin!"
+    assert main(["greeting", "choose", "--at", "14:00", "--locale", "de-AT"]) == 0
+    assert capsys.readouterr().out.startswith("Grüß Gott!")
+    assert main(["greeting", "choose", "--at", "25:99"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: --at must be a time HH:MM, got '25:99'"
