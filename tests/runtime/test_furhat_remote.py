@@ -93,6 +93,11 @@ def test_a_say_stopped_before_it_was_sent_is_never_said():
         robot.say("drei")
         fake.wait_for("/furhat/say", 2)
         assert [c.query["text"] for c in fake.calls if c.path == "/furhat/say"] == ["eins", "drei"]
+        events = []
+        while [e.text for e in events if e.kind == "speech_done"][-1:] != ["drei"]:
+            events += wait_event(robot, "speech_done")
+        # every say ends in one speech_done, the one never sent too (the loop waits for it)
+        assert [e.text for e in events if e.kind == "speech_done"] == ["eins", "zwei", "drei"]
     finally:
         robot.close()
         fake.close()

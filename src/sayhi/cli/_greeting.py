@@ -19,7 +19,7 @@ greeting_app = typer.Typer(
 )
 app.add_typer(greeting_app, name="greeting")
 
-out_console = Console()
+out_console = Console(soft_wrap=True)
 
 _DATA_HELP = "Labelled utterances, CSV text,greeting,language (default: the shipped set)."
 
@@ -89,11 +89,14 @@ def _show(evaluation, errors: bool = False) -> None:
 
     e = evaluation
     out_console.print(
-        f"test split: {e.n} utterances\n"
-        f"  classifier: type accuracy {e.type_accuracy:.1%}, greeting accuracy "
-        f"{e.greeting_accuracy:.1%}\n"
-        f"  keywords:   type accuracy {e.baseline_type_accuracy:.1%}, greeting accuracy "
-        f"{e.baseline_greeting_accuracy:.1%}\n"
+        f"test split: {e.n} utterances (95% Wilson intervals in brackets)\n"
+        f"  classifier: type accuracy {e.type_accuracy:.1%} {_wilson(e.type_accuracy, e.n)}, "
+        f"greeting accuracy {e.greeting_accuracy:.1%}\n"
+        f"  keywords:   type accuracy {e.baseline_type_accuracy:.1%} "
+        f"{_wilson(e.baseline_type_accuracy, e.n)}, "
+        f"greeting accuracy {e.baseline_greeting_accuracy:.1%}\n"
+        f"  paired: type right only by the classifier {e.only_classifier_right}, only by "
+        f"the keywords {e.only_baseline_right} (exact McNemar p = {_mcnemar(e):.3f})\n"
         f"  language:   {e.language_accuracy:.1%} of {e.language_n} "
         f"({e.language_undecided} undecided, left to the locale)",
         highlight=False,
@@ -112,3 +115,18 @@ def _show(evaluation, errors: bool = False) -> None:
         out_console.print("errors (utterance, true, predicted):")
         for text, truth, predicted in e.errors:
             out_console.print(f"  {text!r}\t{truth}\t{predicted}", highlight=False)
+
+
+def _wilson(p: float, n: int, z: float = 1.96) -> str:
+    """The 95% Wilson score interval of a proportion ``p`` of ``n``."""
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5 / (1 + z * z / n)
+    return f"[{centre - half:.1%}, {centre + half:.1%}]"
+
+
+def _mcnemar(e) -> float:
+    """Two-sided exact McNemar test on the utterances exactly one of the two got right."""
+    from scipy.stats import binomtest
+
+    n = e.only_classifier_right + e.only_baseline_right
+    return 1.0 if n == 0 else binomtest(e.only_classifier_right, n, 0.5).pvalue

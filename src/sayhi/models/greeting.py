@@ -281,6 +281,8 @@ class GreetingEvaluation:
     language_accuracy: float
     language_n: int
     language_undecided: int
+    only_classifier_right: int  # utterances whose type only the classifier got right
+    only_baseline_right: int  # ... only the keyword baseline got right
     errors: list[tuple[str, str, str]]  # text, true greeting, predicted
 
     def to_dict(self) -> dict:
@@ -313,6 +315,7 @@ def evaluate_greeting_classifier(
     def accuracy(a, b):
         return float(np.mean([x == y for x, y in zip(a, b, strict=True)]))
 
+    paired = list(zip(type_of(truth), type_of(predicted), type_of(baseline), strict=True))
     with_language = [e for e in held if e.language in LANGUAGES]
     languages = model.predict_language([e.text for e in with_language])
     return GreetingEvaluation(
@@ -326,6 +329,8 @@ def evaluate_greeting_classifier(
         language_accuracy=accuracy([e.language for e in with_language], languages),
         language_n=len(with_language),
         language_undecided=sum(lang is None for lang in languages),
+        only_classifier_right=sum(t == p != b for t, p, b in paired),
+        only_baseline_right=sum(t == b != p for t, p, b in paired),
         errors=[(t, y, p) for t, y, p in zip(texts, truth, predicted, strict=True) if y != p],
     )
 

@@ -217,8 +217,9 @@ class FurhatRemoteRobot:
         voice = self.options.voices.get(language or "")
 
         def job():
-            if epoch != self._speech_epoch:
-                return  # stopped before it was sent
+            if epoch != self._speech_epoch:  # stopped before it was sent: never said
+                self._box.put("speech_done", text)
+                return
             if voice is not None and voice != self._voice:
                 self._api.set_voice(name=voice, _request_timeout=self.options.timeout_s)
                 self._voice = voice
