@@ -13,14 +13,13 @@ failed save leaves nothing half-written.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import platform
 from datetime import UTC, datetime
 from pathlib import Path
 
 from sayhi._atomic import staged_folder
+from sayhi._versions import library_versions
 from sayhi.errors import ModelError
 from sayhi.schema import LABELS, SCHEMA_ID
 
@@ -32,13 +31,9 @@ MANIFEST = "manifest.json"
 
 def versions() -> dict[str, str]:
     """Versions of the libraries a model depends on (recorded in its manifest)."""
-    import importlib.metadata as md
-
-    out = {"python": platform.python_version()}
-    for dist in ("sayhi", "numpy", "scikit-learn", "torch", "darts", "skops", "safetensors"):
-        with contextlib.suppress(md.PackageNotFoundError):
-            out[dist] = md.version(dist)
-    return out
+    return library_versions(
+        ("sayhi", "numpy", "scikit-learn", "torch", "darts", "skops", "safetensors")
+    )
 
 
 def write_manifest(folder: str | os.PathLike, kind: str, **fields) -> dict:
