@@ -226,13 +226,6 @@ def _backend(options: SearchOptions):
         yield
 
 
-_TRUSTED = [
-    "sayhi.models.action.FeatureSelector",
-    "sayhi.schema._groups.FeatureSelection",
-    "sayhi.schema._distance.DistanceOptions",
-]
-
-
 def save_action_classifier(model: Pipeline, path: str | Path) -> None:
     """Write a fitted pipeline as skops (loads without running arbitrary code)."""
     import skops.io as sio
@@ -240,24 +233,30 @@ def save_action_classifier(model: Pipeline, path: str | Path) -> None:
     sio.dump(model, path)
 
 
-def load_action_classifier(path: str | Path) -> Pipeline:
+def load_action_classifier(path: str | Path, data: bytes | None = None) -> Pipeline:
     """Load a pipeline written by :func:`save_action_classifier`.
 
-    Only scikit-learn, numpy and sayhi's own selector types are accepted; a
-    file holding anything else is refused.
-    """
-    import skops.io as sio
+    The file is audited before anything in it is built: only the types on
+    sayhi's allow-list (:func:`sayhi.models.trusted_types`) are accepted, and
+    trees and support vectors are checked for consistency
+    (:func:`sayhi.models._skops.load_skops`).
 
-    path = Path(path)
-    try:
-        untrusted = sio.get_untrusted_types(file=path)
-    except FileNotFoundError as exc:
-        raise ModelError(f"'{path}' does not exist") from exc
-    except Exception as exc:  # skops raises assorted errors on corrupt files
-        raise ModelError(f"'{path}' is not a readable skops file ({exc})") from exc
-    unexpected = [
-        t for t in untrusted if t not in _TRUSTED and not t.startswith(("sklearn.", "numpy."))
-    ]
-    if unexpected:
-        raise ModelError(f"'{path}' contains types sayhi does not trust: {unexpected}")
-    return sio.load(path, trusted=untrusted)
+    Parameters
+    ----------
+    path : path
+        The ``.skops`` file.
+    data : bytes, optional
+        Its bytes, when already read (and verified against a manifest).
+
+    Raises
+    ------
+    ModelError
+        If the file is missing, not a skops file, holds anything not on the
+        list, or is not a scikit-learn pipeline.
+    """
+    from sayhi.models._skops import load_skops
+
+    model = load_skops(path, data)
+    if not isinstance(model, Pipeline):
+        raise ModelError(f"'{path}' holds a {type(model).__name__}, not an action classifier pipeline")
+    return model
