@@ -12,6 +12,7 @@ from sayhi.models import (
     BlockRNNForecaster,
     ConstantVelocityForecaster,
     ZeroVelocityForecaster,
+    file_hashes,
     forecast_errors,
     load_forecaster,
     save_forecaster,
@@ -337,9 +338,18 @@ def test_loading_a_folder_of_another_kind_fails_clearly(tmp_path):
 def test_loading_without_or_with_wrong_weights_fails_clearly(rnn, tmp_path):
     folder = save_forecaster(rnn, tmp_path / "fc")
     (folder / "weights.safetensors").write_bytes(b"not safetensors")
+    with pytest.raises(ModelError, match="differs from the file the model was saved with"):
+        load_forecaster(folder)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["files"] = file_hashes(folder)  # as if the manifest had been made for it
+    (folder / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ModelError, match="does not hold this forecaster's weights"):
         load_forecaster(folder)
     (folder / "weights.safetensors").unlink()
+    with pytest.raises(ModelError, match="lacks 'weights.safetensors', listed in its manifest"):
+        load_forecaster(folder)
+    manifest["files"] = {}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ModelError, match="no weights file"):
         load_forecaster(folder)
 

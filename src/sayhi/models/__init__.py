@@ -8,7 +8,16 @@ from sayhi.models._bundle import (
     save_bundle,
     train_bundle,
 )
-from sayhi.models._store import read_manifest, staged_folder, versions, write_manifest
+from sayhi.models._store import (
+    file_hashes,
+    listed_file,
+    read_manifest,
+    staged_folder,
+    verify_files,
+    versions,
+    write_manifest,
+)
+from sayhi.models._trusted import register_content_check, register_trusted_types, trusted_types
 from sayhi.models.action import (
     ActionScorer,
     SearchOptions,
@@ -29,6 +38,9 @@ from sayhi.models.forecast import (
 
 __all__ = [
     "read_manifest", "staged_folder", "versions", "write_manifest",
+    # model folders that are safe to share
+    "file_hashes", "listed_file", "verify_files", "register_content_check",
+    "register_trusted_types", "trusted_types",
     # bundle and action classifier
     "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",

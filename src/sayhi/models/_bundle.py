@@ -27,7 +27,7 @@ from sayhi.models._forecast_models import (
     ConstantVelocityForecaster,
     ZeroVelocityForecaster,
 )
-from sayhi.models._store import read_manifest, staged_folder, write_manifest
+from sayhi.models._store import listed_file, read_manifest, staged_folder, write_manifest
 from sayhi.models.action import (
     SearchOptions,
     load_action_classifier,
@@ -161,10 +161,11 @@ def save_bundle(bundle: ModelBundle, folder: str | os.PathLike) -> Path:
 
 
 def load_bundle(folder: str | os.PathLike) -> ModelBundle:
-    """Load a bundle; a folder of another schema or kind fails with a clear ModelError."""
+    """Load a bundle; a folder of another schema or kind, or one whose files are not exactly
+    those it was saved with, fails with a clear ModelError before anything is built."""
     folder = Path(folder)
     manifest = read_manifest(folder, KIND)
     forecaster = load_forecaster(folder / "forecaster")
-    action = load_action_classifier(folder / "action.skops")
+    action = load_action_classifier(listed_file(folder, manifest, "action.skops"))
     return ModelBundle(forecaster, action, manifest["action_kind"], manifest["groups"],
                        manifest.get("training", {}), manifest.get("metrics", {}))  # fmt: skip

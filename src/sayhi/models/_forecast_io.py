@@ -16,7 +16,7 @@ from sayhi.models._forecast_models import (
     Forecaster,
     ZeroVelocityForecaster,
 )
-from sayhi.models._store import read_manifest, staged_folder, write_manifest
+from sayhi.models._store import listed_file, read_manifest, staged_folder, write_manifest
 
 __all__ = ["KIND", "WEIGHTS", "load_forecaster", "save_forecaster"]
 
@@ -131,9 +131,10 @@ def _load_network(folder: Path, manifest: dict):
 
     from sayhi.models._forecast_net import BlockRNNNet
 
-    path = folder / (manifest.get("weights") or WEIGHTS)
-    if not path.is_file():
-        raise ModelError(f"'{folder}' has no weights file '{path.name}'; save the model again")
+    name = manifest.get("weights") or WEIGHTS
+    if name not in (manifest.get("files") or {}):
+        raise ModelError(f"'{folder}' has no weights file {name!r}; save the model again")
+    path = listed_file(folder, manifest, name)
     config = dict(manifest["network"])
     config["hidden_fc_sizes"] = tuple(config.get("hidden_fc_sizes", ()))
     network = BlockRNNNet(**config)
