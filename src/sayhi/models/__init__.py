@@ -18,6 +18,7 @@ from sayhi.models._store import (
     write_manifest,
 )
 from sayhi.models._trusted import register_content_check, register_trusted_types, trusted_types
+from sayhi.models._verify import FolderReport, verify_model_folder
 from sayhi.models.action import (
     ActionScorer,
     SearchOptions,
@@ -40,7 +41,7 @@ __all__ = [
     "read_manifest", "staged_folder", "versions", "write_manifest",
     # model folders that are safe to share
     "file_hashes", "listed_file", "verify_files", "register_content_check",
-    "register_trusted_types", "trusted_types",
+    "register_trusted_types", "trusted_types", "FolderReport", "verify_model_folder",
     # bundle and action classifier
     "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",
