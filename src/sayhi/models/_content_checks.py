@@ -97,7 +97,9 @@ def check_svc(svc) -> str | None:
         if np.asarray(getattr(svc, name)).size not in (0, n_pairs):
             return f"the SVC's {name} does not fit its number of classes"
     if svc.kernel not in ("rbf", "linear", "poly", "sigmoid") or svc._sparse:
-        return f"the SVC uses kernel {svc.kernel!r} / sparse support vectors, which sayhi never saves"
+        return (
+            f"the SVC uses kernel {svc.kernel!r} / sparse support vectors, which sayhi never saves"
+        )
     return None
 
 

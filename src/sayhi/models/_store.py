@@ -211,8 +211,14 @@ def verify_files(folder: str | os.PathLike, manifest: dict) -> None:
 
 def _check_relative(folder: Path, rel) -> None:
     pure = PurePosixPath(rel) if isinstance(rel, str) else None
-    if (pure is None or pure.is_absolute() or "\\" in rel or rel != pure.as_posix()
-            or any(part in ("..", ".", "") for part in rel.split("/")) or rel == MANIFEST):
+    if (
+        pure is None
+        or pure.is_absolute()
+        or "\\" in rel
+        or rel != pure.as_posix()
+        or any(part in ("..", ".", "") for part in rel.split("/"))
+        or rel == MANIFEST
+    ):
         raise ModelError(f"'{folder / MANIFEST}' lists {rel!r}, which is not a file inside the "
                          "folder")  # fmt: skip
 

@@ -85,8 +85,10 @@ _TRUSTED: dict[str, set[str]] = {
     "DTypeNode": {"numpy.dtype"},
     "ObjectNode": set(_OBJECTS),
     "TreeNode": {"sklearn.tree._tree.Tree"},
-    "LossNode": {"sklearn._loss._loss.CyHalfBinomialLoss",
-                 "sklearn._loss._loss.CyHalfMultinomialLoss"},  # fmt: skip
+    "LossNode": {
+        "sklearn._loss._loss.CyHalfBinomialLoss",
+        "sklearn._loss._loss.CyHalfMultinomialLoss",
+    },  # fmt: skip
     "RandomStateNode": {"numpy.random.mtrand.RandomState"},
     "RandomGeneratorNode": {"numpy.random._generator.Generator"},
 }

@@ -258,5 +258,7 @@ def load_action_classifier(path: str | Path, data: bytes | None = None) -> Pipel
 
     model = load_skops(path, data)
     if not isinstance(model, Pipeline):
-        raise ModelError(f"'{path}' holds a {type(model).__name__}, not an action classifier pipeline")
+        raise ModelError(
+            f"'{path}' holds a {type(model).__name__}, not an action classifier pipeline"
+        )
     return model
