@@ -73,10 +73,14 @@ def load_skops(path: str | os.PathLike, data: bytes | None = None) -> object:
     return obj
 
 
+def _size(n: int) -> str:
+    return f"{n / (1 << 30):.1f} GiB" if n >= 1 << 30 else f"{n / (1 << 20):.1f} MiB"
+
+
 def _read(path: Path) -> bytes:
     try:
         if path.stat().st_size > MAX_UNPACKED_BYTES:
-            raise ModelError(f"'{path}' is larger than {MAX_UNPACKED_BYTES >> 30} GiB")
+            raise ModelError(f"'{path}' is larger than {_size(MAX_UNPACKED_BYTES)}")
         return path.read_bytes()
     except FileNotFoundError as exc:
         raise ModelError(f"'{path}' does not exist") from exc
@@ -108,9 +112,9 @@ def audit_skops(data: bytes, path: str | os.PathLike) -> set[str]:
     if odd or "schema.json" not in members:
         raise ModelError(f"'{path}' is not a skops file sayhi writes (entries {sorted(odd)[:3]})")
     if sum(i.file_size for i in members.values()) > MAX_UNPACKED_BYTES:
-        raise ModelError(f"'{path}' unpacks to more than {MAX_UNPACKED_BYTES >> 30} GiB")
+        raise ModelError(f"'{path}' unpacks to more than {_size(MAX_UNPACKED_BYTES)}")
     if members["schema.json"].file_size > _MAX_SCHEMA_BYTES:
-        raise ModelError(f"'{path}' has a schema.json over {_MAX_SCHEMA_BYTES >> 20} MiB")
+        raise ModelError(f"'{path}' has a schema.json over {_size(_MAX_SCHEMA_BYTES)}")
     try:
         schema = json.loads(archive.read("schema.json"))
     except (ValueError, RecursionError, zipfile.BadZipFile) as exc:
@@ -151,7 +155,7 @@ def _audit_nodes(schema, archive, members, path) -> set[str]:
         elif loader == "RandomGeneratorNode":
             names.add(_bit_generator(item, path))
     if referenced > MAX_UNPACKED_BYTES:
-        raise ModelError(f"'{path}' references more than {MAX_UNPACKED_BYTES >> 30} GiB of arrays")
+        raise ModelError(f"'{path}' references more than {_size(MAX_UNPACKED_BYTES)} of arrays")
     return names
 
 
