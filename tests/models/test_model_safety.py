@@ -29,6 +29,7 @@ from sayhi.errors import ModelError
 from sayhi.models import (
     BlockRNNForecaster,
     ModelBundle,
+    _skops,
     file_hashes,
     load_action_classifier,
     load_bundle,
@@ -39,7 +40,6 @@ from sayhi.models import (
     trusted_types,
     verify_model_folder,
 )
-from sayhi.models import _skops
 from sayhi.schema import N_FEATURES
 from sayhi.timing import load_policy
 
