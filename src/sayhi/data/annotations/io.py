@@ -146,6 +146,7 @@ def read_annotations(
     if fmt == "elan":
         import pympi  # imported here: only ELAN files need it
 
+        _refuse_xml_declarations(path)
         try:
             eaf = pympi.Elan.Eaf(str(path))
         except Exception as exc:  # pympi raises bare Exceptions and XML errors alike
@@ -163,6 +164,26 @@ def read_annotations(
     if fmt == "boris":
         return boris_annotations(table, file, options)
     return csv_annotations(table, file, options)
+
+
+def _refuse_xml_declarations(path: Path) -> None:
+    """Refuse an XML file with a DTD or entity declarations before any parser expands them.
+
+    ELAN writes neither (it uses an XML schema); a DTD in an ``.eaf`` can only
+    be an entity-expansion bomb or an external-entity reference.
+    """
+    import defusedxml
+    import defusedxml.ElementTree as SafeET
+
+    try:
+        SafeET.parse(str(path), forbid_dtd=True)
+    except defusedxml.DefusedXmlException as exc:
+        raise AnnotationError(
+            f"{path}: declares a DTD or XML entities, which ELAN files never do; refused "
+            f"(entity expansion) ({type(exc).__name__})"
+        ) from exc
+    except SafeET.ParseError:
+        pass  # not well-formed: pympi reports it in its own words
 
 
 def read_annotation(path: str | os.PathLike, options: ReadOptions | None = None) -> Annotation:
