@@ -97,6 +97,13 @@ def read_manifest(folder: str | os.PathLike, kind: str | None) -> dict:
     manifest = _load_manifest(folder)
     if kind is not None and manifest.get("kind") != kind:
         raise ModelError(f"'{folder}' holds a {manifest.get('kind')!r} model, expected {kind!r}")
+    if manifest.get("schema_id") != SCHEMA_ID:
+        raise ModelError(
+            f"'{folder}' was trained on feature schema {manifest.get('schema_id')!r}, this sayhi "
+            f"uses {SCHEMA_ID!r}; retrain it on a dataset of this schema"
+        )
+    if tuple(manifest.get("labels", ())) != LABELS:
+        raise ModelError(f"'{folder}' predicts labels {manifest.get('labels')}, expected {LABELS}")
     if manifest.get("format_version") == 1:
         raise ModelError(
             f"'{folder}' was saved by an older sayhi without file hashes, so its files cannot "
@@ -107,13 +114,6 @@ def read_manifest(folder: str | os.PathLike, kind: str | None) -> dict:
             f"'{folder}' has model format {manifest.get('format_version')}, this sayhi reads "
             f"{MODEL_FORMAT_VERSION}"
         )
-    if manifest.get("schema_id") != SCHEMA_ID:
-        raise ModelError(
-            f"'{folder}' was trained on feature schema {manifest.get('schema_id')!r}, this sayhi "
-            f"uses {SCHEMA_ID!r}; retrain it on a dataset of this schema"
-        )
-    if tuple(manifest.get("labels", ())) != LABELS:
-        raise ModelError(f"'{folder}' predicts labels {manifest.get('labels')}, expected {LABELS}")
     verify_files(folder, manifest)
     return manifest
 
@@ -168,11 +168,8 @@ def _plain_files(folder: Path) -> list[str]:
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
     with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def verify_files(folder: str | os.PathLike, manifest: dict) -> None:
