@@ -206,7 +206,9 @@ def _check_contents(obj: object, path: Path) -> None:
     stack = [obj]
     while stack:
         item = stack.pop()
-        if id(item) in seen or isinstance(item, (str, bytes, int, float, np.ndarray, np.generic)):
+        if id(item) in seen or isinstance(
+            item, (str, bytes, int, float, type, np.ndarray, np.generic)
+        ):
             continue
         seen.add(id(item))
         if isinstance(item, dict):
