@@ -8,6 +8,7 @@ from sayhi.models._bundle import (
     save_bundle,
     train_bundle,
 )
+from sayhi.models._skops import load_skops
 from sayhi.models._store import (
     file_hashes,
     listed_file,
@@ -41,7 +42,7 @@ __all__ = [
     "read_manifest", "staged_folder", "versions", "write_manifest",
     # model folders that are safe to share
     "file_hashes", "listed_file", "verify_files", "register_content_check",
-    "register_trusted_types", "trusted_types", "FolderReport", "verify_model_folder",
+    "register_trusted_types", "trusted_types", "FolderReport", "verify_model_folder", "load_skops",
     # bundle and action classifier
     "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",
