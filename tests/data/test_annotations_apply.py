@@ -244,10 +244,22 @@ def test_apply_matches_each_media_file_of_a_boris_export_to_its_interaction(extr
     )
     assert list(report.labelled) == ["int-000"]
     assert list(report.labelled["int-000"].labels[17:19]) == ["wait", "listen"]
-    # the second media file's times are observation times (from 227 s): they do not fit
-    # its 4 s interaction, which is an error naming the file, not silent wait labels
+    # the second media file's times are observation times (from 227 s): refused with the
+    # file, the media file and what to give, not silent wait labels
     (failure,) = report.failures
-    assert "observation-2.tsv: times do not fit the video" in failure
+    assert "observation-2.tsv: media file 'int-001.mp4' was played after ['int-000.mp4']" in (
+        failure
+    )
+    assert "--media-offset int-001=SECONDS" in failure
+    # given the offset, it is applied: 227.765 s of observation time is 0.765 s of int-001
+    report = apply_annotations(
+        extracted,
+        [tmp_path / "observation-2.tsv"],
+        LabelMap({"s": "listen"}),
+        ReadOptions(subject="No focal subject", media_offsets={"int-001": 227.0}),
+    )
+    assert report.failures == [] and sorted(report.labelled) == ["int-000", "int-001"]
+    assert list(report.labelled["int-001"].labels[7:9]) == ["wait", "listen"]
 
 
 EXPORT_ERRORS = {
@@ -278,3 +290,78 @@ def test_cli_apply_without_annotation_files(extracted, tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     rc = main(["labels", "apply", str(extracted), "-a", str(tmp_path / "empty")])
     assert rc == 2 and "no annotation files in" in capsys.readouterr().err
+
+
+def _trimmed_copy(root: Path, iid: str, start_s: float) -> None:
+    """Mark an interaction as extracted with --start (its source fragment), as extract does."""
+    from sayhi.data import source_of
+
+    ds = open_dataset(root, require_labels=False)
+    inter = ds.interaction(iid)
+    meta = {**inter.meta, "source": source_of(root / "visit.mp4", start_s, start_s + 4.0)}
+    from dataclasses import replace
+
+    DatasetWriter(root, ds.info).add(replace(inter, meta=meta), require_labels=False)
+
+
+def test_apply_labels_a_trimmed_extraction_at_video_time(extracted, tmp_path):
+    # extracted with --start 10: frame 0 is video time 10 s. The annotation is in video
+    # time: wait until 11.5 s, then listen. Frame k must get the label of 10 + k/10 s.
+    _trimmed_copy(extracted, "int-000", 10.0)
+    (tmp_path / "int-000.csv").write_text("start_s,end_s,label\n0.0,11.5,wait\n11.5,20.0,listen\n")
+    report = apply_annotations(extracted, [tmp_path / "int-000.csv"], LabelMap({}))
+    labels = report.labelled["int-000"].labels
+    assert list(labels[14:16]) == ["wait", "listen"] and set(labels[15:]) == {"listen"}
+    np.testing.assert_allclose(report.labelled["int-000"].timestamps[:2], [10.0, 10.1])
+    # the same file through `labels import --start 10` gives the same frames
+    out = tmp_path / "imported.csv"
+    rc = main(["labels", "import", str(tmp_path / "int-000.csv"), "-o", str(out),
+               "--start", "10", "--end", "14"])  # fmt: skip
+    assert rc == 0
+    imported = pd.read_csv(out)
+    assert list(imported["label"][:40]) == list(labels)
+    assert imported["timestamp_s"].iloc[15] == pytest.approx(11.5)
+
+
+def test_unicode_file_names_keep_their_letters_and_match_their_annotation(tmp_path, capsys):
+    import unicodedata
+
+    from sayhi.data import interaction_id_from_name
+
+    decomposed = unicodedata.normalize("NFD", "Ölgemälde im Saal")  # as macOS writes it
+    iid = interaction_id_from_name(decomposed)
+    assert iid == "Ölgemälde_im_Saal" and unicodedata.is_normalized("NFC", iid)
+    assert interaction_id_from_name("../../etc/passwd") == ".._etc_passwd".lstrip("._")
+    assert interaction_id_from_name("会話 #1") == "会話__1"
+    assert len(interaction_id_from_name("ä" * 300).encode()) <= 120
+    root = tmp_path / "ds"
+    writer = DatasetWriter(root, DatasetInfo(name="unicode"))
+    inter = make_interaction(0, n=40, split="train", opener="user")
+    writer.add(
+        type(inter)(iid, inter.features, np.full(40, None, dtype=object), inter.timestamps,
+                    inter.meta),
+        require_labels=False,
+    )  # fmt: skip
+    ann = tmp_path / f"{decomposed}.csv"
+    ann.write_text("start_s,end_s,label\n0.0,4.0,listen\n")
+    other = tmp_path / "nobody.csv"
+    other.write_text("start_s,end_s,label\n0.0,4.0,listen\n")
+    rc = main(["labels", "apply", str(root), "-a", str(ann)])
+    assert rc == 0, capsys.readouterr().err
+    assert set(open_dataset(root).interaction(iid).labels) == {"listen"}
+    # an annotation that matches nothing is a non-zero exit, naming it
+    rc = main(["labels", "apply", str(root), "-a", str(other)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "unmatched" in err and "'nobody'" in err
+
+
+def test_trailing_unmapped_time_is_labelled_and_reported():
+    from sayhi.data.annotations import Annotation, LabelOptions, label_frames
+
+    ann = Annotation("t.csv", "", (Segment(0.0, 2.0, "approach"), Segment(2.0, 3.0, "chat")))
+    fl = label_frames(ann, LabelMap({"approach": "wait"}), LabelOptions(gaps="wait"))
+    assert len(fl) == 30  # to the end of the last segment, mapped or not
+    gap = next(p for p in fl.problems if p.kind == "gap")
+    assert gap.start_s == 2.0 and "10 frame(s)" in gap.message
+    dropped = label_frames(ann, LabelMap({"approach": "wait"}), LabelOptions(gaps="drop"))
+    assert len(dropped) == 20 and any(p.kind == "gap" for p in dropped.problems)

@@ -36,12 +36,34 @@ _GAPS_HELP = (
 )
 
 
-def _read_options(fmt, tier, frame_rate, media, subject, offset):
+_MEDIA_OFFSET_HELP = (
+    "BORIS: NAME=SECONDS, the observation time at which media file NAME starts (the length of"
+    " the files played before it); repeat it. A later media file without one is refused."
+)
+
+
+def _media_offsets(pairs: list[str]) -> dict[str, float]:
+    from sayhi.errors import ConfigError
+
+    out = {}
+    for pair in pairs:
+        name, sep, value = pair.rpartition("=")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            name = ""
+        if not sep or not name:
+            raise ConfigError(f"--media-offset must be NAME=SECONDS, got {pair!r}")
+    return out
+
+
+def _read_options(fmt, tier, frame_rate, media, subject, offset, media_offsets=()):
     from sayhi.data.annotations import ReadOptions
 
     return ReadOptions(
-        format=fmt, tier=tier, frame_rate=frame_rate, media=media, subject=subject, offset_s=offset
-    )
+        format=fmt, tier=tier, frame_rate=frame_rate, media=media, subject=subject,
+        offset_s=offset, media_offsets=_media_offsets(list(media_offsets)),
+    )  # fmt: skip
 
 
 def _show_problems(problems, limit: int = 10) -> None:
@@ -98,6 +120,11 @@ def import_(
         help="Seconds to subtract from every time"
         " (e.g. a BORIS observation's earlier media files).",
     ),
+    media_offset: list[str] = typer.Option([], "--media-offset", help=_MEDIA_OFFSET_HELP),
+    start: float = typer.Option(
+        None, "--start", help="Trim (as `sayhi extract --start`): first second of video time kept."
+    ),
+    end: float = typer.Option(None, "--end", help="Trim: last second of video time kept."),
     all_problems: bool = typer.Option(
         False, "--all-problems", help="List every problem, not the first ten."
     ),
@@ -107,20 +134,27 @@ def import_(
     A frame at t = i/10 s takes the label of the segment with start <= t < end
     (the later-starting segment wins where segments overlap). Overlaps, gaps,
     unmapped labels and segments past --duration are reported with file and
-    time; a file that does not parse is an error.
+    time; a file that does not parse is an error. With --start/--end the
+    frames are those of `sayhi extract --start/--end` (frame 0 at --start);
+    timestamp_s stays video time, the annotation's time.
     """
     from sayhi.data.annotations import (
         LabelOptions,
         label_frames,
         parse_map_options,
         read_annotation,
+        trimmed_frame_times,
         write_labels_csv,
     )
 
     label_map = parse_map_options(mapping)
     options = LabelOptions(gaps=gaps, duration_s=duration)
-    ann = read_annotation(file, _read_options(fmt, tier, frame_rate, media, subject, offset))
-    labels = label_frames(ann, label_map, options)
+    read = _read_options(fmt, tier, frame_rate, media, subject, offset, media_offset)
+    ann = read_annotation(file, read)
+    times = None
+    if start is not None or end is not None:
+        times = trimmed_frame_times(ann, start, end if end is not None else duration)
+    labels = label_frames(ann, label_map, options, timestamps=times)
     _maybe_all(labels.problems, all_problems)
     write_labels_csv(out, labels)
     counts = Counter(labels.labels.tolist())
@@ -149,13 +183,16 @@ def apply(
         None, "--subject", help="BORIS: the subject to take when several were coded."
     ),
     offset: float = typer.Option(0.0, "--offset", help="Seconds to subtract from every time."),
+    media_offset: list[str] = typer.Option([], "--media-offset", help=_MEDIA_OFFSET_HELP),
     all_problems: bool = typer.Option(False, "--all-problems", help="List every problem."),
 ) -> None:
     """Fill the label column of an extracted dataset from annotation files.
 
     Each annotation is matched to the interaction whose id is the stem of the
     file (or of the video the file names); each labelled interaction is
-    rewritten atomically. An annotation that fails is reported and skipped;
+    rewritten atomically. Annotation time is video time: an interaction
+    extracted with --start is labelled from its start offset on. An annotation
+    that fails or names no interaction of the dataset is reported and skipped;
     the command then exits non-zero after labelling the others. A mapping's
     'opener' part sets the manifest's opener.
     """
@@ -165,7 +202,7 @@ def apply(
     from sayhi.errors import AnnotationError
 
     label_map = parse_map_options(mapping)
-    read_options = _read_options(fmt, tier, frame_rate, None, subject, offset)
+    read_options = _read_options(fmt, tier, frame_rate, None, subject, offset, media_offset)
     files = find_annotation_files(annotations)
     if not files:
         raise AnnotationError(f"no annotation files in {[str(a) for a in annotations]}")
@@ -186,10 +223,10 @@ def apply(
         f"labelled {len(report.labelled)} interaction(s) in {dataset}"
         + (f"; {len(report.unlabelled)} left as they were" if report.unlabelled else "")
     )
-    if report.failures:
+    if report.failures or report.unmatched:
         raise AnnotationError(
-            f"{len(report.failures)} annotation(s) could not be used (listed above); the other"
-            " interactions were labelled"
+            f"{len(report.failures) + len(report.unmatched)} annotation(s) could not be used"
+            " (listed above); the other interactions were labelled"
         )
 
 

@@ -12,6 +12,7 @@ This module only describes and checks; reading and writing are in ``io``.
 from __future__ import annotations
 
 import re
+import unicodedata
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -56,12 +57,21 @@ MANIFEST_COLUMNS: dict[str, str] = {
     "utterance_s": "float64",
 }
 
-_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+_ID_RE = re.compile(r"^[^\W_][\w.-]{0,127}$")
 
 
 def valid_interaction_id(interaction_id: str) -> bool:
-    """Ids are file names: letters, digits, ``.``, ``_``, ``-``; no path parts."""
-    return bool(_ID_RE.match(str(interaction_id)))
+    """Ids are file names: Unicode letters and digits, ``.``, ``_``, ``-``; no path parts.
+
+    NFC-normalised and at most 120 UTF-8 bytes (see
+    :func:`sayhi.data.interaction_id_from_name`, which makes them).
+    """
+    text = str(interaction_id)
+    return (
+        bool(_ID_RE.match(text))
+        and unicodedata.normalize("NFC", text) == text
+        and len(text.encode("utf-8")) <= 120
+    )
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,6 @@ of :mod:`sayhi.data` plug in there.
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sayhi.data import MIN_FRAMES, Interaction
+from sayhi.data import MIN_FRAMES, Interaction, interaction_id_from_name, parse_source, source_of
 from sayhi.errors import AnnotationError, ConfigError, VideoError
 from sayhi.features._extractor import LANDMARKERS, ExtractorOptions, FeatureExtractor
 from sayhi.features._resample import FrameSampler
@@ -116,33 +115,10 @@ class VideoExtraction:
         return {part: float(det[:, j].mean()) for j, part in enumerate(PARTS)}
 
 
-def source_of(path: Path, start_s: float = 0.0, end_s: float | None = None) -> str:
-    """The manifest's ``source`` of a (trimmed) video, as a W3C media fragment.
-
-    ``clip.mp4`` untrimmed, ``clip.mp4#t=12.300,40.000`` trimmed; the renderer
-    reads the offset back with :func:`parse_source`.
-    """
-    path = str(Path(path).resolve())
-    if not start_s and end_s is None:
-        return path
-    return f"{path}#t={start_s:.3f}" + ("" if end_s is None else f",{end_s:.3f}")
-
-
-_FRAGMENT = re.compile(r"^(?P<path>.*)#t=(?P<start>[0-9.]+)(,(?P<end>[0-9.]+))?$")
-
-
-def parse_source(source: str) -> tuple[Path, float]:
-    """Path and start offset (s) of a manifest ``source`` made by :func:`source_of`."""
-    m = _FRAGMENT.match(str(source))
-    if m is None:
-        return Path(source), 0.0
-    return Path(m["path"]), float(m["start"])
-
-
 def interaction_id_for(path: Path) -> str:
-    """A valid interaction id from a file name (its stem, odd characters → ``_``)."""
-    stem = re.sub(r"[^A-Za-z0-9._-]", "_", Path(path).stem).lstrip("._-") or "video"
-    return stem[:100]
+    """A valid interaction id from a video's file name (its stem; see
+    :func:`sayhi.data.interaction_id_from_name`)."""
+    return interaction_id_from_name(Path(path).stem)
 
 
 def _labels(labeler: Labeler | None, path: Path, times: np.ndarray) -> np.ndarray:

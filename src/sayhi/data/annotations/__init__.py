@@ -13,6 +13,7 @@ from sayhi.data.annotations._frames import (
     FrameLabels,
     label_frames,
     labels_to_segments,
+    trimmed_frame_times,
 )
 from sayhi.data.annotations._model import (
     FORMATS,
@@ -44,5 +45,5 @@ __all__ = [
     "detect_format", "export_eaf", "find_annotation_files", "label_frames",
     "labels_to_segments",
     "media_stem", "parse_map_options", "read_annotation", "read_annotations",
-    "read_label_map", "write_eaf", "write_labels_csv",
+    "read_label_map", "trimmed_frame_times", "write_eaf", "write_labels_csv",
 ]  # fmt: skip

@@ -10,6 +10,7 @@ import bisect
 import math
 import re
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import PurePosixPath
 
 import pandas as pd
@@ -339,6 +340,7 @@ def boris_annotations(table: pd.DataFrame, file: str, options: ReadOptions) -> l
         if media_col
         else [("", rows)]
     )
+    earlier = _earlier_media(rows, media_col)
     out = []
     for media, part in groups:
         segments, problems = [], []
@@ -349,18 +351,51 @@ def boris_annotations(table: pd.DataFrame, file: str, options: ReadOptions) -> l
             kind = str(row.get("Behavior type", "")).upper()
             if kind == "POINT" or (start == stop and math.isfinite(start)):
                 problems.append(
-                    Problem(
-                        "point",
-                        file,
-                        start - options.offset_s,
-                        None,
-                        f"point event {label!r} ({where}) has no duration; skipped",
-                    )
-                )
+                    Problem("point", file, start, None,
+                            f"point event {label!r} ({where}) has no duration; skipped")
+                )  # fmt: skip
                 continue
             segments.append(Segment(start, stop, label, where))
-        out.append(Annotation(file, media, _shift(segments, options.offset_s), tuple(problems)))
+        offset, refused = _media_offset(media, earlier.get(media, ()), segments, options, file)
+        problems = [replace(p, start_s=p.start_s - offset) for p in problems]
+        out.append(Annotation(file, media, _shift(segments, offset), tuple(problems), refused))
     return select_media(out, options, file)
+
+
+def _earlier_media(rows: pd.DataFrame, media_col: str | None) -> dict[str, tuple[str, ...]]:
+    """Per media file, the media files played before it in its observation (BORIS order)."""
+    if media_col is None:
+        return {}
+    obs = rows["Observation id"] if "Observation id" in rows.columns else pd.Series("", rows.index)
+    out: dict[str, tuple[str, ...]] = {}
+    for _, part in rows.groupby(obs.fillna("").astype(str), sort=False):
+        order = list(dict.fromkeys(part[media_col].fillna("").astype(str)))
+        for k, media in enumerate(order):
+            out[media] = tuple(order[:k])
+    return out
+
+
+def _media_offset(media: str, before: tuple, segments: list, options: ReadOptions, file: str):
+    """The seconds to subtract from one BORIS media file's times, or why it is refused.
+
+    BORIS writes observation time: a media file played after others starts
+    at the sum of their durations, which the export does not hold. An offset
+    given for it (``media_offsets``, or ``offset_s``) is applied; without one,
+    the first media file of an observation needs none and a later one is refused.
+    """
+    given = options.media_offsets
+    for key in (media, media_stem(media)):
+        if key in given:
+            return given[key], ""
+    if options.offset_s or not before:
+        return options.offset_s, ""
+    first = min((s.start_s for s in segments), default=math.nan)
+    return 0.0, (
+        f"{file}: media file {media!r} was played after {list(before)} in its BORIS"
+        f" observation, so its times are observation time (first event at {first:.3f} s);"
+        f" give the earlier file(s)' length with --media-offset {media_stem(media)}=SECONDS"
+        " (or --offset with --media)"
+    )
 
 
 # plain CSV ----------------------------------------------------------------------------

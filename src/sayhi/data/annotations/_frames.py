@@ -40,6 +40,7 @@ __all__ = [
     "map_segments",
     "find_problems",
     "frame_times",
+    "trimmed_frame_times",
     "frame_labels",
     "label_frames",
     "labels_to_segments",
@@ -211,6 +212,20 @@ def frame_times(n_frames: int) -> np.ndarray:
     return np.arange(n_frames, dtype=np.int64) / FPS
 
 
+def trimmed_frame_times(
+    annotation: Annotation, start_s: float | None, end_s: float | None
+) -> np.ndarray:
+    """The video times of the frames ``sayhi extract --start/--end`` keeps: ``start + i / FPS``.
+
+    Without ``end_s``, up to the end of the annotation's last segment.
+    """
+    start = float(start_s or 0.0)
+    end = end_s if end_s is not None else max((s.end_s for s in annotation.segments), default=start)
+    n = max(0, _n_frames_until(end - start))
+    # rounded to the µs grid the frame rule compares on
+    return np.round(start + np.arange(n) / FPS, 6)
+
+
 def _n_frames_until(t_s: float) -> int:
     # the frames i with i / FPS < t; rounding first keeps 0.30000000000000004 s at 3 frames
     return int(math.ceil(round(t_s * FPS, 6)))
@@ -267,11 +282,14 @@ def label_frames(
     Raises
     ------
     AnnotationError
-        If a time is not a number, negative, or ends before it starts, or if
-        no mapped segment falls within the video (times that do not fit it).
+        If a time is not a number, negative, or ends before it starts, if
+        no mapped segment falls within the video (times that do not fit it),
+        or if the annotation was refused when read (``Annotation.refused``).
     """
     options = options or LabelOptions()
     file = annotation.file
+    if annotation.refused:
+        raise AnnotationError(annotation.refused)
     _check_times(list(annotation.segments), file)
     mapped, problems = map_segments(annotation, label_map)
     duration = options.duration_s
@@ -301,7 +319,9 @@ def label_frames(
             + "; give a mapping with --map TOOL_LABEL=wait|speak|listen"
         )
     if timestamps is None:
-        end = duration if duration is not None else max(s.end_s for s in mapped)
+        # to the end of the last segment, mapped or not: unmapped time at the
+        # end is a gap (labelled or dropped, and reported), not silently cut
+        end = duration if duration is not None else max(s.end_s for s in annotation.segments)
         timestamps = frame_times(_n_frames_until(end))
     problems += find_problems(mapped, file, duration, timestamps)
     labels = frame_labels(mapped, timestamps)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -85,12 +86,18 @@ class Annotation:
         In file order, times in seconds from the start of the video.
     problems : tuple of Problem
         What reading already found (point events, a choice among annotators).
+    refused : str
+        Why these segments cannot be used as they are (e.g. a BORIS media
+        file after the first of its observation, whose times are observation
+        time and no offset was given); ``""`` when they can. Turning a
+        refused annotation into frames raises this message.
     """
 
     file: str
     media: str
     segments: tuple[Segment, ...]
     problems: tuple[Problem, ...] = ()
+    refused: str = ""
 
 
 @dataclass(frozen=True)
@@ -117,6 +124,11 @@ class ReadOptions:
         Seconds subtracted from every time (BORIS times are observation
         times: with several media files played one after the other, the
         second file starts at the first one's duration).
+    media_offsets : mapping of str to float
+        BORIS: seconds subtracted from the times of one media file (by file
+        name or stem), e.g. ``{"visit-b.mp4": 180.0}`` when ``visit-a.mp4``
+        (180 s) was played first. A media file after the first of its
+        observation needs an entry here (or ``offset_s``), else it is refused.
     """
 
     format: str = "auto"
@@ -125,8 +137,13 @@ class ReadOptions:
     media: str | None = None
     subject: str | None = None
     offset_s: float = 0.0
+    media_offsets: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
+        bad = {k: v for k, v in self.media_offsets.items() if not (v >= 0 and math.isfinite(v))}
+        if bad:
+            raise ConfigError(f"media offsets must be seconds ≥ 0, got {bad}")
+        object.__setattr__(self, "media_offsets", _frozen_offsets(self.media_offsets))
         if self.format not in FORMATS:
             raise ConfigError(f"format must be one of {list(FORMATS)}, got {self.format!r}")
         if self.frame_rate is not None and not self.frame_rate > 0:
@@ -145,7 +162,8 @@ class LabelOptions:
     duration_s : float, optional
         The video's duration; frames run from 0 to it, segments past it are
         reported and cut. Without it, frames run to the end of the last
-        segment.
+        segment, mapped or not (time after the last mapped segment is then a
+        reported gap, not silently cut off).
     """
 
     gaps: str = "wait"
@@ -158,6 +176,10 @@ class LabelOptions:
             raise ConfigError(
                 f"duration must be a positive number of seconds, got {self.duration_s}"
             )
+
+
+def _frozen_offsets(d: Mapping[str, float]) -> Mapping[str, float]:
+    return MappingProxyType({str(k): float(v) for k, v in d.items()})
 
 
 def _frozen(d: Mapping[str, str]) -> Mapping[str, str]:

@@ -12,6 +12,7 @@ import io as _io
 import json
 import mimetypes
 import os
+import unicodedata
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -23,6 +24,7 @@ import pandas as pd
 from sayhi._atomic import atomic_write_bytes
 from sayhi.data._format import MIN_FRAMES
 from sayhi.data._interaction import Interaction
+from sayhi.data._source import interaction_id_from_name, parse_source
 from sayhi.data.annotations._formats import (
     boris_annotations,
     csv_annotations,
@@ -364,6 +366,11 @@ class ApplyReport:
     unlabelled : interaction ids no annotation matched (left as they were)
     """
 
+    @property
+    def unmatched(self) -> list[Problem]:
+        """Annotations that name no interaction of the dataset (not used)."""
+        return [p for p in self.problems if p.kind == "unmatched"]
+
     labelled: dict[str, FrameLabels] = field(default_factory=dict)
     problems: list[Problem] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
@@ -428,7 +435,7 @@ def apply_annotations(
             report.failures.append(str(exc))
             continue
         for ann in found:
-            candidates = [media_stem(ann.media)] + ([path.stem] if len(found) == 1 else [])
+            candidates = _candidate_ids(ann.media, path, len(found))
             iid = next((c for c in candidates if c in ids), None)
             if iid is None:
                 report.problems.append(
@@ -451,8 +458,11 @@ def apply_annotations(
     updates = []
     for iid, ann in matched.items():
         inter = ds.interaction(iid)
+        # annotation time is video time: a trimmed extraction's frame 0 sits
+        # at its start offset in the video (the manifest's source fragment)
+        offset = parse_source(str(inter.meta.get("source", "")))[1]
         try:
-            labels = label_frames(ann, label_map, options, timestamps=inter.timestamps)
+            labels = label_frames(ann, label_map, options, timestamps=inter.timestamps + offset)
         except AnnotationError as exc:
             report.failures.append(str(exc))
             continue
@@ -470,6 +480,22 @@ def apply_annotations(
         writer.add(inter, require_labels=True)
     report.unlabelled = [i for i in ds.ids if i not in report.labelled]
     return report
+
+
+def _candidate_ids(media: str, path: Path, n_in_file: int) -> list[str]:
+    """Interaction ids an annotation may belong to: the video it names, else its file.
+
+    Each name is taken as is and as :func:`interaction_id_from_name` makes
+    ids from file names (NFC, odd characters to ``_``), so ``Ölgemälde 2.mp4``
+    finds the interaction ``Ölgemälde_2``.
+    """
+    names = [media_stem(media)] + ([path.stem] if n_in_file == 1 else [])
+    out: list[str] = []
+    for name in names:
+        for c in (unicodedata.normalize("NFC", name), interaction_id_from_name(name)):
+            if name and c not in out:
+                out.append(c)
+    return out
 
 
 def _relabelled(inter: Interaction, labels: FrameLabels) -> Interaction:
