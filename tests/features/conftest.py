@@ -80,3 +80,23 @@ def clip_extraction(clip):
     from sayhi.features import extract_video
 
     return extract_video(clip)
+
+
+@pytest.fixture(scope="session")
+def two_people_clip(clip, astronaut, tmp_path_factory) -> Path:
+    """``people_media.two_people_frames`` as a 2 s video at 10 fps."""
+    from people_media import two_people_frames
+
+    out = tmp_path_factory.mktemp("media") / "two_people.mp4"
+    return write_video(out, two_people_frames(clip, astronaut), 10.0)
+
+
+@pytest.fixture(scope="session")
+def two_people_tracked(clip, astronaut):
+    """Every frame of the two-people footage through one extractor (video mode)."""
+    from people_media import two_people_frames
+
+    from sayhi.features import FeatureExtractor
+
+    with FeatureExtractor() as ex:
+        return [ex.process(f, k / 10) for k, f in enumerate(two_people_frames(clip, astronaut))]

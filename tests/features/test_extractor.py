@@ -95,25 +95,34 @@ def test_a_corrupt_model_file_is_named(tmp_path):
 def test_option_checks():
     with pytest.raises(ConfigError, match="max_people"):
         ExtractorOptions(max_people=0)
+    with pytest.raises(ConfigError, match="people must be one of"):
+        ExtractorOptions(people="everyone")
     with pytest.raises(ConfigError, match="visibility_threshold"):
         ExtractorOptions(visibility_threshold=1.5)
     with pytest.raises(ConfigError, match="mode"):
         FeatureExtractor(mode="live")
 
 
-def test_hands_are_skipped_only_while_no_wrist_is_visible(clip, clip_frames):
+def test_the_hand_model_runs_only_at_a_wrist_in_view(clip, clip_frames, monkeypatch):
+    # the carphone man's wrists are out of view (his hand holds the phone at his ear,
+    # the wrist below the frame): no hand model call at all, and no hand in the row
     frames = clip_frames(clip, 4)
-    with (
-        FeatureExtractor() as lazy,
-        FeatureExtractor(ExtractorOptions(hands_need_wrists=False)) as eager,
-    ):
+    with FeatureExtractor() as ex:
+        calls = []
+        detect = ex._detect
+        hand_tasks = {id(t) for s in ex._slots for t in s.hands.values()}
+
+        def counting(task, rgb, ms, *, video):
+            calls.append("hand" if id(task) in hand_tasks else "other")
+            return detect(task, rgb, ms, video=video)
+
+        monkeypatch.setattr(ex, "_detect", counting)
         for k, rgb in enumerate(frames):
-            a, b = lazy.process(rgb, k / 10), eager.process(rgb, k / 10)
-            pose = a.features[POSE_SLICE].reshape(33, 4)
-            wrists_seen = (pose[15:23, 3] >= 0.5).any()
-            assert (a.timings_ms["hand"] > 0) == bool(wrists_seen)
-            assert b.timings_ms["hand"] > 0
-            np.testing.assert_array_equal(a.detected[:2], b.detected[:2])
+            f = ex.process(rgb, k / 10)
+            pose = f.features[POSE_SLICE].reshape(33, 4)
+            assert not (pose[15:17, 3] >= 0.5).any()
+            assert not f.part("left_hand") and not f.part("right_hand")
+    assert "hand" not in calls and "other" in calls
 
 
 def test_public_names():

@@ -46,7 +46,14 @@ def test_the_man_is_found_with_plausible_values(clip_extraction):
     pose = x[:, POSE_SLICE].reshape(len(x), 33, 4)
     assert not pose[pose[..., 3] < 0.5][:, :3].any()  # visibility rule
     assert (pose[:, 0, 3] > 0.5).mean() > 0.9  # the nose is seen
-    assert r.ms_per_frame["total"] > 0 and set(r.ms_per_frame) == {"pose", "face", "hand", "total"}
+    assert r.ms_per_frame["total"] > 0 and set(r.ms_per_frame) == {
+        "pose",
+        "scan",
+        "body",
+        "face",
+        "hand",
+        "total",
+    }
     assert not np.isnan(x).any()
     assert r.interaction.detected.shape == (40, len(DETECTION_COLUMNS))
 

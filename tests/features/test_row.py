@@ -1,9 +1,9 @@
-"""Landmark arrays → schema rows: placement, missing parts, visibility rule (no model)."""
+"""One person's landmark arrays → schema rows: placement, missing parts, visibility rule."""
 
 import numpy as np
 import pytest
 
-from sayhi.features import Hand, Landmarks, build_row, place_hands
+from sayhi.features import PersonLandmarks, build_row
 from sayhi.schema import (
     BLENDSHAPE_SLICE,
     FACE_SLICE,
@@ -26,7 +26,7 @@ def _hand(x):
 
 
 def test_nothing_found_gives_zero_row_and_no_flags():
-    row, det = build_row(Landmarks([], [], [], []))
+    row, det = build_row(PersonLandmarks())
     assert row.shape == (N_FEATURES,) and row.dtype == np.float32
     assert not row.any() and not det.any() and det.shape == (len(PARTS),)
 
@@ -34,7 +34,7 @@ def test_nothing_found_gives_zero_row_and_no_flags():
 def test_face_keeps_the_first_468_points_and_blendshapes():
     face = np.random.default_rng(1).random((478, 3)).astype(np.float32)
     bs = np.linspace(0, 1, 52, dtype=np.float32)
-    row, det = build_row(Landmarks([], [face], [bs], []))
+    row, det = build_row(PersonLandmarks(face=face, blendshapes=bs))
     np.testing.assert_array_equal(row[FACE_SLICE], face[:468].reshape(-1))
     np.testing.assert_array_equal(row[BLENDSHAPE_SLICE], bs)
     assert det.tolist() == [False, True, False, False]
@@ -44,39 +44,22 @@ def test_face_keeps_the_first_468_points_and_blendshapes():
 def test_visibility_rule_zeroes_low_visibility_pose_coordinates():
     pose = _pose()
     pose[5, 3] = 0.3
-    row, det = build_row(Landmarks([pose], [], [], []))
+    row, det = build_row(PersonLandmarks(pose=pose))
     p = row[POSE_SLICE].reshape(33, 4)
     assert det[0]
     assert p[5, :3].tolist() == [0.0, 0.0, 0.0] and p[5, 3] == pytest.approx(0.3)
     np.testing.assert_allclose(p[6], pose[6])
 
 
-def test_nearest_person_is_the_largest_pose():
-    small, big = _pose(0.0, 0.1), _pose(0.3, 0.5)
-    row, _ = build_row(Landmarks([small, big], [], [], []))
-    np.testing.assert_allclose(row[POSE_SLICE].reshape(33, 4), big)
-    assert Landmarks([small, big], [], [], []).n_people == 2
-
-
-def test_hands_are_swapped_for_unmirrored_frames():
-    # MediaPipe labels handedness as for a mirrored selfie image
-    mp_left, mp_right = Hand(_hand(0.7), "Left", 0.9), Hand(_hand(0.3), "Right", 0.8)
-    left, right = place_hands([mp_left, mp_right], mirrored=False)
-    np.testing.assert_array_equal(left, mp_right.points)
-    np.testing.assert_array_equal(right, mp_left.points)
-    left, right = place_hands([mp_left, mp_right], mirrored=True)
-    np.testing.assert_array_equal(left, mp_left.points)
-
-
-def test_two_hands_with_the_same_label_both_kept():
-    a, b = Hand(_hand(0.7), "Left", 0.9), Hand(_hand(0.3), "Left", 0.6)
-    row, det = build_row(Landmarks([], [], [], [a, b]))
-    assert det[2] and det[3]
-    np.testing.assert_array_equal(row[RIGHT_HAND_SLICE], a.points.reshape(-1).astype(np.float32))
-    np.testing.assert_array_equal(row[LEFT_HAND_SLICE], b.points.reshape(-1).astype(np.float32))
+def test_hands_go_to_the_slot_of_the_wrist_they_were_found_at():
+    left, right = _hand(0.7), _hand(0.3)
+    row, det = build_row(PersonLandmarks(left_hand=left, right_hand=right))
+    np.testing.assert_array_equal(row[LEFT_HAND_SLICE], left.reshape(-1).astype(np.float32))
+    np.testing.assert_array_equal(row[RIGHT_HAND_SLICE], right.reshape(-1).astype(np.float32))
+    assert det.tolist() == [False, False, True, True]
 
 
 def test_one_hand_leaves_the_other_slot_zero():
-    row, det = build_row(Landmarks([], [], [], [Hand(_hand(0.5), "Right", 0.9)]))
-    assert det.tolist() == [False, False, True, False]
-    assert not row[RIGHT_HAND_SLICE].any()
+    row, det = build_row(PersonLandmarks(right_hand=_hand(0.5)))
+    assert det.tolist() == [False, False, False, True]
+    assert not row[LEFT_HAND_SLICE].any()

@@ -10,8 +10,17 @@ from sayhi.features._extractor import (
     ExtractorOptions,
     FeatureExtractor,
     FrameFeatures,
+    PersonFeatures,
     as_rgb,
     extract_image,
+)
+from sayhi.features._people import (
+    Box,
+    PeopleOptions,
+    PersonTracker,
+    TrackSummary,
+    choose_person,
+    summarise_tracks,
 )
 from sayhi.features._pipeline import (
     Labeler,
@@ -24,7 +33,7 @@ from sayhi.features._pipeline import (
 )
 from sayhi.features._render import RenderResult, draw_overlay, render_video
 from sayhi.features._resample import FrameSampler, Tick, select_frames
-from sayhi.features._row import Hand, Landmarks, build_row, place_hands
+from sayhi.features._row import PersonLandmarks, build_row
 from sayhi.features.model_files import (
     MODEL_SPECS,
     ModelLocation,
@@ -40,9 +49,11 @@ __all__ = [
     "BatchEvents", "BatchOptions", "BatchReport", "RenderResult", "VideoReport",
     "draw_overlay", "extract_batch", "render_video",
     "CHECKS", "CheckOptions", "CheckResult", "ExtractorOptions", "FeatureExtractor",
-    "FrameFeatures", "FrameSampler", "Hand", "Labeler", "Landmarks", "MODEL_SPECS",
+    "Box", "FrameFeatures", "FrameSampler", "Labeler", "MODEL_SPECS", "PeopleOptions",
+    "PersonFeatures", "PersonLandmarks", "PersonTracker", "TrackSummary", "choose_person",
+    "summarise_tracks",
     "ModelLocation", "ModelPaths", "ModelSpec", "Tick", "VideoExtraction", "VideoOptions",
     "as_rgb", "build_row", "cache_dir", "download_model", "extract_image", "extract_video",
-    "find_model", "interaction_id_for", "list_models", "parse_source", "place_hands",
+    "find_model", "interaction_id_for", "list_models", "parse_source",
     "run_checks", "select_frames", "source_of",
 ]  # fmt: skip

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import hashlib
 import queue as queue_mod
+import re
 import time
 import uuid
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from sayhi.data import DatasetInfo, DatasetWriter, open_dataset
@@ -76,7 +77,11 @@ class BatchOptions:
 
 @dataclass(frozen=True)
 class VideoReport:
-    """What happened to one video: ``status`` is done, skipped, rejected or failed."""
+    """What happened to one video: ``status`` is done, skipped, rejected or failed.
+
+    ``interaction_id`` is the video's id; ``interaction_ids`` the interactions
+    written (``<id>`` or, with ``--people all``, ``<id>-p1``, ``<id>-p2``, ...).
+    """
 
     path: Path
     interaction_id: str
@@ -87,6 +92,7 @@ class VideoReport:
     elapsed_s: float = 0.0
     checks: tuple[CheckResult, ...] = ()
     ms_per_frame: dict = field(default_factory=dict)
+    interaction_ids: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -172,6 +178,13 @@ def _existing_sources(out: Path) -> dict[str, str]:
     return dict(zip(ds.manifest["interaction_id"], ds.manifest["source"].astype(str), strict=True))
 
 
+def _written_as(existing: dict[str, str], iid: str) -> str | None:
+    """The manifest id under which a video's id is already there (itself or ``<id>-pN``)."""
+    if iid in existing:
+        return iid
+    return next((k for k in existing if re.fullmatch(re.escape(iid) + r"-p[0-9]+", k)), None)
+
+
 def _remove_stale_temporaries(out: Path) -> None:
     # A process killed while writing leaves its temporary file (never a
     # half-written table: tables only appear by rename); tidy them away.
@@ -221,8 +234,9 @@ def extract_batch(
     reports: dict[int, VideoReport] = {}
     todo = []
     for i, (path, iid) in enumerate(zip(paths, ids, strict=True)):
-        if iid in existing:
-            prev = parse_source(existing[iid])[0]
+        have = _written_as(existing, iid)
+        if have is not None:
+            prev = parse_source(existing[have])[0]
             if prev == path.resolve():
                 reports[i] = VideoReport(path, iid, "skipped", "already in the dataset")
                 events.finished(reports[i])
@@ -241,7 +255,8 @@ def extract_batch(
         if status == "error":
             reports[i] = VideoReport(path, iid, "failed", str(payload))
         else:
-            reports[i] = _write(writer, payload, options.checks)
+            split = options.video.people == "all"
+            reports[i] = _write(writer, iid, payload, options.checks, split)
         events.finished(reports[i])
 
     runner = _run_dask if options.scheduler else (_run_pool if options.workers > 1 else _run_here)
@@ -250,9 +265,13 @@ def extract_batch(
 
 
 def _write(
-    writer: DatasetWriter, result: VideoExtraction, checks: CheckOptions | None
+    writer: DatasetWriter,
+    iid: str,
+    result: VideoExtraction,
+    checks: CheckOptions | None,
+    split: bool,
 ) -> VideoReport:
-    inter = result.interaction
+    """Check and write a video's interaction(s); ``split``: one per person (``--people all``)."""
     common = dict(
         n_frames=result.n_frames,
         detection_rates=result.detection_rates,
@@ -261,26 +280,38 @@ def _write(
     )
     verdicts: tuple[CheckResult, ...] = ()
     if checks is not None:
-        verdicts = tuple(run_checks(inter.features, inter.detected, result.n_people, checks))
-        failed = [c for c in verdicts if not c.passed]
-        if failed:
-            why = "; ".join(f"{c.name}: {c.reason}" for c in failed)
-            return VideoReport(
-                result.path, inter.interaction_id, "rejected", why, checks=verdicts, **common
-            )
-    labelled = all(v is not None for v in inter.labels)
+        if split:  # each interaction is one person: single_user is what splitting answers
+            checks = replace(checks, enabled=tuple(c for c in checks.enabled if c != "single_user"))
+        for inter in result.interactions:
+            verdicts = tuple(run_checks(inter.features, inter.detected, result.n_people, checks))
+            failed = [c for c in verdicts if not c.passed]
+            if failed:
+                why = "; ".join(f"{c.name}: {c.reason}" for c in failed)
+                if split:
+                    why = f"{inter.interaction_id}: {why}"
+                return VideoReport(result.path, iid, "rejected", why, checks=verdicts, **common)
     try:
-        writer.add(inter, require_labels=labelled)
+        for inter in result.interactions:
+            writer.add(inter, require_labels=all(v is not None for v in inter.labels))
     except DatasetError as exc:
-        return VideoReport(result.path, inter.interaction_id, "failed", str(exc), **common)
+        return VideoReport(result.path, iid, "failed", str(exc), **common)
     notes = []
+    if split:
+        notes.append(f"{len(result.interactions)} people: " + ", ".join(
+            i.interaction_id for i in result.interactions))  # fmt: skip
+    elif len(result.people) > 1:
+        notes.append(
+            f"person {result.person_ids[0]} of {len(result.people)} tracked "
+            f"(more than one in {len(result.multi_person_frames())} frames)"
+        )
     if result.variable_rate:
         notes.append("variable frame rate (resampled by timestamp)")
     if result.grayscale:
         notes.append("grayscale")
     return VideoReport(
-        result.path, inter.interaction_id, "done", "; ".join(notes), checks=verdicts, **common
-    )
+        result.path, iid, "done", "; ".join(notes), checks=verdicts,
+        interaction_ids=tuple(i.interaction_id for i in result.interactions), **common,
+    )  # fmt: skip
 
 
 class _Direct:

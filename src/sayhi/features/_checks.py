@@ -78,15 +78,31 @@ class CheckResult:
     reason: str
 
 
+def _frame_runs(frames: np.ndarray, limit: int = 3) -> str:
+    """``"12-40 (1.2-4.0 s), 55-61 (5.5-6.1 s)"``: runs of consecutive frame indices."""
+    if not len(frames):
+        return ""
+    breaks = np.flatnonzero(np.diff(frames) > 1)
+    starts = np.r_[frames[0], frames[breaks + 1]]
+    ends = np.r_[frames[breaks], frames[-1]]
+    runs = [f"{a}-{b} ({a / FPS:.1f}-{b / FPS:.1f} s)" for a, b in zip(starts, ends, strict=True)]
+    more = f" and {len(runs) - limit} more" if len(runs) > limit else ""
+    return ", ".join(runs[:limit]) + more
+
+
 def _single_user(n_people: np.ndarray, o: CheckOptions) -> CheckResult:
-    frac = float(np.mean(n_people > 1)) if len(n_people) else 0.0
+    multi = np.flatnonzero(n_people > 1)
+    frac = len(multi) / len(n_people) if len(n_people) else 0.0
     ok = frac <= o.max_multi_person_fraction
-    return CheckResult(
-        "single_user",
-        ok,
-        f"{frac:.0%} of frames show more than one person "
-        f"({'≤' if ok else '>'} {o.max_multi_person_fraction:.0%} allowed)",
+    reason = (
+        f"{frac:.0%} of frames show more than one tracked person "
+        f"({'≤' if ok else '>'} {o.max_multi_person_fraction:.0%} allowed)"
     )
+    if len(multi):
+        reason += f"; up to {int(n_people.max())} people in frames {_frame_runs(multi)}"
+    if not ok:
+        reason += " (--people all writes one interaction per person instead)"
+    return CheckResult("single_user", ok, reason)
 
 
 def _fully_visible(features: np.ndarray, detected: np.ndarray, o: CheckOptions) -> CheckResult:
@@ -138,6 +154,7 @@ def run_checks(
     features : ndarray (N, 1714)
     detected : ndarray (N, 4), bool
     n_people : ndarray (N,), int
+        People tracked in each frame (``VideoExtraction.n_people``).
     options : CheckOptions
 
     Returns

@@ -1,14 +1,26 @@
-"""Frames → feature rows with MediaPipe Tasks: the one extractor for files and cameras.
+"""Frames → people → feature rows with MediaPipe Tasks: the one extractor for files and cameras.
 
-:class:`FeatureExtractor` holds one PoseLandmarker, FaceLandmarker (with
-blendshapes) and HandLandmarker. In ``"video"`` mode (files and live cameras)
-one extractor serves one stream: the landmarkers track from frame to frame and
-need strictly increasing timestamps. In ``"image"`` mode every call is an
-independent still; :func:`extract_image` builds fresh landmarkers for it, since
-MediaPipe's landmarkers keep state even in IMAGE mode.
+Per frame, :class:`FeatureExtractor`
 
-The extractor does not care where a frame came from: it takes an RGB ``uint8``
-array and a timestamp. Reading files and cameras is in :mod:`sayhi.features.video`.
+1. finds people: the PoseLandmarker on the whole frame (the most prominent
+   body, tracked from frame to frame) and MediaPipe's face detector (the
+   one inside ``face_landmarker.task``) on square tiles of the frame, so that
+   every visible face counts as a person; a person found by face alone gets
+   a pose from the PoseLandmarker run on a crop where that face's body is;
+2. gives each person a stable id (:class:`~sayhi.features._people.PersonTracker`);
+3. runs the FaceLandmarker on a square crop around each person's head and
+   the HandLandmarker on a crop around each wrist in view, each crop
+   resampled to the model's input size (so a face 20 px wide is looked for
+   at 256 px), with landmarkers of their own per person (in ``"video"``
+   mode they track from frame to frame and skip their detectors); a wrist
+   out of view costs nothing;
+4. builds one schema row per person (:func:`~sayhi.features._row.build_row`):
+   every part of a row comes from that person's crops, and its left hand
+   is the one at the body's left wrist.
+
+The extractor does not care where a frame came from: it takes an RGB
+``uint8`` array and a timestamp. Reading files and cameras is in
+:mod:`sayhi.features.video`.
 """
 
 from __future__ import annotations
@@ -17,57 +29,97 @@ import contextlib
 import os
 import threading
 import time
+import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from sayhi.errors import ConfigError, VideoError
-from sayhi.features._row import Hand, Landmarks, build_row
+from sayhi.features._people import (
+    Box,
+    Crop,
+    PersonTracker,
+    body_crop_from_face,
+    face_crop,
+    face_crop_from_box,
+    hand_crop,
+    pick_hand,
+    pose_box,
+)
+from sayhi.features._row import PersonLandmarks, build_row
 from sayhi.features.model_files import ModelPaths, find_model
-from sayhi.schema import BLENDSHAPES, PARTS, VISIBILITY_THRESHOLD
+from sayhi.schema import BLENDSHAPES, N_FEATURES, PARTS, VISIBILITY_THRESHOLD, distance_m
 
-__all__ = ["ExtractorOptions", "FrameFeatures", "FeatureExtractor", "extract_image", "as_rgb"]
+__all__ = [
+    "ExtractorOptions", "FrameFeatures", "FeatureExtractor", "PersonFeatures", "as_rgb",
+    "extract_image",
+]  # fmt: skip
 
+#: The model files an extractor needs.
 LANDMARKERS = ("pose", "face", "hand")
+
+#: Whose face and hands are landmarked in a frame.
+PEOPLE_MODES = ("all", "nearest")
 
 
 @dataclass(frozen=True)
 class ExtractorOptions:
-    """Settings of the landmarkers (frozen: one set per extractor).
+    """Settings of people finding and the landmarkers (frozen: one set per extractor).
 
     Parameters
     ----------
     models : ModelPaths
         Where the model files are (see :mod:`sayhi.features.model_files`).
     max_people : int
-        Poses and faces looked for per frame. 1 is fastest; 2 or more lets the
-        single-user check count people (the nearest person's landmarks are kept).
+        People followed per frame at most (the largest boxes are kept).
+    people : {"all", "nearest"}
+        Whose face and hands are landmarked: every person (rows for all, as
+        ``sayhi extract`` needs to choose a person or write them all), or
+        only the row's person (the nearest, or the one followed: the live
+        loop; the others get pose-only rows).
     min_detection_confidence, min_presence_confidence, min_tracking_confidence : float
-        MediaPipe's thresholds, shared by the three landmarkers.
+        MediaPipe's thresholds, shared by the landmarkers and the face detector.
     visibility_threshold : float
-        Pose landmarks below it get zero coordinates (the paper's 0.5).
+        Pose landmarks below it get zero coordinates (the paper's 0.5); a
+        wrist below it is out of view (its hand is not looked for).
     mirrored : bool
-        Frames are mirrored (selfie preview); decides which hand is left.
-    hands_need_wrists : bool
-        Run the HandLandmarker only when the pose shows a wrist or hand point
-        with visibility ≥ ``visibility_threshold`` (or when no pose was found).
-        Its palm detector costs about 14 ms a frame at 640x480 even when no hand
-        is in view; a body whose wrists are out of sight has none to find.
-        Off: hands are looked for in every frame.
+        Frames are mirrored (selfie preview): they are flipped back first, so
+        rows follow the convention of an unmirrored camera.
+    face_crop_px, hand_crop_px, body_crop_px : int
+        Side of the square crops the face, hand and pose landmarkers get
+        (their detectors' input sizes: 256 for the face model, 192 for the
+        palm detector, 224 for the pose detector, with some margin).
+    find_faces : bool
+        Look for faces on tiles of the frame to find people the pose
+        detector misses (a second or third person). Off: people are only
+        the PoseLandmarker's.
+    max_missed : int
+        Frames a person may go unseen and keep the id.
     """
 
     models: ModelPaths = field(default_factory=ModelPaths)
-    max_people: int = 1
+    max_people: int = 4
+    people: str = "all"
     min_detection_confidence: float = 0.5
     min_presence_confidence: float = 0.5
     min_tracking_confidence: float = 0.5
     visibility_threshold: float = VISIBILITY_THRESHOLD
     mirrored: bool = False
-    hands_need_wrists: bool = True
+    face_crop_px: int = 256
+    hand_crop_px: int = 224
+    body_crop_px: int = 256
+    find_faces: bool = True
+    max_missed: int = 10
 
     def __post_init__(self):
-        if not (isinstance(self.max_people, int) and self.max_people >= 1):
-            raise ConfigError(f"max_people must be a positive integer, got {self.max_people!r}")
+        for name in ("max_people", "face_crop_px", "hand_crop_px", "body_crop_px"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if not (isinstance(self.max_missed, int) and self.max_missed >= 0):
+            raise ConfigError(f"max_missed must be an integer ≥ 0, got {self.max_missed!r}")
+        if self.people not in PEOPLE_MODES:
+            raise ConfigError(f"people must be one of {list(PEOPLE_MODES)}, got {self.people!r}")
         for name in ("min_detection_confidence", "min_presence_confidence",
                      "min_tracking_confidence", "visibility_threshold"):  # fmt: skip
             value = getattr(self, name)
@@ -76,18 +128,54 @@ class ExtractorOptions:
 
 
 @dataclass(frozen=True)
+class PersonFeatures:
+    """One tracked person in one frame.
+
+    Attributes
+    ----------
+    person_id : int
+        Stable over the stream (1, 2, ...); a person gone for longer than
+        ``max_missed`` frames comes back with a new id.
+    box : Box
+        Where the person was found (pose landmarks and/or face detection),
+        normalised image coordinates; face and hands are looked for around it.
+    features : ndarray (1714,), float32, in ``FEATURE_COLUMNS`` order
+    detected : ndarray (4,), bool, in ``PARTS`` order
+    landmarked : bool
+        Face and hands were looked for (False: a pose-only row, see
+        ``ExtractorOptions.people``).
+    distance_m : float
+        The schema's distance proxy of the row (``sayhi.schema.distance_m``).
+    """
+
+    person_id: int
+    box: Box
+    features: np.ndarray
+    detected: np.ndarray
+    landmarked: bool
+    distance_m: float
+
+
+@dataclass(frozen=True)
 class FrameFeatures:
-    """The features of one frame.
+    """The features of one frame: the row's person and everyone tracked.
 
     Attributes
     ----------
     timestamp_s : float
-    features : ndarray (1714,), float32, in ``FEATURE_COLUMNS`` order
+    features : ndarray (1714,), float32
+        The row of ``person_id`` (all zeros when nobody is there).
     detected : ndarray (4,), bool, in ``PARTS`` order; never None
     n_people : int
-        People seen (0 when nobody: then ``detected`` is all False).
+        People tracked in this frame (``len(people)``).
     timings_ms : dict
-        Milliseconds spent in each landmarker for this frame.
+        Milliseconds spent per stage: ``pose``, ``scan`` (face detector),
+        ``body`` (poses on crops), ``face``, ``hand``.
+    people : tuple of PersonFeatures
+        Everyone tracked in this frame, nearest first.
+    person_id : int or None
+        Whose row ``features`` is: the person followed if present, else the
+        nearest (lowest distance proxy); None when nobody is there.
     """
 
     timestamp_s: float
@@ -95,6 +183,8 @@ class FrameFeatures:
     detected: np.ndarray
     n_people: int
     timings_ms: dict
+    people: tuple = ()
+    person_id: int | None = None
 
     @property
     def any_detected(self) -> bool:
@@ -103,6 +193,10 @@ class FrameFeatures:
     def part(self, name: str) -> bool:
         """Whether a part (``"pose"``, ``"face"``, ``"left_hand"``, ``"right_hand"``) was found."""
         return bool(self.detected[list(PARTS).index(name)])
+
+    def person(self, person_id: int) -> PersonFeatures | None:
+        """The tracked person with this id in this frame, or None."""
+        return next((p for p in self.people if p.person_id == person_id), None)
 
 
 def as_rgb(frame: np.ndarray) -> np.ndarray:
@@ -167,8 +261,20 @@ def _native_logs_silenced():
                 _saved_stderr = None
 
 
+class _Slot:
+    """The per-person landmarkers: a face and one per hand (they track one person each)."""
+
+    def __init__(self, face, left, right):
+        self.face, self.hands = face, {"left": left, "right": right}
+        self.person_id: int | None = None
+
+    def close(self) -> None:
+        for task in (self.face, *self.hands.values()):
+            task.close()
+
+
 class FeatureExtractor:
-    """MediaPipe's three landmarkers on one stream of frames.
+    """People, their ids and one feature row each, from a stream of frames.
 
     Parameters
     ----------
@@ -186,7 +292,9 @@ class FeatureExtractor:
     --------
     >>> with FeatureExtractor() as ex:                     # doctest: +SKIP
     ...     for t, rgb in frames:
-    ...         row = ex.process(rgb, t).features
+    ...         ff = ex.process(rgb, t)
+    ...         row = ff.features                          # the nearest person's row
+    ...         boxes = [(p.person_id, p.box) for p in ff.people]
     """
 
     def __init__(self, options: ExtractorOptions = ExtractorOptions(), mode: str = "video"):
@@ -198,65 +306,97 @@ class FeatureExtractor:
         self._last_ms: int | None = None
         self._first = True
         self._tasks: dict = {}
+        self._slots: list[_Slot] = []
+        self._tracker = PersonTracker(max_missed=options.max_missed)
         try:
-            self._open()
+            with _native_logs_silenced():
+                self._open()
         except BaseException:
             self.close()
             raise
 
+    # -- landmarkers -------------------------------------------------------------------
     def _open(self) -> None:
         import mediapipe as mp
-        from mediapipe.tasks.python import BaseOptions, vision
+        from mediapipe.tasks.python import vision
 
-        self._mp = mp
-        o = self.options
-        running = vision.RunningMode.VIDEO if self.mode == "video" else vision.RunningMode.IMAGE
+        self._mp, self._vision = mp, vision
+        self._tasks["pose"] = self._make("pose", num=1, video=self.mode == "video")
+        if self.options.find_faces:
+            self._tasks["scan"] = self._make_face_detector()
+        self._slots.append(self._make_slot())
 
-        def base(kind):
-            return BaseOptions(model_asset_path=str(self.model_locations[kind].path))
+    def _make(self, kind: str, *, num: int = 1, video: bool):
+        """One MediaPipe landmarker of ``kind`` (``pose``, ``face``, ``hand``)."""
+        from mediapipe.tasks.python import BaseOptions
 
-        factories = {
-            "pose": lambda: vision.PoseLandmarker.create_from_options(
-                vision.PoseLandmarkerOptions(
-                    base_options=base("pose"),
-                    running_mode=running,
-                    num_poses=o.max_people,
-                    min_pose_detection_confidence=o.min_detection_confidence,
-                    min_pose_presence_confidence=o.min_presence_confidence,
-                    min_tracking_confidence=o.min_tracking_confidence,
-                )
-            ),
-            "face": lambda: vision.FaceLandmarker.create_from_options(
-                vision.FaceLandmarkerOptions(
-                    base_options=base("face"),
-                    running_mode=running,
-                    num_faces=o.max_people,
-                    output_face_blendshapes=True,
-                    min_face_detection_confidence=o.min_detection_confidence,
-                    min_face_presence_confidence=o.min_presence_confidence,
-                    min_tracking_confidence=o.min_tracking_confidence,
-                )
-            ),
-            "hand": lambda: vision.HandLandmarker.create_from_options(
-                vision.HandLandmarkerOptions(
-                    base_options=base("hand"),
-                    running_mode=running,
-                    num_hands=2 * o.max_people,
-                    min_hand_detection_confidence=o.min_detection_confidence,
-                    min_hand_presence_confidence=o.min_presence_confidence,
-                    min_tracking_confidence=o.min_tracking_confidence,
-                )
-            ),
-        }
-        for kind, make in factories.items():
-            try:
-                with _native_logs_silenced():
-                    self._tasks[kind] = make()
-            except (RuntimeError, ValueError) as exc:
-                path = self.model_locations[kind].path
-                raise ConfigError(
-                    f"{kind} model file '{path}' could not be loaded by MediaPipe ({exc})"
-                ) from exc
+        vision, o = self._vision, self.options
+        running = vision.RunningMode.VIDEO if video else vision.RunningMode.IMAGE
+        base = BaseOptions(model_asset_path=str(self.model_locations[kind].path))
+        common = dict(base_options=base, running_mode=running)
+        conf = (o.min_detection_confidence, o.min_presence_confidence, o.min_tracking_confidence)
+        if kind == "pose":
+            opts = vision.PoseLandmarkerOptions(
+                **common, num_poses=num, min_pose_detection_confidence=conf[0],
+                min_pose_presence_confidence=conf[1], min_tracking_confidence=conf[2],
+            )  # fmt: skip
+            factory = vision.PoseLandmarker
+        elif kind == "face":
+            opts = vision.FaceLandmarkerOptions(
+                **common, num_faces=num, output_face_blendshapes=True,
+                min_face_detection_confidence=conf[0], min_face_presence_confidence=conf[1],
+                min_tracking_confidence=conf[2],
+            )  # fmt: skip
+            factory = vision.FaceLandmarker
+        else:
+            opts = vision.HandLandmarkerOptions(
+                **common, num_hands=num, min_hand_detection_confidence=conf[0],
+                min_hand_presence_confidence=conf[1], min_tracking_confidence=conf[2],
+            )  # fmt: skip
+            factory = vision.HandLandmarker
+        try:
+            return factory.create_from_options(opts)
+        except (RuntimeError, ValueError) as exc:
+            path = self.model_locations[kind].path
+            raise ConfigError(
+                f"{kind} model file '{path}' could not be loaded by MediaPipe ({exc})"
+            ) from exc
+
+    def _make_face_detector(self):
+        """MediaPipe's FaceDetector with the face detector inside ``face_landmarker.task``."""
+        from mediapipe.tasks.python import BaseOptions
+
+        path = self.model_locations["face"].path
+        try:
+            with zipfile.ZipFile(path) as bundle:
+                model = bundle.read("face_detector.tflite")
+            opts = self._vision.FaceDetectorOptions(
+                base_options=BaseOptions(model_asset_buffer=model),
+                running_mode=self._vision.RunningMode.IMAGE,
+                min_detection_confidence=self.options.min_detection_confidence,
+            )
+            return self._vision.FaceDetector.create_from_options(opts)
+        except (OSError, KeyError, zipfile.BadZipFile, RuntimeError, ValueError) as exc:
+            raise ConfigError(
+                f"face model file '{path}' could not be loaded by MediaPipe ({exc})"
+            ) from exc
+
+    def _make_slot(self) -> _Slot:
+        video = self.mode == "video"
+        return _Slot(self._make("face", video=video), self._make("hand", video=video),
+                     self._make("hand", video=video))  # fmt: skip
+
+    def _slot_for(self, person_id: int, live: set[int]) -> _Slot:
+        for slot in self._slots:
+            if slot.person_id == person_id:
+                return slot
+        free = next((s for s in self._slots if s.person_id not in live), None)
+        if free is None:
+            with _native_logs_silenced():
+                free = self._make_slot()
+            self._slots.append(free)
+        free.person_id = person_id
+        return free
 
     # -- context manager -------------------------------------------------------------
     def __enter__(self) -> FeatureExtractor:
@@ -268,19 +408,18 @@ class FeatureExtractor:
     def close(self) -> None:
         """Release the landmarkers' native resources (idempotent)."""
         tasks, self._tasks = self._tasks, {}
+        slots, self._slots = self._slots, []
         with _native_logs_silenced():
             for task in tasks.values():
                 task.close()
-
-    def _hands_possible(self, poses: list) -> bool:
-        if not self.options.hands_need_wrists or not poses:
-            return True
-        thr = self.options.visibility_threshold
-        return any(bool((p[_HAND_POINTS, 3] >= thr).any()) for p in poses)
+            for slot in slots:
+                slot.close()
 
     # -- frames ------------------------------------------------------------------------
-    def process(self, frame: np.ndarray, timestamp_s: float = 0.0) -> FrameFeatures:
-        """Features of one frame.
+    def process(
+        self, frame: np.ndarray, timestamp_s: float = 0.0, *, follow: int | None = None
+    ) -> FrameFeatures:
+        """Everyone in one frame, and the row of the nearest (or followed) person.
 
         Parameters
         ----------
@@ -288,6 +427,9 @@ class FeatureExtractor:
         timestamp_s : float
             Seconds on the stream's clock; in video mode strictly increasing
             (at millisecond resolution, MediaPipe's clock).
+        follow : int, optional
+            A person id (from an earlier frame's ``people``): when that
+            person is tracked in this frame, the row is theirs.
 
         Raises
         ------
@@ -297,7 +439,15 @@ class FeatureExtractor:
         if not self._tasks:
             raise VideoError("this FeatureExtractor is closed; make a new one")
         rgb = as_rgb(frame)
-        image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=rgb)
+        if self.options.mirrored:
+            rgb = np.ascontiguousarray(rgb[:, ::-1])
+        ms = self._check_time(timestamp_s)
+        quiet = _native_logs_silenced() if self._first else contextlib.nullcontext()
+        self._first = False  # the first frame starts the graphs, which log to fd 2 too
+        with quiet:
+            return self._process(rgb, float(timestamp_s), ms, follow)
+
+    def _check_time(self, timestamp_s: float) -> int:
         ms = int(round(float(timestamp_s) * 1000.0))
         if self.mode == "video":
             if self._last_ms is not None and ms <= self._last_ms:
@@ -306,47 +456,194 @@ class FeatureExtractor:
                     f"{self._last_ms / 1000:.3f} s"
                 )
             self._last_ms = ms
-        timings: dict[str, float] = {}
+        return ms
 
-        def run(kind):
-            t0 = time.perf_counter()
-            task = self._tasks[kind]
-            result = (
-                task.detect_for_video(image, ms) if self.mode == "video" else task.detect(image)
-            )
-            timings[kind] = (time.perf_counter() - t0) * 1000.0
-            return result
+    def _detect(self, task, rgb: np.ndarray, ms: int, *, video: bool):
+        image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=rgb)
+        return task.detect_for_video(image, ms) if video else task.detect(image)
 
-        quiet = _native_logs_silenced() if self._first else contextlib.nullcontext()
-        self._first = False  # the first frame starts the graphs, which log to fd 2 too
-        with quiet:
-            pose, face = run("pose"), run("face")
-            poses = [_points(p, with_visibility=True) for p in pose.pose_landmarks]
-            if self._hands_possible(poses):
-                hand = run("hand")
-                hands = [
-                    Hand(_points(h), c[0].category_name, float(c[0].score))
-                    for h, c in zip(hand.hand_landmarks, hand.handedness, strict=True)
-                ]
-            else:
-                timings["hand"] = 0.0
-                hands = []
-        found = Landmarks(
-            poses=poses,
-            faces=[_points(f) for f in face.face_landmarks],
-            blendshapes=[_blendshapes(b) for b in (face.face_blendshapes or [])],
-            hands=hands,
-        )
-        row, detected = build_row(
-            found,
-            mirrored=self.options.mirrored,
-            visibility_threshold=self.options.visibility_threshold,
-        )
-        return FrameFeatures(float(timestamp_s), row, detected, found.n_people, timings)
+    def _process(self, rgb: np.ndarray, t: float, ms: int, follow: int | None) -> FrameFeatures:
+        o, video = self.options, self.mode == "video"
+        h, w = rgb.shape[:2]
+        timings = dict.fromkeys(("pose", "scan", "body", "face", "hand"), 0.0)
+        clock = time.perf_counter()
+
+        def lap(key: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            timings[key] += (now - clock) * 1000.0
+            clock = now
+
+        found = self._detect(self._tasks["pose"], rgb, ms, video=video)
+        poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
+        lap("pose")
+        faces = self._scan_faces(rgb) if o.find_faces else []
+        lap("scan")
+        people = _people_from(poses, faces, w, h, o.visibility_threshold)
+        for person in people:
+            if person["pose"] is None:
+                person["pose"] = self._body_pose(rgb, person["face_box"], w, h)
+                body = (
+                    pose_box(person["pose"], o.visibility_threshold)
+                    if person["pose"] is not None
+                    else None
+                )
+                if body is not None:
+                    person["box"] = body.union(person["face_box"])
+        lap("body")
+        people.sort(key=lambda p: -p["box"].area)
+        people = people[: o.max_people]
+        ids = self._tracker.update([p["box"] for p in people])
+        chosen = self._row_person(people, ids, follow)
+        live = set(ids)
+        out = []
+        for person, pid in zip(people, ids, strict=True):
+            parts = PersonLandmarks(pose=person["pose"])
+            landmark = o.people == "all" or pid == chosen
+            if landmark:
+                slot = self._slot_for(pid, live)
+                parts = self._face_and_hands(slot, rgb, person, ms, video, lap)
+            row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
+            dist = float(distance_m(row[None, :])[0])
+            out.append(PersonFeatures(pid, person["box"], row, detected, landmark, dist))
+        out.sort(key=lambda p: p.distance_m)
+        if chosen is None and out:
+            chosen = out[0].person_id
+        me = next((p for p in out if p.person_id == chosen), None)
+        row = me.features if me is not None else np.zeros(N_FEATURES, dtype=np.float32)
+        detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
+        return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen)
+
+    def _row_person(self, people: list, ids: list[int], follow: int | None) -> int | None:
+        """The person whose face and hands are landmarked in ``"nearest"`` mode."""
+        if follow is not None and follow in ids:
+            return follow
+        if self.options.people == "all" or not people:
+            return None  # decided by distance once every row is built
+        return ids[0]  # the largest box: people are sorted by area
+
+    def _scan_faces(self, rgb: np.ndarray) -> list[tuple[Box, float]]:
+        """Faces on square tiles (side = the frame's short side, half overlapping), merged."""
+        h, w = rgb.shape[:2]
+        side = min(h, w)
+        boxes: list[tuple[Box, float]] = []
+        for x0, y0 in _tiles(w, h, side):
+            tile = np.ascontiguousarray(rgb[y0 : y0 + side, x0 : x0 + side])
+            for d in self._detect(self._tasks["scan"], tile, 0, video=False).detections:
+                bb = d.bounding_box
+                box = Box((x0 + bb.origin_x) / w, (y0 + bb.origin_y) / h,
+                          (x0 + bb.origin_x + bb.width) / w, (y0 + bb.origin_y + bb.height) / h)  # fmt: skip
+                boxes.append((box, float(d.categories[0].score) if d.categories else 0.0))
+        return _merge_boxes(boxes)
+
+    def _crop(self, rgb: np.ndarray, crop: Crop) -> np.ndarray:
+        import cv2
+
+        return cv2.warpAffine(
+            rgb, crop.affine(), (crop.size, crop.size), flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0),
+        )  # fmt: skip
+
+    def _body_pose(self, rgb: np.ndarray, face: Box, w: int, h: int) -> np.ndarray | None:
+        """A pose for a person found by face alone: the PoseLandmarker on their body's crop."""
+        if "body" not in self._tasks:
+            with _native_logs_silenced():
+                self._tasks["body"] = self._make("pose", video=False)
+        crop = body_crop_from_face(face, w, h, self.options.body_crop_px)
+        found = self._detect(self._tasks["body"], self._crop(rgb, crop), 0, video=False)
+        for lm in found.pose_landmarks:
+            pose = _points(lm, with_visibility=True)
+            pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
+            # the body must be that face's: its nose inside the face box (with margin)
+            if face.contains(pose[:1], margin=0.5 * max(face.width, face.height)).all():
+                return pose
+        return None
+
+    def _face_and_hands(self, slot: _Slot, rgb, person: dict, ms: int, video: bool, lap):
+        o = self.options
+        h, w = rgb.shape[:2]
+        pose = person["pose"]
+        face = blend = None
+        crop = None
+        if pose is not None:
+            crop = face_crop(pose, w, h, o.visibility_threshold, o.face_crop_px)
+        if crop is None and person["face_box"] is not None:
+            crop = face_crop_from_box(person["face_box"], w, h, o.face_crop_px)
+        if crop is not None:
+            found = self._detect(slot.face, self._crop(rgb, crop), ms, video=video)
+            if found.face_landmarks:
+                mesh = crop.to_frame(_points(found.face_landmarks[0]), w, h)
+                if _centred(mesh, crop, w, h):
+                    face = mesh
+                    blend = _blendshapes(found.face_blendshapes[0])
+        lap("face")
+        hands = {"left": None, "right": None}
+        if pose is not None:
+            for side in ("left", "right"):
+                hc = hand_crop(pose, side, w, h, o.visibility_threshold, o.hand_crop_px)
+                if hc is None:
+                    continue
+                found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
+                pts = [hc.to_frame(_points(lm), w, h) for lm in found.hand_landmarks]
+                hands[side] = pick_hand(pts, pose, side, hc, w, h)
+        lap("hand")
+        return PersonLandmarks(pose, face, blend, hands["left"], hands["right"])
 
 
-#: Pose landmarks of the hands: wrists, pinkies, index fingers, thumbs.
-_HAND_POINTS = [15, 16, 17, 18, 19, 20, 21, 22]
+def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
+    """Top-left corners of square tiles covering a w×h frame, overlapping by half."""
+
+    def starts(length: int) -> list[int]:
+        if length <= side:
+            return [0]
+        n = int(np.ceil((length - side) / (side / 2))) + 1
+        return sorted({int(round(v)) for v in np.linspace(0, length - side, n)})
+
+    return [(x, y) for y in starts(h) for x in starts(w)]
+
+
+def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[Box]:
+    """Non-maximum suppression: one box per face seen in overlapping tiles."""
+    kept: list[Box] = []
+    for box, _ in sorted(boxes, key=lambda b: -b[1]):
+        if all(box.iou(k) < iou for k in kept):
+            kept.append(box)
+    return kept
+
+
+def _people_from(poses: list, faces: list[Box], w: int, h: int, thr: float) -> list[dict]:
+    """People from poses and face boxes: a face at a pose's head is that pose's person."""
+    people = []
+    for pose in poses:
+        box = pose_box(pose, thr)
+        if box is None:
+            continue
+        head = face_crop(pose, w, h, thr, 1)
+        people.append({"pose": pose, "face_box": None, "box": box,
+                       "head": head.box(w, h) if head is not None else box})  # fmt: skip
+    for face in faces:
+        centre = np.array([face.center])
+        owner = next((p for p in people if p["head"].contains(centre).all()), None)
+        if owner is not None:
+            if owner["face_box"] is None:
+                owner["face_box"] = face
+                owner["box"] = owner["box"].union(face)
+            continue
+        people.append({"pose": None, "face_box": face, "box": _body_box(face), "head": face})
+    return people
+
+
+def _body_box(face: Box) -> Box:
+    """Where the body of a face is, roughly (3 face widths wide, 7 face heights down)."""
+    cx = face.center[0]
+    return Box(max(0.0, cx - 1.5 * face.width), face.y0,
+               min(1.0, cx + 1.5 * face.width), min(1.0, face.y0 + 7 * face.height))  # fmt: skip
+
+
+def _centred(mesh: np.ndarray, crop: Crop, w: int, h: int) -> bool:
+    """A face found in a head crop is that head's only if it lies near the crop's centre."""
+    cx, cy = mesh[:, 0].mean() * w, mesh[:, 1].mean() * h
+    return bool(np.hypot(cx - crop.cx, cy - crop.cy) <= 0.35 * crop.side)
 
 
 def _points(landmarks, *, with_visibility: bool = False) -> np.ndarray:

@@ -1,17 +1,16 @@
-"""Landmarks as arrays → one feature row of the schema: pure, no MediaPipe.
+"""One person's landmarks as arrays → one feature row of the schema: pure, no MediaPipe.
 
-The extractor turns MediaPipe's result objects into plain arrays and hands them
-here; everything that decides *what goes where* (which person, which hand is
-left, what a missing part looks like, the visibility rule) lives in this module
-so it can be tested without a model.
+The extractor finds a person's parts in that person's own crops (see
+:mod:`sayhi.features._people`) and hands them here as plain arrays in frame
+coordinates; this module only decides what a row looks like: what a missing
+part is (zeros, its flag False), which face points are kept, the visibility
+rule.
 
 Hand convention
 ---------------
-``left_hand`` is the subject's own left hand, the same anatomical convention as
-the pose's ``left_wrist``. MediaPipe's HandLandmarker labels handedness as if the
-image were mirrored (a selfie view); on an unmirrored frame (a robot's camera, a
-recorded video) its ``"Left"`` is therefore the subject's right hand, and we
-swap. Frames that are already mirrored (``mirrored=True``) keep MediaPipe's label.
+``left_hand`` is the hand at the pose's ``left_wrist``: the subject's own
+left, the pose's anatomical convention. MediaPipe's handedness label is not
+used (it guesses from the hand's look and was wrong for whole clips).
 """
 
 from __future__ import annotations
@@ -33,89 +32,41 @@ from sayhi.schema import (
     apply_visibility_rule,
 )
 
-__all__ = ["Hand", "Landmarks", "build_row", "largest", "place_hands"]
+__all__ = ["PersonLandmarks", "build_row"]
 
 _PART_INDEX = {part: i for i, part in enumerate(PARTS)}
 
 
 @dataclass(frozen=True)
-class Hand:
-    """One detected hand: 21 × (x, y, z), MediaPipe's label and its score."""
-
-    points: np.ndarray
-    label: str
-    score: float
-
-
-@dataclass(frozen=True)
-class Landmarks:
-    """What the landmarkers found in one frame, as arrays.
+class PersonLandmarks:
+    """What was found of one person in one frame, as arrays in frame coordinates.
 
     Attributes
     ----------
-    poses : list of ndarray (33, 4)
-        x, y, z, visibility per landmark, one array per person.
-    faces : list of ndarray (478, 3) or (468, 3)
-    blendshapes : list of ndarray (52,)
-        In ``BLENDSHAPES`` order, one per face.
-    hands : list of Hand
+    pose : ndarray (33, 4) or None
+        x, y, z, visibility per landmark.
+    face : ndarray (478, 3) or (468, 3), or None
+    blendshapes : ndarray (52,) or None
+        In ``BLENDSHAPES`` order.
+    left_hand, right_hand : ndarray (21, 3) or None
+        The hands at the pose's left and right wrist.
     """
 
-    poses: list
-    faces: list
-    blendshapes: list
-    hands: list
-
-    @property
-    def n_people(self) -> int:
-        """People seen: the larger of the pose and face counts."""
-        return max(len(self.poses), len(self.faces))
-
-
-def largest(items: list) -> int | None:
-    """Index of the array whose x/y bounding box is largest (the nearest person)."""
-    if not items:
-        return None
-    areas = [float(np.ptp(a[:, 0]) * np.ptp(a[:, 1])) for a in items]
-    return int(np.argmax(areas))
-
-
-def place_hands(hands: list, *, mirrored: bool = False) -> tuple:
-    """Put up to two hands into (left, right) slots by handedness.
-
-    The best-scored hand takes the slot its label names; a second hand with
-    the same label (MediaPipe sometimes labels both alike) takes the other
-    slot, so two detected hands are never dropped. See the module docstring
-    for the convention.
-
-    Returns
-    -------
-    (left, right) : each ndarray (21, 3) or None
-    """
-    slots: dict[str, np.ndarray | None] = {"left": None, "right": None}
-    for hand in sorted(hands, key=lambda h: -h.score):
-        says_left = hand.label.lower() == "left"
-        side = "left" if says_left == mirrored else "right"
-        if slots[side] is None:
-            slots[side] = hand.points
-        else:
-            other = "right" if side == "left" else "left"
-            if slots[other] is None:
-                slots[other] = hand.points
-    return slots["left"], slots["right"]
+    pose: np.ndarray | None = None
+    face: np.ndarray | None = None
+    blendshapes: np.ndarray | None = None
+    left_hand: np.ndarray | None = None
+    right_hand: np.ndarray | None = None
 
 
 def build_row(
-    found: Landmarks,
-    *,
-    mirrored: bool = False,
-    visibility_threshold: float = VISIBILITY_THRESHOLD,
+    person: PersonLandmarks, *, visibility_threshold: float = VISIBILITY_THRESHOLD
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One schema row and its detection flags from a frame's landmarks.
+    """One schema row and its detection flags from one person's landmarks.
 
-    The nearest (largest) person's pose and face are kept. A part not found
-    stays all 0.0 with its flag False; the visibility rule zeroes pose
-    coordinates below ``visibility_threshold``.
+    A part not found stays all 0.0 with its flag False; the visibility rule
+    zeroes pose coordinates below ``visibility_threshold``; the face's 10
+    iris points (MediaPipe gives 478) are dropped.
 
     Returns
     -------
@@ -124,23 +75,21 @@ def build_row(
     """
     row = np.zeros(N_FEATURES, dtype=np.float32)
     detected = np.zeros(len(PARTS), dtype=bool)
-    i = largest(found.poses)
-    if i is not None:
-        row[POSE_SLICE] = np.asarray(found.poses[i], dtype=np.float32).reshape(-1)
+    if person.pose is not None:
+        row[POSE_SLICE] = np.asarray(person.pose, dtype=np.float32).reshape(-1)
         detected[_PART_INDEX["pose"]] = True
-    j = largest(found.faces)
-    if j is not None:
-        mesh = np.asarray(found.faces[j], dtype=np.float32)[:N_FACE_POINTS]  # drop the irises
+    if person.face is not None:
+        mesh = np.asarray(person.face, dtype=np.float32)[:N_FACE_POINTS]
         row[FACE_SLICE] = mesh.reshape(-1)
-        if j < len(found.blendshapes):
-            row[BLENDSHAPE_SLICE] = np.asarray(found.blendshapes[j], dtype=np.float32)
+        if person.blendshapes is not None:
+            row[BLENDSHAPE_SLICE] = np.asarray(person.blendshapes, dtype=np.float32)
         detected[_PART_INDEX["face"]] = True
-    left, right = place_hands(found.hands, mirrored=mirrored)
-    if left is not None:
-        row[LEFT_HAND_SLICE] = np.asarray(left, dtype=np.float32).reshape(-1)
-        detected[_PART_INDEX["left_hand"]] = True
-    if right is not None:
-        row[RIGHT_HAND_SLICE] = np.asarray(right, dtype=np.float32).reshape(-1)
-        detected[_PART_INDEX["right_hand"]] = True
+    for part, sl, points in (
+        ("left_hand", LEFT_HAND_SLICE, person.left_hand),
+        ("right_hand", RIGHT_HAND_SLICE, person.right_hand),
+    ):
+        if points is not None:
+            row[sl] = np.asarray(points, dtype=np.float32).reshape(-1)
+            detected[_PART_INDEX[part]] = True
     apply_visibility_rule(row, visibility_threshold)
     return row, detected

@@ -1,0 +1,402 @@
+"""People in a frame: boxes, crops, tracking, and which person a row is about. Pure.
+
+Everything here works on plain arrays in normalised image coordinates
+(x right, y down, both in [0, 1] over the frame); the extractor feeds it
+MediaPipe's outputs and cuts the crops it describes.
+
+One person, one row
+-------------------
+A person is a body (a pose) and/or a face, with a box. The face and the
+hands of a row are looked for *inside that person's crops* (around the
+pose's head and wrists), so a row can only hold one person's parts, and a
+hand is the left hand because it is at the body's left wrist (the
+HandLandmarker's own handedness guess is not used).
+
+Tracking
+--------
+:class:`PersonTracker` gives each person a stable id (1, 2, ...) across
+frames by box overlap (greedy, largest overlap first), with a centre-distance
+fallback for fast movers; a person unseen for ``max_missed`` frames is gone
+and a newcomer gets a fresh id.
+
+The person the paper means
+--------------------------
+:func:`choose_person` picks, over a whole video, the track that spends the
+most frames in the interaction area (distance proxy at most
+``interaction_area_m``); ties go to the one that comes closest (lowest 10th
+percentile of distance), then to the one seen longest, then to the lower id.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sayhi.errors import ConfigError
+
+__all__ = [
+    "Box",
+    "Crop",
+    "PersonTracker",
+    "PeopleOptions",
+    "TrackSummary",
+    "choose_person",
+    "face_crop",
+    "hand_crop",
+    "body_crop_from_face",
+    "pose_box",
+    "summarise_tracks",
+]
+
+#: Pose landmark indices (BlazePose 33).
+NOSE, L_EAR, R_EAR, L_SHOULDER, R_SHOULDER = 0, 7, 8, 11, 12
+L_ELBOW, R_ELBOW, L_WRIST, R_WRIST = 13, 14, 15, 16
+L_PINKY, R_PINKY, L_INDEX, R_INDEX = 17, 18, 19, 20
+HEAD_POINTS = tuple(range(11))  # nose, eyes, ears, mouth
+#: wrist, elbow, pinky, index of each side
+ARM = {"left": (L_WRIST, L_ELBOW, L_PINKY, L_INDEX), "right": (R_WRIST, R_ELBOW, R_PINKY, R_INDEX)}
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box in normalised image coordinates."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+
+    @property
+    def width(self) -> float:
+        return max(0.0, self.x1 - self.x0)
+
+    @property
+    def height(self) -> float:
+        return max(0.0, self.y1 - self.y0)
+
+    @property
+    def area(self) -> float:
+        return self.width * self.height
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return (self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2
+
+    def iou(self, other: Box) -> float:
+        w = min(self.x1, other.x1) - max(self.x0, other.x0)
+        h = min(self.y1, other.y1) - max(self.y0, other.y0)
+        inter = max(0.0, w) * max(0.0, h)
+        union = self.area + other.area - inter
+        return inter / union if union > 0 else 0.0
+
+    def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Which of the (N, >=2) points lie inside the box grown by ``margin`` (normalised)."""
+        p = np.asarray(points)
+        return (
+            (p[:, 0] >= self.x0 - margin)
+            & (p[:, 0] <= self.x1 + margin)
+            & (p[:, 1] >= self.y0 - margin)
+            & (p[:, 1] <= self.y1 + margin)
+        )
+
+    def union(self, other: Box) -> Box:
+        return Box(
+            min(self.x0, other.x0), min(self.y0, other.y0),
+            max(self.x1, other.x1), max(self.y1, other.y1),
+        )  # fmt: skip
+
+    def as_tuple(self) -> tuple[float, float, float, float]:
+        return (self.x0, self.y0, self.x1, self.y1)
+
+    @classmethod
+    def around(cls, points: np.ndarray) -> Box:
+        p = np.asarray(points)
+        return cls(float(p[:, 0].min()), float(p[:, 1].min()),
+                   float(p[:, 0].max()), float(p[:, 1].max()))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Crop:
+    """A square region of a W×H frame (pixels), resampled to ``size`` × ``size``.
+
+    Landmarks found in the crop (normalised to the crop) go back to the frame
+    with :meth:`to_frame`.
+    """
+
+    cx: float
+    cy: float
+    side: float
+    size: int
+
+    @property
+    def x0(self) -> float:
+        return self.cx - self.side / 2
+
+    @property
+    def y0(self) -> float:
+        return self.cy - self.side / 2
+
+    def to_frame(self, points: np.ndarray, width: int, height: int) -> np.ndarray:
+        """(N, 3) crop-normalised x, y, z → frame-normalised (z scaled like x, as MediaPipe's)."""
+        p = np.array(points, dtype=np.float32, copy=True)
+        p[:, 0] = (self.x0 + p[:, 0] * self.side) / width
+        p[:, 1] = (self.y0 + p[:, 1] * self.side) / height
+        if p.shape[1] > 2:
+            p[:, 2] = p[:, 2] * self.side / width
+        return p
+
+    def box(self, width: int, height: int) -> Box:
+        return Box(self.x0 / width, self.y0 / height,
+                   (self.x0 + self.side) / width, (self.y0 + self.side) / height)  # fmt: skip
+
+    def affine(self) -> np.ndarray:
+        """The 2×3 matrix taking frame pixels to crop pixels (for ``cv2.warpAffine``)."""
+        s = self.size / self.side
+        return np.array([[s, 0.0, -self.x0 * s], [0.0, s, -self.y0 * s]], dtype=np.float64)
+
+
+def _visible(pose: np.ndarray, idx, thr: float) -> np.ndarray:
+    """Indices among ``idx`` that are visible and inside the frame."""
+    idx = np.asarray(idx)
+    p = pose[idx]
+    ok = (p[:, 3] >= thr) & (p[:, 0] >= 0) & (p[:, 0] <= 1) & (p[:, 1] >= 0) & (p[:, 1] <= 1)
+    return idx[ok]
+
+
+def pose_box(pose: np.ndarray, thr: float) -> Box | None:
+    """The box of a pose's visible, in-frame landmarks (None if fewer than 3)."""
+    idx = _visible(pose, range(len(pose)), thr)
+    if len(idx) < 3:
+        return None
+    return Box.around(pose[idx])
+
+
+def face_crop(pose: np.ndarray, width: int, height: int, thr: float, size: int) -> Crop | None:
+    """The square around a pose's head in which its face is looked for.
+
+    The face is about 0.37 shoulder widths wide and the ears mark its width;
+    the crop is 2.2 face widths, so the face fills about half of it (what
+    the face detector of the FaceLandmarker finds best).
+    """
+    head = _visible(pose, HEAD_POINTS, thr)
+    if len(head) < 2:
+        return None
+    px = pose[:, :2] * (width, height)
+    cx, cy = px[head].mean(axis=0)
+    widths = [float(np.ptp(px[head, 0]))]
+    if all(i in head for i in (L_EAR, R_EAR)):
+        widths.append(float(np.linalg.norm(px[L_EAR] - px[R_EAR])))
+    if min(pose[L_SHOULDER, 3], pose[R_SHOULDER, 3]) >= thr:
+        widths.append(0.37 * float(np.linalg.norm(px[L_SHOULDER] - px[R_SHOULDER])))
+    face_w = max(max(widths), 8.0)
+    return Crop(float(cx), float(cy), 2.2 * face_w, size)
+
+
+def face_crop_from_box(face: Box, width: int, height: int, size: int) -> Crop:
+    """The crop around a face detector's box (for a person found by face only)."""
+    cx, cy = face.center
+    side = 2.2 * max(face.width * width, face.height * height, 8.0)
+    return Crop(cx * width, cy * height, side, size)
+
+
+def body_crop_from_face(face: Box, width: int, height: int, size: int) -> Crop:
+    """Where to look for the body of a person whose face alone was found.
+
+    A standing adult is about 7.5 heads tall; the crop is a square of 7 face
+    heights, its top a little above the face, clipped to the frame's height.
+    """
+    fh = max(face.height * height, face.width * width, 8.0)
+    side = min(7.0 * fh, float(max(width, height)))
+    cx = face.center[0] * width
+    cy = face.y0 * height - 0.5 * fh + side / 2
+    return Crop(cx, cy, side, size)
+
+
+def hand_crop(
+    pose: np.ndarray, side: str, width: int, height: int, thr: float, size: int
+) -> Crop | None:
+    """The square around one of the body's hands, or None if its wrist is not in view.
+
+    Centred between the wrist and the pose's finger points; about 1.2 forearm
+    lengths wide (a hand is about 0.7 forearms long), at least three times
+    the wrist-to-finger distance.
+    """
+    wrist, elbow, pinky, index = ARM[side]
+    if len(_visible(pose, [wrist], thr)) == 0:
+        return None
+    px = pose[:, :2] * (width, height)
+    fingers = [i for i in (pinky, index) if pose[i, 3] >= thr * 0.5]
+    centre = px[[wrist, *fingers]].mean(axis=0)
+    sizes = [24.0]
+    if fingers:
+        sizes.append(3.0 * float(np.linalg.norm(px[fingers].mean(axis=0) - px[wrist])))
+    if pose[elbow, 3] >= thr * 0.5:
+        sizes.append(1.2 * float(np.linalg.norm(px[elbow] - px[wrist])))
+    return Crop(float(centre[0]), float(centre[1]), max(sizes), size)
+
+
+def pick_hand(
+    hands: list[np.ndarray], pose: np.ndarray, side: str, crop: Crop, width: int, height: int
+) -> np.ndarray | None:
+    """Of the hands found in a wrist's crop (frame coordinates), the one at that wrist.
+
+    A hand belongs to the side whose pose wrist its own wrist (point 0) is
+    nearest; it must be within half a crop of it.
+    """
+    wrist = ARM[side][0]
+    other = ARM["right" if side == "left" else "left"][0]
+    scale = np.array([width, height], dtype=np.float64)
+    best, best_d = None, crop.side / 2
+    for h in hands:
+        d_own = float(np.linalg.norm((h[0, :2] - pose[wrist, :2]) * scale))
+        d_other = float(np.linalg.norm((h[0, :2] - pose[other, :2]) * scale))
+        if d_own <= best_d and d_own <= d_other:
+            best, best_d = h, d_own
+    return best
+
+
+# tracking ------------------------------------------------------------------------------
+
+
+@dataclass
+class _Track:
+    id: int
+    box: Box
+    missed: int = 0
+
+
+class PersonTracker:
+    """Stable ids for people from frame to frame, by box overlap.
+
+    Parameters
+    ----------
+    max_missed : int
+        Frames a person may go unseen and keep the id.
+    min_iou : float
+        Least overlap for a box to continue a track; below it, a box whose
+        centre is within half the track's box size of the track's centre
+        still continues it.
+    """
+
+    def __init__(self, max_missed: int = 10, min_iou: float = 0.2):
+        self.max_missed = max_missed
+        self.min_iou = min_iou
+        self._tracks: list[_Track] = []
+        self._next = 1
+
+    def update(self, boxes: list[Box]) -> list[int]:
+        """The id of each box of this frame (new people get new ids)."""
+        pairs = []
+        for t_i, track in enumerate(self._tracks):
+            for b_i, box in enumerate(boxes):
+                score = track.box.iou(box)
+                if score < self.min_iou:
+                    (tx, ty), (bx, by) = track.box.center, box.center
+                    reach = 0.5 * max(track.box.width, track.box.height, 1e-6)
+                    if np.hypot(tx - bx, ty - by) > reach:
+                        continue
+                    score = 1e-3  # a weak match, after every real overlap
+                pairs.append((score, t_i, b_i))
+        ids: list[int | None] = [None] * len(boxes)
+        used: set[int] = set()
+        for _, t_i, b_i in sorted(pairs, reverse=True):
+            if t_i in used or ids[b_i] is not None:
+                continue
+            used.add(t_i)
+            ids[b_i] = self._tracks[t_i].id
+            self._tracks[t_i].box, self._tracks[t_i].missed = boxes[b_i], 0
+        for t_i, track in enumerate(self._tracks):
+            if t_i not in used:
+                track.missed += 1
+        self._tracks = [t for t in self._tracks if t.missed <= self.max_missed]
+        for b_i, box in enumerate(boxes):
+            if ids[b_i] is None:
+                ids[b_i] = self._next
+                self._tracks.append(_Track(self._next, box))
+                self._next += 1
+        return [int(i) for i in ids]
+
+
+# which person ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PeopleOptions:
+    """How the person of an interaction is chosen.
+
+    Parameters
+    ----------
+    interaction_area_m : float
+        The interaction area: distance proxy (``sayhi.schema.distance_m``) at
+        most this far from the camera (the robot).
+    min_frames : int
+        Tracks seen in fewer frames are not people of their own (flicker);
+        with ``--people all`` they are not written.
+    """
+
+    interaction_area_m: float = 1.5
+    min_frames: int = 10
+
+    def __post_init__(self):
+        if not self.interaction_area_m > 0:
+            raise ConfigError(f"interaction_area_m must be positive, got {self.interaction_area_m}")
+        if not (isinstance(self.min_frames, int) and self.min_frames >= 1):
+            raise ConfigError(f"min_frames must be a positive integer, got {self.min_frames!r}")
+
+
+@dataclass(frozen=True)
+class TrackSummary:
+    """One tracked person over a video."""
+
+    person_id: int
+    n_frames: int
+    frames_in_area: int
+    closest_m: float
+    first_frame: int
+    last_frame: int
+
+
+def summarise_tracks(
+    frame_idx: np.ndarray,
+    ids: np.ndarray,
+    distances_m: np.ndarray,
+    options: PeopleOptions = PeopleOptions(),
+) -> list[TrackSummary]:
+    """Per person id: frames seen, frames in the interaction area, how close it came.
+
+    Parameters
+    ----------
+    frame_idx, ids, distances_m : ndarray (M,)
+        One entry per (frame, person) observation: the frame, the person's
+        id, its distance proxy in metres.
+    options : PeopleOptions
+
+    Returns
+    -------
+    list of TrackSummary, by id
+    """
+    frame_idx, ids, dist = map(np.asarray, (frame_idx, ids, distances_m))
+    out = []
+    for pid in np.unique(ids):
+        sel = ids == pid
+        d = dist[sel]
+        out.append(
+            TrackSummary(
+                person_id=int(pid),
+                n_frames=int(sel.sum()),
+                frames_in_area=int((d <= options.interaction_area_m).sum()),
+                closest_m=float(np.percentile(d, 10)),
+                first_frame=int(frame_idx[sel].min()),
+                last_frame=int(frame_idx[sel].max()),
+            )
+        )
+    return out
+
+
+def choose_person(tracks: list[TrackSummary]) -> int | None:
+    """The id of the person the paper's interaction is about (see the module's rule)."""
+    if not tracks:
+        return None
+    best = max(tracks, key=lambda t: (t.frames_in_area, -t.closest_m, t.n_frames, -t.person_id))
+    return best.person_id

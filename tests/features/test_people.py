@@ -1,0 +1,109 @@
+"""People geometry, tracking and the choice of person: pure, no model."""
+
+import numpy as np
+import pytest
+
+from sayhi.errors import ConfigError
+from sayhi.features import Box, PeopleOptions, PersonTracker, choose_person, summarise_tracks
+from sayhi.features._people import Crop, face_crop, hand_crop, pick_hand, pose_box
+
+
+def _body(cx, scale=0.3, vis=0.9):
+    """A schematic standing body centred at x=cx (33 BlazePose points)."""
+    p = np.zeros((33, 4), np.float32)
+    p[:, 3] = vis
+    p[:, 0], p[:, 1] = cx, 0.5
+    p[0, :2] = (cx, 0.2)  # nose
+    for i in range(1, 11):
+        p[i, :2] = (cx + (0.02 if i in (1, 2, 3, 7, 9) else -0.02) * scale / 0.3, 0.19)
+    p[11, :2], p[12, :2] = (cx + 0.08, 0.32), (cx - 0.08, 0.32)  # shoulders: left is image right
+    p[13, :2], p[14, :2] = (cx + 0.12, 0.45), (cx - 0.12, 0.45)  # elbows
+    p[15, :2], p[16, :2] = (cx + 0.14, 0.58), (cx - 0.14, 0.58)  # wrists
+    for i, side in ((17, 1), (19, 1), (21, 1), (18, -1), (20, -1), (22, -1)):
+        p[i, :2] = (cx + side * 0.15, 0.62)
+    p[23, :2], p[24, :2] = (cx + 0.05, 0.6), (cx - 0.05, 0.6)
+    return p
+
+
+def test_crops_map_back_to_the_frame():
+    crop = Crop(cx=100.0, cy=50.0, side=40.0, size=256)
+    pts = np.array([[0.0, 0.0, 0.1], [1.0, 1.0, 0.0], [0.5, 0.5, 0.0]])
+    back = crop.to_frame(pts, 200, 100)
+    np.testing.assert_allclose(back[:, :2], [[0.4, 0.3], [0.6, 0.7], [0.5, 0.5]], atol=1e-6)
+    assert back[0, 2] == pytest.approx(0.1 * 40 / 200)
+    m = crop.affine()
+    np.testing.assert_allclose(m @ [80, 30, 1], [0, 0])  # the crop's corner
+    np.testing.assert_allclose(m @ [120, 70, 1], [256, 256])
+
+
+def test_face_and_hand_crops_sit_on_the_body_and_need_a_visible_wrist():
+    body = _body(0.3)
+    w, h = 640, 480
+    face = face_crop(body, w, h, 0.5, 256)
+    assert face.cx / w == pytest.approx(0.3, abs=0.02) and face.cy / h == pytest.approx(
+        0.19, abs=0.02
+    )
+    left = hand_crop(body, "left", w, h, 0.5, 224)
+    assert left.cx / w > 0.42  # the body's left wrist is on the image's right
+    body[15, 3] = 0.2  # left wrist out of view: no hand is looked for there
+    assert hand_crop(body, "left", w, h, 0.5, 224) is None
+    assert hand_crop(body, "right", w, h, 0.5, 224) is not None
+    off = _body(0.3)
+    off[15, 0] = 1.3  # a wrist outside the frame is not in view either
+    assert hand_crop(off, "left", w, h, 0.5, 224) is None
+
+
+def test_a_hand_belongs_to_the_wrist_it_is_at_not_to_its_label():
+    body = _body(0.5)
+    w, h = 640, 480
+    crop = hand_crop(body, "left", w, h, 0.5, 224)
+    at_left = np.tile([body[15, 0], body[15, 1] + 0.01, 0.0], (21, 1))
+    at_right = np.tile([body[16, 0], body[16, 1], 0.0], (21, 1))
+    assert pick_hand([at_right, at_left], body, "left", crop, w, h) is at_left
+    # the right hand wandering into the left wrist's crop is not taken as the left
+    assert pick_hand([at_right], body, "left", crop, w, h) is None
+
+
+def test_tracker_keeps_ids_while_people_move_and_cross_and_gives_newcomers_new_ids():
+    tracker = PersonTracker(max_missed=2)
+    a, b = Box(0.1, 0.2, 0.3, 0.9), Box(0.6, 0.2, 0.8, 0.9)
+    assert tracker.update([a, b]) == [1, 2]
+    ids = []
+    for k in range(1, 8):  # both walk 2 % of the frame a step, in opposite directions
+        d = 0.02 * k
+        boxes = [Box(0.6 - d, 0.2, 0.8 - d, 0.9), Box(0.1 + d, 0.2, 0.3 + d, 0.9)]
+        ids.append(tracker.update(boxes))
+    assert all(i == [2, 1] for i in ids)  # order in the frame does not matter
+    assert tracker.update([]) == [] and tracker.update([]) == [] and tracker.update([]) == []
+    assert tracker.update([a]) == [3]  # gone for longer than max_missed: a new person
+
+
+def test_choice_prefers_time_in_the_interaction_area_then_closeness():
+    # person 1 walks past at 3 m for 60 frames; person 2 comes to 1 m for 20 frames
+    idx = np.r_[np.arange(60), np.arange(30, 50)]
+    ids = np.r_[np.ones(60, int), np.full(20, 2)]
+    dist = np.r_[np.full(60, 3.0), np.full(20, 1.0)]
+    tracks = summarise_tracks(idx, ids, dist)
+    assert [(t.person_id, t.n_frames, t.frames_in_area) for t in tracks] == [
+        (1, 60, 0),
+        (2, 20, 20),
+    ]
+    assert choose_person(tracks) == 2
+    # nobody in the area: the one who came closest
+    far = summarise_tracks(idx, ids, np.r_[np.full(60, 3.0), np.full(20, 2.0)])
+    assert choose_person(far) == 2
+    # equally close: the one seen longer
+    same = summarise_tracks(idx, ids, np.full(80, 3.0))
+    assert choose_person(same) == 1
+    assert choose_person([]) is None
+    with pytest.raises(ConfigError, match="interaction_area_m"):
+        PeopleOptions(interaction_area_m=0)
+
+
+def test_pose_box_uses_visible_in_frame_points_only():
+    body = _body(0.5)
+    body[25:, 3] = 0.1  # legs not visible
+    box = pose_box(body, 0.5)
+    assert box.y1 <= 0.62 + 1e-6 and box.x0 == pytest.approx(0.5 - 0.15)
+    body[:, 3] = 0.1
+    assert pose_box(body, 0.5) is None
