@@ -31,11 +31,15 @@ def publish_mode(path: str | os.PathLike, *, folder: bool = False) -> None:
 
 
 @contextlib.contextmanager
-def staged_file(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path that replaces ``path`` when the block succeeds."""
+def staged_file(path: str | os.PathLike, *, suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary path that replaces ``path`` when the block succeeds.
+
+    ``suffix`` ends the temporary name (a writer that picks its format by
+    the file's ending, as FFmpeg does, needs the real one: ``".mp4"``).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
     os.close(fd)
     try:
         yield Path(tmp)

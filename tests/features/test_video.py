@@ -149,3 +149,25 @@ def test_a_variable_frame_rate_video_is_resampled_by_its_timestamps(vfr_video, t
     assert v.status == "done" and v.n_frames == int(times[-1] * 10) + 1
     assert "variable frame rate" in v.message
     assert v.detection_rates["face"] > 0.8
+
+
+def test_video_writer_is_atomic(tmp_path):
+    from sayhi.features.video import VideoReader, VideoWriter
+
+    frame = np.full((64, 80, 3), 90, np.uint8)
+    out = tmp_path / "o.mp4"
+    with VideoWriter(out, 10.0, (80, 64)) as w:
+        for _ in range(5):
+            w.write(frame)
+        assert not out.exists()  # only a temporary file while writing
+    with VideoReader(out) as video:
+        assert sum(1 for _ in video) == 5
+    assert oct(out.stat().st_mode & 0o777) != "0o600"  # published with the usual mode
+    with pytest.raises(RuntimeError), VideoWriter(out, 10.0, (80, 64)) as w:
+        w.write(frame)
+        raise RuntimeError("interrupted")
+    with VideoReader(out) as video:  # the earlier file is untouched
+        assert sum(1 for _ in video) == 5
+    with VideoWriter(tmp_path / "empty.mp4", 10.0, (80, 64)):
+        pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.mp4"]  # no leftovers

@@ -90,11 +90,55 @@ class _Progress:
         )
 
 
+def _given(**values):
+    """The options the user gave: ``None`` means "the options dataclass's default"."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _extract_options(
+    *, models, download, start, end, people, max_people, mirrored, interaction_area,
+    check, max_multi_person, min_fully_visible, entrance_min_m, start_window, workers,
+    scheduler, name,
+):  # fmt: skip
+    """BatchOptions from `sayhi extract`'s options; what is not given keeps its dataclass default."""
+    from sayhi.features import (
+        BatchOptions,
+        CheckOptions,
+        ExtractorOptions,
+        PeopleOptions,
+        VideoOptions,
+    )
+
+    extractor = ExtractorOptions(
+        models=_model_paths(models, download), **_given(max_people=max_people, mirrored=mirrored)
+    )
+    video = VideoOptions(
+        extractor=extractor,
+        choice=PeopleOptions(**_given(interaction_area_m=interaction_area)),
+        **_given(start_s=start, end_s=end, people=people),
+    )
+    checks = None
+    if check:
+        checks = CheckOptions(
+            **_given(
+                max_multi_person_fraction=max_multi_person,
+                min_fully_visible_fraction=min_fully_visible,
+                entrance_min_m=entrance_min_m,
+                start_window_s=start_window,
+            )
+        )
+    return BatchOptions(
+        video=video, checks=checks, **_given(workers=workers, scheduler=scheduler, name=name)
+    )
+
+
 @app.command("extract")
 def extract_cmd(
     inputs: list[Path] = typer.Argument(..., help="Video files and/or folders (recursive)."),
     out: Path = typer.Option(..., "--out", "-o", help="Dataset folder (created, or resumed)."),
-    workers: int = typer.Option(1, "--workers", "-j", help="Videos extracted in parallel locally."),
+    workers: int | None = typer.Option(
+        None, "--workers", "-j", help="Videos extracted in parallel locally (default 1)."
+    ),
     scheduler: str | None = typer.Option(
         None, "--scheduler", help="Dask scheduler address (tcp://host:8786): one task per video."
     ),
@@ -104,67 +148,71 @@ def extract_cmd(
     ),
     start: float | None = typer.Option(None, "--start", help="Trim: first second kept."),
     end: float | None = typer.Option(None, "--end", help="Trim: last second kept."),
-    max_people: int = typer.Option(
-        1, "--max-people", help="People looked for per frame (2+ with --check: counts people)."
+    people: str | None = typer.Option(
+        None,
+        "--people",
+        help="'chosen' (default): one interaction per video, the person the paper means "
+        "(longest in the interaction area, then closest); 'all': one per tracked person, "
+        "ids <video>-p1, -p2, ...",
     ),
-    mirrored: bool = typer.Option(False, "--mirrored", help="Frames are mirrored (selfie view)."),
+    max_people: int | None = typer.Option(
+        None, "--max-people", help="People tracked per frame at most (ExtractorOptions)."
+    ),
+    interaction_area: float | None = typer.Option(
+        None,
+        "--interaction-area",
+        help="Metres (distance proxy) within which a person is in the interaction area "
+        "(PeopleOptions).",
+    ),
+    mirrored: bool | None = typer.Option(
+        None, "--mirrored", help="Frames are mirrored (selfie view)."
+    ),
     check: bool = typer.Option(
         False,
         "--check",
-        help="Apply the paper's pre-processing checks; reject failing videos.",
+        help="Apply the paper's pre-processing checks; reject failing videos (with "
+        "--people all, single_user is answered by the split).",
     ),
-    max_multi_person: float = typer.Option(
-        0.05, help="--check single_user: max fraction of frames with 2+ people."
+    max_multi_person: float | None = typer.Option(
+        None, help="--check single_user: max fraction of frames with 2+ tracked people."
     ),
-    min_fully_visible: float = typer.Option(
-        0.8,
-        help="--check fully_visible: min fraction of frames with nose, shoulders, hips seen.",
+    min_fully_visible: float | None = typer.Option(
+        None, help="--check fully_visible: min fraction of frames with nose, shoulders, hips seen."
     ),
-    entrance_min_m: float = typer.Option(
-        2.0, help="--check entrance_at_start: min distance (m) in the first --start-window seconds."
+    entrance_min_m: float | None = typer.Option(
+        None,
+        help="--check entrance_at_start: min distance (m) in the first --start-window seconds.",
     ),
-    start_window: float = typer.Option(1.0, help="--check entrance_at_start: window (s)."),
-    name: str = typer.Option("extracted", help="Dataset name for a new dataset."),
+    start_window: float | None = typer.Option(None, help="--check entrance_at_start: window (s)."),
+    name: str | None = typer.Option(None, help="Dataset name for a new dataset."),
 ) -> None:
     """Extract MediaPipe features from videos into a sayhi dataset at 10 fps.
 
-    Each video becomes one interaction (its id is the file name). A finished
-    video is skipped when the command runs again; a bad video is reported and
-    skipped, the batch goes on. Frames are unlabelled (import labels with the
-    annotation commands); the table is the one `sayhi train` reads.
+    People are tracked in every frame and each row is one person's. Each
+    video becomes one interaction (its id is the file name), the person the
+    paper means; --people all writes one per person. A finished video is
+    skipped when the command runs again; a bad video is reported and
+    skipped, the batch goes on. Frames are unlabelled (import labels with
+    `sayhi labels apply`); the table is the one `sayhi train` reads. Options
+    not given take the defaults of ExtractorOptions, VideoOptions,
+    PeopleOptions, CheckOptions and BatchOptions (docs/features.md).
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from sayhi.errors import ConfigError
-    from sayhi.features import CheckOptions, ExtractorOptions, VideoOptions
-    from sayhi.features._batch import BatchOptions, extract_batch
+    from sayhi.features._batch import extract_batch
     from sayhi.features.video import find_videos
 
     videos = find_videos(inputs)
     if not videos:
         raise ConfigError(f"no video files found in {', '.join(map(str, inputs))}")
-    if check and max_people < 2:
-        max_people = 2  # the single-user check needs to see a second person
-    options = BatchOptions(
-        video=VideoOptions(
-            extractor=ExtractorOptions(
-                models=_model_paths(models, download), max_people=max_people, mirrored=mirrored
-            ),
-            start_s=start,
-            end_s=end,
-        ),
-        checks=CheckOptions(
-            max_multi_person_fraction=max_multi_person,
-            min_fully_visible_fraction=min_fully_visible,
-            entrance_min_m=entrance_min_m,
-            start_window_s=start_window,
-        )
-        if check
-        else None,
-        workers=workers,
-        scheduler=scheduler,
-        name=name,
-    )
+    options = _extract_options(
+        models=models, download=download, start=start, end=end, people=people,
+        max_people=max_people, mirrored=mirrored, interaction_area=interaction_area,
+        check=check, max_multi_person=max_multi_person, min_fully_visible=min_fully_visible,
+        entrance_min_m=entrance_min_m, start_window=start_window, workers=workers,
+        scheduler=scheduler, name=name,
+    )  # fmt: skip
     # Resolve the model files once up front: a missing model is one clear
     # error, not the same failure for every video.
     from sayhi.features import find_model

@@ -12,7 +12,6 @@ Decoding is OpenCV's (FFmpeg backend). Every failure is translated into a
 from __future__ import annotations
 
 import os
-import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -21,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sayhi._atomic import publish_mode
+from sayhi._atomic import staged_file
 from sayhi.errors import VideoError
 
 __all__ = [
@@ -344,7 +343,11 @@ class CameraReader:
 
 
 class VideoWriter:
-    """Write RGB frames to an .mp4 atomically: a temporary file renamed on success.
+    """Write RGB frames to an .mp4 atomically (:func:`sayhi._atomic.staged_file`).
+
+    Frames go to a temporary file beside ``path``, renamed into place when the
+    ``with`` block ends without an error and at least one frame was written;
+    otherwise the temporary file is removed and ``path`` is left as it was.
 
     Raises
     ------
@@ -355,17 +358,18 @@ class VideoWriter:
     def __init__(self, path: str | os.PathLike, fps: float, size: tuple[int, int]):
         cv2 = _cv2()
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(
-            dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=".mp4"
-        )
-        os.close(fd)
-        self._tmp = Path(tmp)
-        self._writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+        self._stage = staged_file(self.path, suffix=self.path.suffix or ".mp4")
+        tmp = self._stage.__enter__()
+        self._writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
         if not self._writer.isOpened():
-            self._tmp.unlink(missing_ok=True)
+            self._abandon()
             raise VideoError(f"could not open a video encoder for '{self.path}'")
         self.n_written = 0
+
+    def _abandon(self) -> None:
+        # staged_file removes its temporary file when the block fails
+        error = VideoError(f"nothing written to '{self.path}'")
+        self._stage.__exit__(VideoError, error, None)
 
     def write(self, rgb: np.ndarray) -> None:
         cv2 = _cv2()
@@ -375,13 +379,14 @@ class VideoWriter:
     def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, exc_type, *rest) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         self._writer.release()
         if exc_type is None and self.n_written:
-            publish_mode(self._tmp)
-            os.replace(self._tmp, self.path)
+            self._stage.__exit__(None, None, None)
+        elif exc_type is not None:
+            self._stage.__exit__(exc_type, exc, tb)
         else:
-            self._tmp.unlink(missing_ok=True)
+            self._abandon()
 
 
 def find_videos(inputs) -> list[Path]:
