@@ -93,6 +93,14 @@ class ExtractorOptions:
         Look for faces on tiles of the frame to find people the pose
         detector misses (a second or third person). Off: people are only
         the PoseLandmarker's.
+    min_new_face_confidence : float
+        A face at no body's head is a person of its own only with at least
+        this detection score (the face detector's false alarms on clutter
+        score about 0.5-0.55; real faces 0.5-0.95).
+    scan_every : int
+        In ``"video"`` mode the face detector runs on every this many frames
+        (at 10 fps, 5 is twice a second); in between, the faces of the
+        previous frame are followed by their landmarkers.
     max_missed : int
         Frames a person may go unseen and keep the id.
     """
@@ -109,10 +117,12 @@ class ExtractorOptions:
     hand_crop_px: int = 224
     body_crop_px: int = 256
     find_faces: bool = True
+    min_new_face_confidence: float = 0.6
+    scan_every: int = 5
     max_missed: int = 10
 
     def __post_init__(self):
-        for name in ("max_people", "face_crop_px", "hand_crop_px", "body_crop_px"):
+        for name in ("max_people", "face_crop_px", "hand_crop_px", "body_crop_px", "scan_every"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
@@ -121,7 +131,8 @@ class ExtractorOptions:
         if self.people not in PEOPLE_MODES:
             raise ConfigError(f"people must be one of {list(PEOPLE_MODES)}, got {self.people!r}")
         for name in ("min_detection_confidence", "min_presence_confidence",
-                     "min_tracking_confidence", "visibility_threshold"):  # fmt: skip
+                     "min_tracking_confidence", "visibility_threshold",
+                     "min_new_face_confidence"):  # fmt: skip
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
@@ -308,6 +319,9 @@ class FeatureExtractor:
         self._tasks: dict = {}
         self._slots: list[_Slot] = []
         self._tracker = PersonTracker(max_missed=options.max_missed)
+        self._n_frames = 0
+        # faces of the last frame, (box, score), followed between scans
+        self._last_faces: list[tuple[Box, float]] = []
         try:
             with _native_logs_silenced():
                 self._open()
@@ -477,26 +491,23 @@ class FeatureExtractor:
         found = self._detect(self._tasks["pose"], rgb, ms, video=video)
         poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
         lap("pose")
-        faces = self._scan_faces(rgb) if o.find_faces else []
+        faces = []
+        if o.find_faces:
+            scan = not video or self._n_frames % o.scan_every == 0
+            faces = self._scan_faces(rgb) if scan else self._last_faces
+        self._n_frames += 1
         lap("scan")
-        people = _people_from(poses, faces, w, h, o.visibility_threshold)
-        for person in people:
-            if person["pose"] is None:
-                person["pose"] = self._body_pose(rgb, person["face_box"], w, h)
-                body = (
-                    pose_box(person["pose"], o.visibility_threshold)
-                    if person["pose"] is not None
-                    else None
-                )
-                if body is not None:
-                    person["box"] = body.union(person["face_box"])
+        found_people = _people_from(
+            poses, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
+        )
+        people = self._with_bodies(rgb, found_people)
         lap("body")
         people.sort(key=lambda p: -p["box"].area)
         people = people[: o.max_people]
         ids = self._tracker.update([p["box"] for p in people])
         chosen = self._row_person(people, ids, follow)
         live = set(ids)
-        out = []
+        out, faces_seen = [], []
         for person, pid in zip(people, ids, strict=True):
             parts = PersonLandmarks(pose=person["pose"])
             landmark = o.people == "all" or pid == chosen
@@ -504,8 +515,15 @@ class FeatureExtractor:
                 slot = self._slot_for(pid, live)
                 parts = self._face_and_hands(slot, rgb, person, ms, video, lap)
             row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
+            if landmark and not detected.any():
+                continue  # a face detection that neither a body nor a face mesh confirms
             dist = float(distance_m(row[None, :])[0])
             out.append(PersonFeatures(pid, person["box"], row, detected, landmark, dist))
+            if detected[1]:  # followed until the next scan
+                faces_seen.append((Box.around(parts.face[:, :2]), 1.0))
+            elif person["face_box"] is not None:
+                faces_seen.append((person["face_box"], 1.0))
+        self._last_faces = faces_seen
         out.sort(key=lambda p: p.distance_m)
         if chosen is None and out:
             chosen = out[0].person_id
@@ -544,6 +562,21 @@ class FeatureExtractor:
             borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0),
         )  # fmt: skip
 
+    def _with_bodies(self, rgb: np.ndarray, people: list[dict]) -> list[dict]:
+        """Poses for the people found by face alone; a body already someone's is dropped."""
+        h, w = rgb.shape[:2]
+        thr = self.options.visibility_threshold
+        out = [p for p in people if p["pose"] is not None]
+        for person in (p for p in people if p["pose"] is None):
+            pose = self._body_pose(rgb, person["face_box"], w, h)
+            body = pose_box(pose, thr) if pose is not None else None
+            if body is not None:
+                if any(body.iou(other["box"]) > 0.5 for other in out):
+                    continue  # the same body again (a second face box on one person)
+                person["pose"], person["box"] = pose, body.union(person["face_box"])
+            out.append(person)
+        return out
+
     def _body_pose(self, rgb: np.ndarray, face: Box, w: int, h: int) -> np.ndarray | None:
         """A pose for a person found by face alone: the PoseLandmarker on their body's crop."""
         if "body" not in self._tasks:
@@ -554,8 +587,8 @@ class FeatureExtractor:
         for lm in found.pose_landmarks:
             pose = _points(lm, with_visibility=True)
             pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
-            # the body must be that face's: its nose inside the face box (with margin)
-            if face.contains(pose[:1], margin=0.5 * max(face.width, face.height)).all():
+            # the body must be that face's: its nose inside the face box
+            if face.contains(pose[:1], margin=0.1 * max(face.width, face.height)).all():
                 return pose
         return None
 
@@ -602,17 +635,23 @@ def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
     return [(x, y) for y in starts(h) for x in starts(w)]
 
 
-def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[Box]:
-    """Non-maximum suppression: one box per face seen in overlapping tiles."""
-    kept: list[Box] = []
-    for box, _ in sorted(boxes, key=lambda b: -b[1]):
-        if all(box.iou(k) < iou for k in kept):
-            kept.append(box)
+def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[tuple[Box, float]]:
+    """Non-maximum suppression: one (box, score) per face seen in overlapping tiles."""
+    kept: list[tuple[Box, float]] = []
+    for box, score in sorted(boxes, key=lambda b: -b[1]):
+        if all(box.iou(k) < iou for k, _ in kept):
+            kept.append((box, score))
     return kept
 
 
-def _people_from(poses: list, faces: list[Box], w: int, h: int, thr: float) -> list[dict]:
-    """People from poses and face boxes: a face at a pose's head is that pose's person."""
+def _people_from(
+    poses: list, faces: list[tuple[Box, float]], w: int, h: int, thr: float, min_new: float
+) -> list[dict]:
+    """People from poses and (face box, score): a face at a pose's head is that pose's person.
+
+    A face at no pose's head is a person of its own if its score is at least
+    ``min_new`` (faces followed from the last frame have score 1).
+    """
     people = []
     for pose in poses:
         box = pose_box(pose, thr)
@@ -621,7 +660,7 @@ def _people_from(poses: list, faces: list[Box], w: int, h: int, thr: float) -> l
         head = face_crop(pose, w, h, thr, 1)
         people.append({"pose": pose, "face_box": None, "box": box,
                        "head": head.box(w, h) if head is not None else box})  # fmt: skip
-    for face in faces:
+    for face, score in faces:
         centre = np.array([face.center])
         owner = next((p for p in people if p["head"].contains(centre).all()), None)
         if owner is not None:
@@ -629,7 +668,8 @@ def _people_from(poses: list, faces: list[Box], w: int, h: int, thr: float) -> l
                 owner["face_box"] = face
                 owner["box"] = owner["box"].union(face)
             continue
-        people.append({"pose": None, "face_box": face, "box": _body_box(face), "head": face})
+        if score >= min_new:
+            people.append({"pose": None, "face_box": face, "box": _body_box(face), "head": face})
     return people
 
 
