@@ -25,6 +25,11 @@ Paths timed in the same process, passes alternating so load drifts hit all alike
 - ``new, nearest``: ``people="nearest"`` (only the row's person landmarked: the
   live loop's setting).
 
+``total`` is wall time; ``cpu`` the CPU time the process used for the frame
+(all its threads, pinned to the one core): on a machine other jobs load,
+wall time includes waiting for the core, CPU time does not, and it is what
+one free core would take.
+
 Then face detection by distance: the astronaut photo zoomed out step by step
 in a 640x480 frame (grey around it), an "approaching person" from about 6 m to
 0.6 m by the schema's face-width distance proxy; per step the fraction of
@@ -51,7 +56,7 @@ import numpy as np
 
 BUDGET_MS = 60.0
 OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
-PARTS_SHOWN = ("pose", "scan", "body", "face", "hand", "total")
+PARTS_SHOWN = ("pose", "scan", "body", "face", "hand", "total", "cpu")
 
 
 def _package_file(package: str, *parts: str) -> Path:
@@ -160,24 +165,30 @@ def _new(people: str):
 
 
 def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, list[float]]]:
+    """Per path, ms per part and in total over the frames; the first frame of a pass
+    (MediaPipe's graphs starting) is kept apart under ``first``."""
     per: dict[str, dict[str, list[float]]] = {}
     for _ in range(repeat):
         for name in ("old", "new", "new, nearest"):
-            stats = per.setdefault(name, {p: [] for p in PARTS_SHOWN})
-            stats.setdefault("people", [])
+            stats = per.setdefault(name, {p: [] for p in (*PARTS_SHOWN, "people", "first")})
             ex = OldPath() if name == "old" else _new("all" if name == "new" else "nearest")
             try:
                 for k, rgb in enumerate(frames):
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     if name == "old":
-                        parts = ex.process(np.ascontiguousarray(rgb), 100 * (k + 1))
-                        stats["people"].append(float("nan"))
+                        parts, people = ex.process(np.ascontiguousarray(rgb), 100 * (k + 1)), 0
                     else:
                         ff = ex.process(rgb, k / 10.0)
-                        parts = ff.timings_ms
-                        stats["people"].append(ff.n_people)
-                    stats["total"].append((time.perf_counter() - t0) * 1000)
-                    for p in PARTS_SHOWN[:-1]:
+                        parts, people = ff.timings_ms, ff.n_people
+                    total = (time.perf_counter() - t0) * 1000
+                    cpu = (time.process_time() - c0) * 1000
+                    if k == 0:
+                        stats["first"].append(total)
+                        continue
+                    stats["total"].append(total)
+                    stats["cpu"].append(cpu)
+                    stats["people"].append(people)
+                    for p in PARTS_SHOWN[:-2]:
                         stats[p].append(float(parts.get(p, 0.0)))
             finally:
                 ex.close()
@@ -185,18 +196,21 @@ def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, li
 
 
 def _print_speed(title: str, per: dict) -> None:
-    print(f"\n{title}: ms per frame (median / p99), {len(per['old']['total'])} frames per path")
+    n = len(per["old"]["total"])
+    print(f"\n{title}: ms per frame (median / p99) over {n} frames per path"
+          " (the first frame of each pass, MediaPipe's start-up, shown apart)")  # fmt: skip
     print(f"{'path':14}" + "".join(f"{p:>14}" for p in PARTS_SHOWN) + f"{'people':>8}")
     old_total = per["old"]["total"]
     for name, st in per.items():
         cells = "".join(
             f"{np.median(st[p]):6.1f} /{np.percentile(st[p], 99):6.1f}" for p in PARTS_SHOWN
         )
-        people = np.nanmean(st["people"]) if name != "old" else float("nan")
+        people = np.mean(st["people"]) if name != "old" else float("nan")
         ratio = np.median(st["total"]) / np.median(old_total)
-        p99 = np.percentile(st["total"], 99)
+        p99 = np.percentile(st["cpu"], 99)
         print(f"{name:14}{cells}{people:8.2f}   median {ratio:.2f}x old, "
-              f"p99 {p99 / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target")  # fmt: skip
+              f"cpu p99 {p99 / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target, "
+              f"first frame {np.median(st['first']):.0f} ms")  # fmt: skip
 
 
 def _approach_frames(steps: int, per_step: int) -> list[tuple[float, np.ndarray]]:
@@ -207,15 +221,14 @@ def _approach_frames(steps: int, per_step: int) -> list[tuple[float, np.ndarray]
 
     photo = read_image(_package_file("skimage", "data", "astronaut.png"))  # face ~ 0.2 of 512
     out = []
-    for scale in np.geomspace(0.12, 1.25, steps):
+    for scale in np.geomspace(0.12, 0.9, steps):
         side = int(512 * scale)
         small = cv2.resize(photo, (side, side), interpolation=cv2.INTER_AREA)
         for j in range(per_step):
             frame = np.full((480, 640, 3), 128, np.uint8)
-            x0 = (640 - side) // 2 + 2 * j - per_step
-            y0 = max(0, 480 - side)
-            src = small[: min(side, 480), max(0, -x0) : max(0, -x0) + min(side, 640)]
-            frame[y0 : y0 + src.shape[0], max(0, x0) : max(0, x0) + src.shape[1]] = src
+            x0 = (640 - side) // 2 + 4 * (j - per_step // 2)
+            y0 = 480 - side  # standing on the bottom edge
+            frame[y0:, x0 : x0 + side] = small
             out.append((0.2 * side / 640, frame))
     return out
 
