@@ -84,7 +84,7 @@ def clip_extraction(clip):
 
 @pytest.fixture(scope="session")
 def two_people_clip(clip, astronaut, tmp_path_factory) -> Path:
-    """``people_media.two_people_frames`` as a 2 s video at 10 fps."""
+    """``people_media.two_people_frames`` as a 1.5 s video at 10 fps."""
     from people_media import two_people_frames
 
     out = tmp_path_factory.mktemp("media") / "two_people.mp4"
