@@ -145,12 +145,12 @@ class OldPath:
         face = self.face.detect_for_video(image, ms)
         t["face"] = (time.perf_counter() - t0) * 1000
         visible = any(lm[i].visibility >= 0.5 for lm in pose.pose_landmarks for i in range(15, 23))
-        t["hand"] = 0.0
+        t["hand"], hands = 0.0, 0
         if visible or not pose.pose_landmarks:
             t0 = time.perf_counter()
-            self.hand.detect_for_video(image, ms)
+            hands = len(self.hand.detect_for_video(image, ms).hand_landmarks)
             t["hand"] = (time.perf_counter() - t0) * 1000
-        t["face_found"] = bool(face.face_landmarks)
+        t["found"] = (bool(pose.pose_landmarks), bool(face.face_landmarks), hands >= 1, hands >= 2)
         return t
 
     def close(self):
@@ -170,16 +170,20 @@ def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, li
     per: dict[str, dict[str, list[float]]] = {}
     for _ in range(repeat):
         for name in ("old", "new", "new, nearest"):
-            stats = per.setdefault(name, {p: [] for p in (*PARTS_SHOWN, "people", "first")})
+            keys = (*PARTS_SHOWN, "people", "first", "found")
+            stats = per.setdefault(name, {p: [] for p in keys})
             ex = OldPath() if name == "old" else _new("all" if name == "new" else "nearest")
             try:
                 for k, rgb in enumerate(frames):
                     t0, c0 = time.perf_counter(), time.process_time()
                     if name == "old":
                         parts, people = ex.process(np.ascontiguousarray(rgb), 100 * (k + 1)), 0
+                        found = parts["found"]
                     else:
                         ff = ex.process(rgb, k / 10.0)
                         parts, people = ff.timings_ms, ff.n_people
+                        d = ff.detected  # the row's person; hands: one / both found
+                        found = (d[0], d[1], d[2] or d[3], d[2] and d[3])
                     total = (time.perf_counter() - t0) * 1000
                     cpu = (time.process_time() - c0) * 1000
                     if k == 0:
@@ -188,6 +192,7 @@ def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, li
                     stats["total"].append(total)
                     stats["cpu"].append(cpu)
                     stats["people"].append(people)
+                    stats["found"].append(found)
                     for p in PARTS_SHOWN[:-2]:
                         stats[p].append(float(parts.get(p, 0.0)))
             finally:
@@ -211,6 +216,10 @@ def _print_speed(title: str, per: dict) -> None:
         print(f"{name:14}{cells}{people:8.2f}   median {ratio:.2f}x old, "
               f"cpu p99 {p99 / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target, "
               f"first frame {np.median(st['first']):.0f} ms")  # fmt: skip
+    print("found in the row (of frames): pose / face / a hand / both hands")
+    for name, st in per.items():
+        rates = np.mean(np.asarray(st["found"], dtype=float), axis=0)
+        print(f"  {name:14}" + " / ".join(f"{r:.0%}" for r in rates))
 
 
 def _approach_frames(steps: int, per_step: int) -> list[tuple[float, np.ndarray]]:
@@ -249,7 +258,7 @@ def _print_approach(steps: int, per_step: int) -> None:
     try:
         for k, (w, rgb) in enumerate(frames):
             r = rows.setdefault(round(w, 4), {"old": [], "new": [], "pose": []})
-            r["old"].append(old.process(rgb, 100 * (k + 1))["face_found"])
+            r["old"].append(old.process(rgb, 100 * (k + 1))["found"][1])
             ff = extract_image(rgb)  # fresh landmarkers per still: nothing carried over
             r["new"].append(ff.part("face"))
             r["pose"].append(ff.part("pose"))
