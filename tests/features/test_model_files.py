@@ -149,3 +149,16 @@ def test_cache_dir_follows_env(tmp_path):
 
     assert cache_dir() == tmp_path / "cache"
     assert cache_dir(Path("/x")) == Path("/x")
+
+
+def test_a_model_inside_a_bundle_is_read_and_a_non_bundle_is_named(tmp_path):
+    from sayhi.errors import ConfigError
+    from sayhi.features import ModelPaths, find_model
+    from sayhi.features.model_files import bundled_model
+
+    face = find_model("face", ModelPaths()).path
+    assert bundled_model(face, "face_detector.tflite")[4:8] == b"TFL3"  # a TFLite flatbuffer
+    bad = tmp_path / "face_landmarker.task"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ConfigError, match=r"holds no face_detector.tflite \(not a MediaPipe"):
+        bundled_model(bad, "face_detector.tflite")

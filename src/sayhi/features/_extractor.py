@@ -29,7 +29,6 @@ import contextlib
 import os
 import threading
 import time
-import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,7 +46,7 @@ from sayhi.features._people import (
     pose_box,
 )
 from sayhi.features._row import PersonLandmarks, build_row
-from sayhi.features.model_files import ModelPaths, find_model
+from sayhi.features.model_files import ModelPaths, bundled_model, find_model
 from sayhi.schema import BLENDSHAPES, N_FEATURES, PARTS, VISIBILITY_THRESHOLD, distance_m
 
 __all__ = [
@@ -336,9 +335,9 @@ class FeatureExtractor:
 
         self._mp, self._vision = mp, vision
         self._tasks["pose"] = self._make("pose", num=1, video=self.mode == "video")
+        self._slots.append(self._make_slot())
         if self.options.find_faces:
             self._tasks["scan"] = self._make_face_detector()
-        self._slots.append(self._make_slot())
 
     def _make(self, kind: str, *, num: int = 1, video: bool):
         """One MediaPipe landmarker of ``kind`` (``pose``, ``face``, ``hand``)."""
@@ -381,16 +380,15 @@ class FeatureExtractor:
         from mediapipe.tasks.python import BaseOptions
 
         path = self.model_locations["face"].path
+        model = bundled_model(path, "face_detector.tflite")
+        opts = self._vision.FaceDetectorOptions(
+            base_options=BaseOptions(model_asset_buffer=model),
+            running_mode=self._vision.RunningMode.IMAGE,
+            min_detection_confidence=self.options.min_detection_confidence,
+        )
         try:
-            with zipfile.ZipFile(path) as bundle:
-                model = bundle.read("face_detector.tflite")
-            opts = self._vision.FaceDetectorOptions(
-                base_options=BaseOptions(model_asset_buffer=model),
-                running_mode=self._vision.RunningMode.IMAGE,
-                min_detection_confidence=self.options.min_detection_confidence,
-            )
             return self._vision.FaceDetector.create_from_options(opts)
-        except (OSError, KeyError, zipfile.BadZipFile, RuntimeError, ValueError) as exc:
+        except (RuntimeError, ValueError) as exc:
             raise ConfigError(
                 f"face model file '{path}' could not be loaded by MediaPipe ({exc})"
             ) from exc

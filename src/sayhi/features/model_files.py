@@ -24,6 +24,7 @@ import os
 import tempfile
 import urllib.error
 import urllib.request
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -207,6 +208,24 @@ def list_models(paths: ModelPaths = ModelPaths()) -> list[tuple[str, ModelLocati
         except ConfigError as exc:
             out.append((kind, None, str(exc)))
     return out
+
+
+def bundled_model(path: Path, member: str) -> bytes:
+    """One model inside a MediaPipe ``.task`` bundle (a zip), e.g. the face detector
+    of ``face_landmarker.task``.
+
+    Raises
+    ------
+    ConfigError
+        If the file is not a bundle or lacks ``member``.
+    """
+    try:
+        with zipfile.ZipFile(path) as bundle:
+            return bundle.read(member)
+    except (OSError, KeyError, zipfile.BadZipFile) as exc:
+        raise ConfigError(
+            f"model file '{path}' holds no {member} (not a MediaPipe .task bundle?): {exc}"
+        ) from exc
 
 
 def sha256_of(path: Path) -> str:
