@@ -128,3 +128,19 @@ def test_left_and_right_hand_follow_the_body_on_a_real_photo():
         wrist = f.features[sl].reshape(21, 3)[0, :2]
         assert np.linalg.norm(wrist - pose[own, :2]) < 0.05
         assert np.linalg.norm(wrist - pose[own, :2]) < np.linalg.norm(wrist - pose[other, :2])
+
+
+def test_nearest_mode_keeps_the_row_on_one_person_and_landmarks_only_them(clip, astronaut):
+    from people_media import two_people_frames
+
+    from sayhi.features import ExtractorOptions, FeatureExtractor
+
+    with FeatureExtractor(ExtractorOptions(people="nearest")) as ex:
+        frames = [ex.process(f, k / 10) for k, f in enumerate(two_people_frames(clip, astronaut))]
+    chosen = {ff.person_id for ff in frames}
+    assert len(chosen) == 1  # no flip-flopping between two people at similar distances
+    (pid,) = chosen
+    for ff in frames:
+        me = ff.person(pid)
+        assert me.landmarked and me.box.center[0] > 0.5  # the carphone man, the nearer one
+        assert all(not p.landmarked for p in ff.people if p.person_id != pid)

@@ -47,7 +47,14 @@ from sayhi.features._people import (
 )
 from sayhi.features._row import PersonLandmarks, build_row
 from sayhi.features.model_files import ModelPaths, bundled_model, find_model
-from sayhi.schema import BLENDSHAPES, N_FEATURES, PARTS, VISIBILITY_THRESHOLD, distance_m
+from sayhi.schema import (
+    BLENDSHAPES,
+    N_FEATURES,
+    PARTS,
+    VISIBILITY_THRESHOLD,
+    DistanceOptions,
+    distance_m,
+)
 
 __all__ = [
     "ExtractorOptions", "FrameFeatures", "FeatureExtractor", "PersonFeatures", "as_rgb",
@@ -185,7 +192,9 @@ class FrameFeatures:
         Everyone tracked in this frame, nearest first.
     person_id : int or None
         Whose row ``features`` is: the person followed if present, else the
-        nearest (lowest distance proxy); None when nobody is there.
+        nearest (lowest distance proxy; with ``people="nearest"`` the last
+        frame's person stays until someone else is 25 % nearer); None when
+        nobody is there.
     """
 
     timestamp_s: float
@@ -319,6 +328,7 @@ class FeatureExtractor:
         self._slots: list[_Slot] = []
         self._tracker = PersonTracker(max_missed=options.max_missed)
         self._n_frames = 0
+        self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
         try:
@@ -536,7 +546,16 @@ class FeatureExtractor:
             return follow
         if self.options.people == "all" or not people:
             return None  # decided by distance once every row is built
-        return ids[0]  # the largest box: people are sorted by area
+        thr = self.options.visibility_threshold
+        rough = dict(zip(ids, (_rough_distance(p, thr) for p in people), strict=True))
+        nearest = min(rough, key=rough.get)
+        last = self._last_chosen
+        # the row stays on its person unless someone else is clearly nearer (by 25 %):
+        # the proxies of two people at similar distances cross back and forth
+        if last in rough and rough[nearest] > 0.75 * rough[last]:
+            nearest = last
+        self._last_chosen = nearest
+        return nearest
 
     def _scan_faces(self, rgb: np.ndarray) -> list[tuple[Box, float]]:
         """Faces on square tiles (side = the frame's short side, half overlapping), merged."""
@@ -669,6 +688,16 @@ def _people_from(
         if score >= min_new:
             people.append({"pose": None, "face_box": face, "box": _body_box(face), "head": face})
     return people
+
+
+def _rough_distance(person: dict, thr: float) -> float:
+    """The distance proxy before face and hands are landmarked: from the pose, else the face box."""
+    if person["pose"] is not None:
+        row, _ = build_row(PersonLandmarks(pose=person["pose"]), visibility_threshold=thr)
+        return float(distance_m(row[None, :])[0])
+    o = DistanceOptions()
+    width = max(person["face_box"].width, 1e-6)
+    return float(np.clip(o.fx * o.face_width_m / width, o.min_m, o.max_m))  # as distance_m
 
 
 def _body_box(face: Box) -> Box:
