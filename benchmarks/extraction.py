@@ -212,8 +212,9 @@ def _print_speed(title: str, per: dict) -> None:
         )
         people = np.mean(st["people"]) if name != "old" else float("nan")
         ratio = np.median(st["total"]) / np.median(old_total)
+        cpu_ratio = np.median(st["cpu"]) / np.median(per["old"]["cpu"])
         p99 = np.percentile(st["cpu"], 99)
-        print(f"{name:14}{cells}{people:8.2f}   median {ratio:.2f}x old, "
+        print(f"{name:14}{cells}{people:8.2f}   median {ratio:.2f}x old (cpu {cpu_ratio:.2f}x), "
               f"cpu p99 {p99 / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target, "
               f"first frame {np.median(st['first']):.0f} ms")  # fmt: skip
     print("found in the row (of frames): pose / face / a hand / both hands")
