@@ -285,11 +285,13 @@ class _Slot:
 
     def __init__(self, face, left, right):
         self.face, self.hands = face, {"left": left, "right": right}
+        self.body = None  # a PoseLandmarker for a person found by face, made when needed
         self.person_id: int | None = None
 
     def close(self) -> None:
-        for task in (self.face, *self.hands.values()):
-            task.close()
+        for task in (self.face, *self.hands.values(), self.body):
+            if task is not None:
+                task.close()
 
 
 class FeatureExtractor:
@@ -508,8 +510,7 @@ class FeatureExtractor:
         found_people = _people_from(
             poses, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
         )
-        people = self._with_bodies(rgb, found_people)
-        lap("body")
+        people = found_people
         people.sort(key=lambda p: -p["box"].area)
         people = people[: o.max_people]
         ids = self._tracker.update([p["box"] for p in people])
@@ -521,6 +522,10 @@ class FeatureExtractor:
             landmark = o.people == "all" or pid == chosen
             if landmark:
                 slot = self._slot_for(pid, live)
+                if person["pose"] is None and not self._find_body(slot, rgb, person, people, ms):
+                    lap("body")
+                    continue  # the body of someone else (a second face box on one person)
+                lap("body")
                 parts = self._face_and_hands(slot, rgb, person, ms, video, lap)
             row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
             if landmark and not detected.any():
@@ -579,35 +584,36 @@ class FeatureExtractor:
             borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0),
         )  # fmt: skip
 
-    def _with_bodies(self, rgb: np.ndarray, people: list[dict]) -> list[dict]:
-        """Poses for the people found by face alone; a body already someone's is dropped."""
-        h, w = rgb.shape[:2]
-        thr = self.options.visibility_threshold
-        out = [p for p in people if p["pose"] is not None]
-        for person in (p for p in people if p["pose"] is None):
-            pose = self._body_pose(rgb, person["face_box"], w, h)
-            body = pose_box(pose, thr) if pose is not None else None
-            if body is not None:
-                if any(body.iou(other["box"]) > 0.5 for other in out):
-                    continue  # the same body again (a second face box on one person)
-                person["pose"], person["box"] = pose, body.union(person["face_box"])
-            out.append(person)
-        return out
+    def _find_body(self, slot: _Slot, rgb: np.ndarray, person: dict, people: list, ms: int):
+        """A pose for a person found by face alone, on the crop where their body is.
 
-    def _body_pose(self, rgb: np.ndarray, face: Box, w: int, h: int) -> np.ndarray | None:
-        """A pose for a person found by face alone: the PoseLandmarker on their body's crop."""
-        if "body" not in self._tasks:
+        The slot's own PoseLandmarker (VIDEO mode: it tracks the body from frame
+        to frame). Returns False when the body found is already another
+        person's (a second face box on one person), True otherwise.
+        """
+        o, video = self.options, self.mode == "video"
+        h, w = rgb.shape[:2]
+        if slot.body is None:
             with _native_logs_silenced():
-                self._tasks["body"] = self._make("pose", video=False)
-        crop = body_crop_from_face(face, w, h, self.options.body_crop_px)
-        found = self._detect(self._tasks["body"], self._crop(rgb, crop), 0, video=False)
+                slot.body = self._make("pose", video=video)
+        face = person["face_box"]
+        crop = body_crop_from_face(face, w, h, o.body_crop_px)
+        found = self._detect(slot.body, self._crop(rgb, crop), ms, video=video)
         for lm in found.pose_landmarks:
             pose = _points(lm, with_visibility=True)
             pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
             # the body must be that face's: its nose inside the face box
-            if face.contains(pose[:1], margin=0.1 * max(face.width, face.height)).all():
-                return pose
-        return None
+            if not face.contains(pose[:1], margin=0.1 * max(face.width, face.height)).all():
+                continue
+            body = pose_box(pose, o.visibility_threshold)
+            if body is None:
+                continue
+            others = (p["box"] for p in people if p is not person and p["pose"] is not None)
+            if any(body.iou(other) > 0.5 for other in others):
+                return False
+            person["pose"], person["box"] = pose, body.union(face)
+            return True
+        return True
 
     def _face_and_hands(self, slot: _Slot, rgb, person: dict, ms: int, video: bool, lap):
         o = self.options
