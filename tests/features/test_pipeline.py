@@ -108,3 +108,17 @@ def test_source_fragment_round_trip(tmp_path):
     p = tmp_path / "a b.mp4"
     assert parse_source(source_of(p)) == (p.resolve(), 0.0)
     assert parse_source(source_of(p, 1.5, 9.0)) == (p.resolve(), 1.5)
+
+
+def test_nobody_in_view_gives_a_zero_table_or_a_clear_error_per_person(tmp_path, write_video):
+    from sayhi.errors import VideoError
+
+    blank = write_video(
+        tmp_path / "empty_hall.mp4", [np.full((96, 128, 3), 120, np.uint8)] * 15, 10.0
+    )
+    r = extract_video(blank, VideoOptions(require_person=False))
+    assert r.n_frames == 15 and not r.interaction.features.any() and r.people == ()
+    with pytest.raises(VideoError, match="nobody tracked in at least 10 frames"):
+        extract_video(blank, VideoOptions(require_person=False, people="all"))
+    with pytest.raises(VideoError, match="no person detected in any of 15 frames"):
+        extract_video(blank)

@@ -229,6 +229,11 @@ def extract_video(
     tracks, chosen = _people_of(frames, options)
     if options.require_person and not tracks:
         raise VideoError(f"video '{path}': no person detected in any of {len(frames)} frames")
+    if not chosen:
+        raise VideoError(
+            f"video '{path}': nobody tracked in at least {options.choice.min_frames} frames"
+            f" ({len(tracks)} people seen more briefly); no interaction per person to write"
+        )
 
     offset = float(source_times[0])
     # The source records where frame 0 sits in the video (a media fragment),
@@ -308,11 +313,11 @@ def _run_frames(path: Path, options: VideoOptions, on_progress) -> tuple[list, d
     return frames, info
 
 
-def _people_of(frames: list, options: VideoOptions) -> tuple[list, list[int]]:
+def _people_of(frames: list, options: VideoOptions) -> tuple[list, list]:
     """Every tracked person's summary, and the ids of the people to write."""
     obs = [(i, p.person_id, p.distance_m) for i, ff in enumerate(frames) for p in ff.people]
-    if not obs:
-        return [], []
+    if not obs:  # nobody: one all-zero table (when allowed), or none per person
+        return [], [None] if options.people == "chosen" else []
     idx, ids, dist = (np.array(c) for c in zip(*obs, strict=True))
     tracks = summarise_tracks(idx, ids, dist, options.choice)
     if options.people == "chosen":
@@ -322,7 +327,7 @@ def _people_of(frames: list, options: VideoOptions) -> tuple[list, list[int]]:
     return tracks, [t.person_id for t in sorted(real, key=lambda t: (t.first_frame, t.person_id))]
 
 
-def _person_table(frames: list, person_id: int) -> tuple[np.ndarray, np.ndarray]:
+def _person_table(frames: list, person_id: int | None) -> tuple[np.ndarray, np.ndarray]:
     """One person's rows over the video: zeros and no flags where they are not seen."""
     feats = np.zeros((len(frames), N_FEATURES), dtype=np.float32)
     det = np.zeros((len(frames), len(PARTS)), dtype=bool)
