@@ -1,6 +1,15 @@
 """Evaluation: the paper's tables, event metrics, baselines, plots and reports."""
 
 from sayhi.evaluate._baselines import furhat_rule, median_wait_s, wait_then_speak
+from sayhi.evaluate._bootstrap import (
+    FIGURES,
+    Interval,
+    RuleRecords,
+    bootstrap_figures,
+    concat_records,
+    paired_difference,
+    score_rule,
+)
 from sayhi.evaluate._events import (
     EventSummary,
     InteractionEvents,
@@ -19,6 +28,8 @@ from sayhi.evaluate._metrics import (
 )
 
 __all__ = [
+    "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
+    "paired_difference", "score_rule",
     "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",
     "PAPER_TABLE_II", "PAPER_TABLE_III", "PAPER_TABLE_IV", "PAPER_TABLE_V", "confusion",
     "furhat_rule", "interaction_events", "median_wait_s", "report_from_confusion",
