@@ -1,11 +1,12 @@
 import collections
+import re
 
 import numpy as np
 import pytest
 
 from sayhi.errors import ConfigError
-from sayhi.schema import DistanceOptions, distance_m
-from sayhi.simulate import SimulationOptions, simulate
+from sayhi.schema import BLENDSHAPES, DistanceOptions, distance_m
+from sayhi.simulate import Behaviour, SimulationOptions, simulate
 
 
 @pytest.fixture(scope="module")
@@ -21,26 +22,68 @@ def test_same_seed_same_data_other_seed_other_data():
     assert not np.array_equal(a[0].features[:10], c[0].features[:10])
 
 
+def _close_s(sim, opener):
+    return np.array([(i.labels != "wait").sum() / 10 for i in sim if i.meta["opener"] == opener])
+
+
 def test_dataset_shape_is_calibrated_to_the_paper(sim):
     n_frames = sum(len(i) for i in sim)
-    assert 24_000 <= n_frames <= 29_000  # paper: 26,675
+    assert 24_000 <= n_frames <= 30_000  # paper: 26,675
     labels = collections.Counter(lab for i in sim for lab in i.labels)
     assert labels["wait"] / n_frames == pytest.approx(0.48, abs=0.05)
-    assert labels["listen"] / n_frames == pytest.approx(0.25, abs=0.05)
-    assert labels["speak"] / n_frames == pytest.approx(0.27, abs=0.05)
+    # close phases of equal length for both openers: listen outnumbers speak
+    # as the user opens in 59 % (the paper: 25 % / 27 %, see docs/simulator.md)
+    assert labels["listen"] / labels["speak"] == pytest.approx(119 / 82, rel=0.15)
     assert sum(i.meta["gender"] == "female" for i in sim) == 88
     assert sum(i.meta["opener"] == "user" for i in sim) == round(0.59 * 201)
     test = [i for i in sim if i.meta["split"] == "test"]
     assert len(test) == 22 and sum(i.meta["gender"] == "female" for i in test) == 11
 
 
+def test_close_phase_length_does_not_give_the_opener_away(sim):
+    user, robot = _close_s(sim, "user"), _close_s(sim, "robot")
+    assert abs(user.mean() - robot.mean()) < 1.0 and abs(np.median(user) - np.median(robot)) < 1.0
+    paper = list(simulate(SimulationOptions(
+        n_interactions=120, behaviour=Behaviour(paper_close_lengths=True))))  # fmt: skip
+    assert _close_s(paper, "robot").mean() - _close_s(paper, "user").mean() > 2.0
+
+
 def test_labels_follow_the_annotation_rules(sim):
-    for inter in sim[:50]:
-        close = "listen" if inter.meta["opener"] == "user" else "speak"
-        labels = list(inter.labels)
-        first = labels.index(close)
-        assert set(labels[:first]) == {"wait"} and set(labels[first:]) == {close}
-        assert inter.utterance_frame is not None and inter.utterance_frame >= first
+    for inter in sim[:60]:
+        labels = "".join(lab[0] for lab in inter.labels)
+        if inter.meta["opener"] == "user":
+            assert re.fullmatch("w+l+", labels), labels
+            assert inter.utterance_frame >= labels.index("l")
+        else:  # the visitor waits in vain, then turns to leave: too late to greet
+            assert re.fullmatch("w+s+w+", labels), labels
+            assert inter.utterance_frame is None
+
+
+def test_a_visitor_who_waited_in_vain_turns_away_and_leaves(sim):
+    d = DistanceOptions()
+    for inter in [i for i in sim if i.meta["opener"] == "robot"][:20]:
+        end = np.flatnonzero(inter.labels == "speak")[-1]
+        face = inter.detected[:, 1]
+        assert face[end + 6 :].mean() < 0.5 * max(face[end - 10 : end].mean(), 0.2) + 0.05
+        assert np.isfinite(distance_m(inter.features, d)).all()
+
+
+def test_visitors_have_different_faces(sim):
+    def shape(inter):
+        k = np.flatnonzero(inter.detected[:, 1])[-1]
+        pts = inter.features[k, 132:1536].reshape(468, 3)[:, :2]
+        pts = pts - pts.mean(0)
+        return pts / np.linalg.norm(pts)
+
+    shapes = np.stack([shape(i) for i in sim[:30]])
+    spread = np.linalg.norm(shapes - shapes.mean(0), axis=(1, 2))
+    assert np.median(spread) > 0.02  # far above the jitter of one face (~0.005)
+
+
+def test_blendshapes_are_those_of_real_faces_at_rest(sim):
+    bs = np.concatenate([i.features[i.detected[:, 1], 1662:] for i in sim[:40]])
+    smile = bs[:, BLENDSHAPES.index("mouthSmileLeft")]
+    assert smile.mean() < 0.15  # real faces talking: 0.03; the astronaut's smile: 0.90
 
 
 def test_features_look_like_mediapipe(sim):

@@ -8,7 +8,16 @@ from sayhi.models._bundle import (
     save_bundle,
     train_bundle,
 )
+from sayhi.models._context import ContextOptions
 from sayhi.models._store import read_manifest, staged_folder, versions, write_manifest
+from sayhi.models._trees import TreeEnsemble
+from sayhi.models._window_model import (
+    WindowClassifier,
+    WindowOptions,
+    fit_window_classifier,
+    load_window_arrays,
+    save_window_arrays,
+)
 from sayhi.models.action import (
     ActionScorer,
     SearchOptions,
@@ -29,6 +38,9 @@ from sayhi.models.forecast import (
 
 __all__ = [
     "read_manifest", "staged_folder", "versions", "write_manifest",
+    # window classifier (sayhi's policy)
+    "ContextOptions", "TreeEnsemble", "WindowClassifier", "WindowOptions",
+    "fit_window_classifier", "load_window_arrays", "save_window_arrays",
     # bundle and action classifier
     "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",

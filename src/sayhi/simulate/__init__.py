@@ -20,6 +20,7 @@ import numpy as np
 from sayhi.data import Interaction, assign_splits
 from sayhi.errors import ConfigError
 from sayhi.simulate._render import Camera, render
+from sayhi.simulate._body import face_templates
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
 
 __all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario"]
@@ -76,7 +77,7 @@ def _exact(n: int, share: float, rng: np.random.Generator, yes, no) -> list:
 def simulate_one(seed, gender: str, opener: str, options: SimulationOptions):
     """Simulate one interaction; returns ``(features, detected, Scenario)``."""
     rng = np.random.default_rng(seed)
-    visitor = draw_visitor(rng, gender, opener, options.behaviour)
+    visitor = draw_visitor(rng, gender, opener, options.behaviour, n_faces=len(face_templates()[0]))
     scenario = play(rng, visitor, options.behaviour)
     features, detected = render(rng, scenario, options.camera)
     return features, detected, scenario

@@ -35,7 +35,7 @@ from sayhi.simulate._body import (
     REF_HEIGHT,
     RIGHT_ARM,
     RIGHT_LEG,
-    face_template,
+    face_templates,
     hand_template,
     pose_template,
 )
@@ -164,8 +164,10 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     body[:, HEAD_POINTS] = _about(body[:, HEAD_POINTS], pivot, head_rot)
 
     # ---- face mesh with jaw opening -----------------------------------------
-    mesh, base_bs = face_template()
-    mesh = mesh * s
+    meshes, real_bs = face_templates()
+    mix = np.asarray(v.face_mix)
+    mesh = np.einsum("k,kpd->pd", mix, meshes) * s  # a blend of real identities
+    mesh[:, 1] = (mesh[:, 1] - mesh[:, 1].mean()) * v.face_aspect + mesh[:, 1].mean()
     mouth_y = mesh[[61, 291], 1].mean()
     chin_y = mesh[152, 1]
     below = np.clip((mouth_y - mesh[:, 1]) / (mouth_y - chin_y), 0.0, 1.0)  # 0 above mouth
@@ -225,6 +227,10 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     out[:, FACE_SLICE] = np.stack([fx_, fy_, fz], -1).reshape(n, -1)
 
     # ---- blendshapes ------------------------------------------------------------
+    # The resting face: the median of the real faces' scores (one of them,
+    # the astronaut, smiles broadly for the photographer; visitors at the
+    # robot do not), varied per person.
+    base_bs = np.median(real_bs, axis=0)
     person = base_bs * rng.lognormal(0.0, 0.35, base_bs.shape)
     bs = np.broadcast_to(person, (n, 52)).copy()
     noise_sd = (0.012 + 0.02 * depth / 2.0)[:, None]

@@ -97,3 +97,12 @@ def _load_timing_model(folder: Path, smoothing: Smoothing | None) -> Policy:
 
 
 register_policy_loader("sayhi.timing-model", _load_timing_model)
+
+
+def _load_window_policy(folder: Path, smoothing: Smoothing | None) -> Policy:
+    from sayhi.timing._window_policy import load_window_policy
+
+    return load_window_policy(folder, smoothing)
+
+
+register_policy_loader("sayhi.window-policy", _load_window_policy)

@@ -1,0 +1,193 @@
+"""The window classifier: causal window and context features -> boosted trees.
+
+The classifier behind sayhi's own timing policy (``sayhi.timing``'s
+:class:`~sayhi.timing.WindowPolicy`): a PCA of the feature rows (fitted on
+the training frames), the causal window and context features of
+:mod:`sayhi.models._context`, and a ``HistGradientBoostingClassifier``
+exported to plain arrays (:class:`~sayhi.models._trees.TreeEnsemble`). It
+scores one frame in well under a millisecond and is stored as safetensors
+plus JSON: nothing in its folder can run code when loaded.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sayhi.errors import ConfigError, ModelError
+from sayhi.models._context import ContextOptions, ContextState, base_rows, context_features
+from sayhi.models._trees import TreeEnsemble
+from sayhi.schema import LABELS
+
+__all__ = ["WindowOptions", "WindowClassifier", "fit_window_classifier",
+           "save_window_arrays", "load_window_arrays"]  # fmt: skip
+
+ARRAYS = "window.safetensors"
+
+
+@dataclass(frozen=True)
+class WindowOptions:
+    """How to train the window classifier.
+
+    Parameters
+    ----------
+    n_components : int
+        PCA components of the feature rows.
+    context : ContextOptions
+    max_iter, learning_rate, max_depth, max_leaf_nodes, l2
+        Gradient boosting (scikit-learn's ``HistGradientBoostingClassifier``).
+    pca_frames : int
+        At most this many training frames fit the PCA.
+    seed : int
+    """
+
+    n_components: int = 24
+    context: ContextOptions = field(default_factory=ContextOptions)
+    max_iter: int = 150
+    learning_rate: float = 0.1
+    max_depth: int = 6
+    max_leaf_nodes: int = 31
+    l2: float = 1.0
+    pca_frames: int = 8000
+    seed: int = 0
+
+    def check(self) -> None:
+        """Raise ConfigError for settings that cannot train."""
+        for name in ("n_components", "max_iter", "max_depth", "pca_frames"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"window classifier: {name} must be at least 1, "
+                                  f"got {getattr(self, name)}")  # fmt: skip
+        if self.max_leaf_nodes < 2:
+            raise ConfigError(f"window classifier: max_leaf_nodes must be at least 2, "
+                              f"got {self.max_leaf_nodes}")  # fmt: skip
+        if not 0 < self.learning_rate <= 1:
+            raise ConfigError(f"window classifier: learning_rate must be in (0, 1], "
+                              f"got {self.learning_rate}")  # fmt: skip
+        c = self.context
+        if c.window < 1 or c.delta < 1 or c.recent < 1 or c.close_m <= 0:
+            raise ConfigError(f"window classifier: context window, delta and recent must be at "
+                              f"least 1 frame and close_m positive, got {c}")  # fmt: skip
+
+
+@dataclass
+class WindowClassifier:
+    """PCA + context features + tree ensemble; scores in ``LABELS`` order."""
+
+    mean: np.ndarray  # (1714,) float32
+    components: np.ndarray  # (K, 1714) float32
+    trees: TreeEnsemble
+    options: WindowOptions
+
+    def state(self) -> ContextState:
+        """A fresh streaming feature state for one visitor."""
+        return ContextState(len(self.components), self.options.context)
+
+    def base(self, row: np.ndarray) -> np.ndarray:
+        return base_rows(row, self.mean, self.components)[0]
+
+    def features(self, x: np.ndarray) -> np.ndarray:
+        """Feature vectors (N, F) of one whole interaction (as the stream computes them)."""
+        return context_features(x, self.mean, self.components, self.options.context)
+
+    def scores(self, x: np.ndarray) -> np.ndarray:
+        """Class probabilities (N, 3) of one whole interaction's rows (N, 1714)."""
+        return self.trees.predict_proba(self.features(x))
+
+
+def _pca(x: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    mean = x.mean(axis=0)
+    _, _, vt = np.linalg.svd(x - mean, full_matrices=False)
+    return mean.astype(np.float32), vt[:k].astype(np.float32)
+
+
+def fit_window_classifier(interactions: Sequence, options: WindowOptions = WindowOptions()
+                          ) -> WindowClassifier:  # fmt: skip
+    """Fit on the frames of ``interactions`` (each with features and labels).
+
+    Raises
+    ------
+    ConfigError
+        If the options cannot train, or a label of ``LABELS`` has no frame.
+    """
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    options.check()
+    y = np.concatenate([i.labels for i in interactions])
+    missing = [lab for lab in LABELS if lab not in set(y)]
+    if missing:
+        raise ConfigError(f"the training interactions have no frame labelled {missing}")
+    rng = np.random.default_rng(options.seed)
+    x_all = np.concatenate([i.features for i in interactions])
+    pick = rng.choice(len(x_all), min(len(x_all), options.pca_frames), replace=False)
+    mean, comps = _pca(x_all[np.sort(pick)].astype(np.float64), options.n_components)
+    del x_all
+    feats = np.concatenate([context_features(i.features, mean, comps, options.context)
+                            for i in interactions])  # fmt: skip
+    gb = HistGradientBoostingClassifier(
+        max_iter=options.max_iter, learning_rate=options.learning_rate,
+        max_depth=options.max_depth, max_leaf_nodes=options.max_leaf_nodes,
+        l2_regularization=options.l2, class_weight="balanced", early_stopping=False,
+        random_state=options.seed,
+    ).fit(feats, y)  # fmt: skip
+    if tuple(gb.classes_) != LABELS:
+        raise ModelError(f"classes {tuple(gb.classes_)} differ from {LABELS}")
+    return WindowClassifier(mean, comps, TreeEnsemble.from_sklearn(gb), options)
+
+
+def options_to_json(options: WindowOptions) -> dict:
+    return asdict(options)
+
+
+def options_from_json(raw: dict) -> WindowOptions:
+    try:
+        ctx = ContextOptions(**raw.get("context", {}))
+        return WindowOptions(**{**raw, "context": ctx})
+    except TypeError as exc:
+        raise ModelError(f"window classifier options are not valid ({exc})") from exc
+
+
+def save_window_arrays(model: WindowClassifier, folder: str | os.PathLike) -> dict:
+    """Write the arrays to ``folder/window.safetensors``; returns the manifest fields."""
+    from safetensors.numpy import save_file
+
+    arrays = {"pca_mean": model.mean, "pca_components": model.components}
+    arrays |= {f"trees.{k}": v for k, v in model.trees.arrays().items()}
+    save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(Path(folder, ARRAYS)))
+    return {"window": options_to_json(model.options), "tree_depth": model.trees.depth,
+            "n_trees": int(len(model.trees.feature))}  # fmt: skip
+
+
+def load_window_arrays(folder: str | os.PathLike, manifest: dict) -> WindowClassifier:
+    """Read what :func:`save_window_arrays` wrote.
+
+    Raises
+    ------
+    ModelError
+        If the arrays are missing, unreadable or inconsistent with the manifest.
+    """
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    path = Path(folder, ARRAYS)
+    try:
+        arrays = load_file(str(path))
+    except (FileNotFoundError, SafetensorError, OSError) as exc:
+        raise ModelError(f"'{path}' could not be read ({exc})") from exc
+    try:
+        options = options_from_json(manifest["window"])
+        trees = TreeEnsemble.from_arrays(
+            {k[len("trees."):]: v for k, v in arrays.items() if k.startswith("trees.")},
+            manifest["tree_depth"])  # fmt: skip
+        mean, comps = arrays["pca_mean"], arrays["pca_components"]
+    except KeyError as exc:
+        raise ModelError(f"'{path}' or its manifest lacks {exc}") from exc
+    model = WindowClassifier(mean, comps, trees, options)
+    if comps.shape != (options.n_components, len(mean)):
+        raise ModelError(f"'{path}': PCA components {comps.shape} do not match the manifest")
+    if trees.feature.max() >= model.state().n_features:
+        raise ModelError(f"'{path}': trees use features the window features do not have")
+    return model
