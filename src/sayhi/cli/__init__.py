@@ -14,6 +14,7 @@ from sayhi.errors import SayhiError
 
 # Registration by import (order = order in --help).
 from sayhi.cli import _pipeline  # noqa: E402,F401  isort: skip
+from sayhi.cli import _benchmark  # noqa: E402,F401  isort: skip
 from sayhi.cli import _data  # noqa: E402,F401  isort: skip
 from sayhi.cli import _features  # noqa: E402,F401  isort: skip
 from sayhi.cli import _labels  # noqa: E402,F401  isort: skip

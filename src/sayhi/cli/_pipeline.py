@@ -77,46 +77,92 @@ def simulate(
     console.print(f"dataset written to [bold]{path}[/bold]")
 
 
+from sayhi.evaluate._policy_training import PolicyOptions  # noqa: E402
+from sayhi.models._bundle import TrainOptions  # noqa: E402
+from sayhi.timing import Smoothing  # noqa: E402
+
+_T, _S = TrainOptions(), Smoothing()
+
+
 @app.command()
 def train(
     dataset: Path = typer.Argument(
         ..., help="Dataset folder (see `sayhi simulate`, `sayhi extract`)."
     ),
     out: Path = typer.Option(Path("sayhi-model"), "--out", "-o", help="Model folder to write."),
-    epochs: int = typer.Option(200, help="BlockRNN epochs (paper: 200)."),
-    forecaster: str = typer.Option("blockrnn", help="blockrnn, zero or constant (baselines)."),
-    action: str = typer.Option("svc", help="Action classifier: svc (paper's choice) or rf."),
-    groups: str = typer.Option("all", help="Feature groups, e.g. all, face, all+distance."),
+    policy: str = typer.Option(
+        "paper", help="paper (BlockRNN + action classifier) or window (sayhi's policy)."
+    ),
+    epochs: int = typer.Option(_T.epochs, help="BlockRNN epochs (paper: 200)."),
+    forecaster: str = typer.Option(_T.forecaster, help="blockrnn, zero or constant (baselines)."),
+    action: str = typer.Option(_T.action, help="Action classifier: svc (paper's choice) or rf."),
+    groups: str = typer.Option(_T.groups, help="Feature groups, e.g. all, face, all+distance."),
     grid: bool = typer.Option(False, "--grid/--no-grid", help="Grid search (paper's grid)."),
-    folds: int = typer.Option(10, help="Grouped CV folds of the grid search (paper: 10)."),
-    frame_step: int = typer.Option(1, help="Train the classifier on every k-th frame."),
+    folds: int = typer.Option(_T.search.folds, help="Grouped CV folds (paper: 10)."),
+    frame_step: int = typer.Option(_T.frame_step, help="Train the classifier on every k-th frame."),
     scheduler: str = typer.Option(None, help="Dask scheduler address for the grid search."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(_T.seed),
 ) -> None:
-    """Train a timing model (forecaster + action classifier) on a dataset's train split."""
+    """Train a timing policy on a dataset's train split.
+
+    ``--policy paper``: the paper's timing model (forecaster + action
+    classifier). ``--policy window``: sayhi's window classifier with a commit
+    rule tuned on grouped folds of the train split.
+    """
     from sayhi.data import open_dataset
-    from sayhi.models import SearchOptions, TrainOptions, save_bundle, train_bundle
+    from sayhi.errors import ConfigError
+
+    if policy not in ("paper", "window"):
+        raise ConfigError(f"--policy must be paper or window, got {policy!r}")
+    ds = open_dataset(dataset)
+    if policy == "window":
+        from dataclasses import replace
+
+        from sayhi.evaluate import train_policy
+        from sayhi.timing import save_window_policy
+
+        opts = PolicyOptions()
+        opts = replace(opts, window=replace(opts.window, seed=seed))
+        pol, record = train_policy(_train_split(ds), opts, _progress_printer())
+        record |= {"dataset": str(ds.root), "simulated": bool(ds.info.simulated)}
+        save_window_policy(pol, out, record)
+    else:
+        _train_paper(ds, out, epochs, forecaster, action, groups, grid, folds, frame_step,
+                     scheduler, seed)  # fmt: skip
+    console.print(f"model written to [bold]{out}[/bold]")
+
+
+def _train_split(ds) -> list:
+    from sayhi.errors import ConfigError
+
+    train = list(ds.interactions("train"))
+    if not train:
+        raise ConfigError(f"dataset '{ds.root}' has no interactions in split 'train'; assign "
+                          "splits with `sayhi dataset split`")  # fmt: skip
+    return train
+
+
+def _train_paper(ds, out, epochs, forecaster, action, groups, grid, folds, frame_step,
+                 scheduler, seed) -> None:  # fmt: skip
+    from sayhi.models import SearchOptions, save_bundle, train_bundle
     from sayhi.models.action import PAPER_GRIDS
 
-    ds = open_dataset(dataset)
-    backend = "loky"
+    search = SearchOptions(grid=PAPER_GRIDS[action] if grid and action in PAPER_GRIDS else None,
+                           folds=folds, n_jobs=-1, backend="dask" if scheduler else "loky")  # fmt: skip
+    opts = TrainOptions(forecaster=forecaster, epochs=epochs, action=action, groups=groups,
+                        search=search, frame_step=frame_step, seed=seed)  # fmt: skip
+    opts.check()
     client = None
     if scheduler:
         from distributed import Client
 
         client = Client(scheduler)
-        backend = "dask"
     try:
-        search = SearchOptions(grid=PAPER_GRIDS[action] if grid else None, folds=folds,
-                               n_jobs=-1, backend=backend)  # fmt: skip
-        opts = TrainOptions(forecaster=forecaster, epochs=epochs, action=action, groups=groups,
-                            search=search, frame_step=frame_step, seed=seed)  # fmt: skip
         bundle = train_bundle(ds, opts, _progress_printer())
     finally:
         if client is not None:
             client.close()
     save_bundle(bundle, out)
-    console.print(f"model written to [bold]{out}[/bold]")
 
 
 @app.command()
@@ -124,35 +170,34 @@ def evaluate(
     model: Path = typer.Argument(..., help="Model folder from `sayhi train` or `sayhi demo`."),
     dataset: Path = typer.Argument(..., help="Dataset folder."),
     split: str = typer.Option("test", help="Split to evaluate: test, train or all."),
-    min_dwell: int = typer.Option(1, help="Smoothing: frames a new action must persist."),
-    hysteresis: float = typer.Option(0.0, help="Smoothing: score margin to switch action."),
+    min_dwell: int = typer.Option(_S.min_dwell, help="Smoothing (paper's model): frames a new "
+                                  "action must persist."),
+    hysteresis: float = typer.Option(_S.hysteresis, help="Smoothing (paper's model): score "
+                                     "margin to switch action."),
+    n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
     out: Path = typer.Option(None, "--out", "-o", help="Write results.json here."),
 ) -> None:
-    """Run the timing classifier as deployed over a dataset and print Tables IV/V and events."""
+    """Run a policy (either kind of model folder) as deployed over a dataset.
+
+    Prints Tables IV/V, the label 5 frames ahead, and the event metrics with
+    95 % bootstrap intervals over interactions beside the Furhat rule (paired).
+    """
     from sayhi.data import open_dataset
-    from sayhi.evaluate._experiment import evaluate_runs
+    from sayhi.errors import DatasetError
+    from sayhi.evaluate import compare, comparison_rows, policy_runs, standard_rules
+    from sayhi.evaluate._experiment import evaluate_actions
     from sayhi.evaluate._metrics import PAPER_TABLE_IV, PAPER_TABLE_V
     from sayhi.evaluate.report import confusion_table, metrics_rows
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
-    from sayhi.models import ActionScorer, load_bundle
-    from sayhi.timing import Smoothing, TimingClassifier
+    from sayhi.timing import load_policy
 
-    bundle = load_bundle(model)
+    pol = load_policy(model, Smoothing(min_dwell, hysteresis))
     ds = open_dataset(dataset)
     inters = list(ds.interactions(None if split == "all" else split))
     if not inters:
-        from sayhi.errors import DatasetError
-
         raise DatasetError(f"dataset '{dataset}' has no interactions in split {split!r}")
-    tc = TimingClassifier(bundle.forecaster, ActionScorer(bundle.action))
-    runs = {}
-    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=console, transient=True) as bar:  # fmt: skip
-        task = bar.add_task("running the timing classifier", total=len(inters))
-        for inter in inters:
-            runs[inter.interaction_id] = tc.raw_scores(inter.features)[0]
-            bar.advance(task)
-    ev = evaluate_runs(runs, inters, Smoothing(min_dwell, hysteresis))
+    acted, _ = policy_runs(pol, inters)
+    ev = evaluate_actions(acted, inters)
     note = SIMULATED_NOTE if ds.info.simulated else ""
     now = ev["now"].to_json()
     console.print(confusion_table("Timing classifier confusion (ours (paper))", now["confusion_pred_by_true"],
@@ -161,14 +206,18 @@ def evaluate(
                         metrics_rows(now, PAPER_TABLE_V), note).rich())  # fmt: skip
     console.print(Table("Against the label 5 frames ahead", ["", "precision", "recall", "F1",
                         "accuracy"], metrics_rows(ev["ahead"].to_json(), None), note).rich())  # fmt: skip
-    events = ev["events"].to_json()
-    console.print(Table("Event metrics per interaction", ["metric", "value"],
-                        [[k, "–" if v is None else f"{v:.3g}"] for k, v in events.items()],
-                        note + " Rates are shares (0..1), times seconds.").rich())  # fmt: skip
+    name = f"{model.name} (as deployed)"
+    cmp = compare({ds.info.name or "dataset": inters}, standard_rules({name: pol}), name, n_boot)
+    cols, rows = comparison_rows(cmp)
+    console.print(Table("Event and frame metrics, 95 % bootstrap intervals over interactions",
+                        cols, rows, note + " Rates in %, times in s.").rich())  # fmt: skip
     if out:
+        from sayhi._atomic import atomic_write_bytes
+
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"now": now, "ahead": ev["ahead"].to_json(),
-                                   "events": ev["events"].to_json()}, indent=1))  # fmt: skip
+        atomic_write_bytes(out, json.dumps({"now": now, "ahead": ev["ahead"].to_json(),
+                                            "events": ev["events"].to_json(),
+                                            "comparison": cmp}, indent=1).encode())  # fmt: skip
         console.print(f"results written to [bold]{out}[/bold]")
 
 
@@ -193,9 +242,10 @@ def demo(
     """
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
-    from sayhi.evaluate._experiment import PRESETS, run_experiment
+    from sayhi.evaluate._experiment import PRESETS, compare_policies, run_experiment
     from sayhi.evaluate.report import experiment_tables, write_report
     from sayhi.models import save_bundle
+    from sayhi.timing import save_window_policy
 
     if quick and paper:
         raise ConfigError("--quick and --paper exclude each other")
@@ -208,12 +258,15 @@ def demo(
         _simulate_to(data_dir, preset.n_interactions, seed, None, preset.n_test, overwrite=True)
     ds = open_dataset(data_dir)
     result = run_experiment(ds, preset, say, seed=seed)
+    compare_policies(result, ds, preset, say, seed=seed)
     result.figures["seconds"]["demo_total"] = round(time.perf_counter() - t0, 1)
     for table in experiment_tables(result.figures):
         console.print(table.rich())
     report = write_report(result, out / "report")
     model = save_bundle(result.bundle, out / "model")
+    ours = save_window_policy(result.policy, out / "policy", result.policy_training)
     console.print(f"\nreport: [bold]{report / 'report.md'}[/bold]\nfigures: {report / 'figures'}"
-                  f"\nall figures as JSON: {report / 'results.json'}\nmodel: {model}"
+                  f"\nall figures as JSON: {report / 'results.json'}\nmodel (paper's pipeline): {model}"
+                  f"\nmodel (sayhi policy): {ours}"
                   f"\ndataset: {data_dir}\n(total {time.perf_counter() - t0:.0f} s; "
                   "all figures from simulated data)")  # fmt: skip

@@ -1,6 +1,11 @@
 """Evaluation: the paper's tables, event metrics, baselines, plots and reports."""
 
-from sayhi.evaluate._baselines import furhat_rule, median_wait_s, wait_then_speak
+from sayhi.evaluate._baselines import (
+    ShortcutBaseline,
+    furhat_rule,
+    median_wait_s,
+    wait_then_speak,
+)
 from sayhi.evaluate._bootstrap import (
     FIGURES,
     Interval,
@@ -9,6 +14,13 @@ from sayhi.evaluate._bootstrap import (
     concat_records,
     paired_difference,
     score_rule,
+)
+from sayhi.evaluate._compare import (
+    HEADLINE,
+    compare,
+    comparison_rows,
+    policy_runs,
+    standard_rules,
 )
 from sayhi.evaluate._events import (
     EventSummary,
@@ -26,8 +38,11 @@ from sayhi.evaluate._metrics import (
     confusion,
     report_from_confusion,
 )
+from sayhi.evaluate._policy_training import PolicyOptions, train_policy, tune_commit_rule
 
 __all__ = [
+    "HEADLINE", "compare", "comparison_rows", "policy_runs", "standard_rules",
+    "PolicyOptions", "ShortcutBaseline", "train_policy", "tune_commit_rule",
     "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
     "paired_difference", "score_rule",
     "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",

@@ -15,7 +15,7 @@ import numpy as np
 
 from sayhi.schema import FPS, DistanceOptions, distance_m
 
-__all__ = ["furhat_rule", "wait_then_speak", "median_wait_s"]
+__all__ = ["ShortcutBaseline", "furhat_rule", "wait_then_speak", "median_wait_s"]
 
 
 def furhat_rule(
@@ -39,3 +39,50 @@ def median_wait_s(label_arrays) -> float:
         idx = np.flatnonzero(np.asarray(labels, dtype=object) != "wait")
         firsts.append((idx[0] if len(idx) else len(labels)) / FPS)
     return float(np.median(firsts))
+
+
+def _shortcut_columns(features: np.ndarray, with_time: bool, close_m: float = 2.5) -> np.ndarray:
+    """Causal columns: distance proxy; with_time adds seconds since first within close_m."""
+    d = distance_m(features, DistanceOptions())
+    if not with_time:
+        return d[:, None]
+    near = d <= close_m
+    first = int(np.argmax(near)) if near.any() else len(d)
+    since = np.where(np.arange(len(d)) >= first, (np.arange(len(d)) - first) / FPS, -1.0)
+    return np.column_stack([d, since, np.minimum.accumulate(d)])
+
+
+class ShortcutBaseline:
+    """A depth-5 tree on the distance proxy alone, or with the time since the visitor came close.
+
+    A model that does not beat these has not learned body language: they can
+    only tell how near the visitor is and for how long.
+
+    Parameters
+    ----------
+    with_time : bool
+        Add seconds since the distance proxy first fell to 2.5 m, and the
+        nearest distance so far (both causal).
+    """
+
+    def __init__(self, with_time: bool = False, max_depth: int = 5):
+        self.with_time = with_time
+        self.max_depth = max_depth
+
+    @property
+    def name(self) -> str:
+        return ("shortcut: distance + time since close (tree)" if self.with_time
+                else "shortcut: distance only (tree)")  # fmt: skip
+
+    def fit(self, interactions) -> ShortcutBaseline:
+        from sklearn.tree import DecisionTreeClassifier
+
+        X = np.concatenate([_shortcut_columns(i.features, self.with_time) for i in interactions])
+        y = np.concatenate([i.labels for i in interactions])
+        self.tree_ = DecisionTreeClassifier(max_depth=self.max_depth, class_weight="balanced",
+                                            random_state=0).fit(X, y)  # fmt: skip
+        return self
+
+    def actions(self, features: np.ndarray) -> np.ndarray:
+        """Actions (str, N) for one interaction's rows (argmax per frame)."""
+        return self.tree_.predict(_shortcut_columns(features, self.with_time)).astype(object)

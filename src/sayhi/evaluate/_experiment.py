@@ -17,13 +17,16 @@ import numpy as np
 
 from sayhi.data import Dataset, class_distribution
 from sayhi.evaluate._baselines import furhat_rule, median_wait_s, wait_then_speak
+from sayhi.evaluate._compare import compare, standard_rules
 from sayhi.evaluate._events import interaction_events, summarise_events
 from sayhi.evaluate._metrics import confusion, report_from_confusion
+from sayhi.evaluate._policy_training import PolicyOptions, train_policy
 from sayhi.models import (
     ActionScorer,
     ModelBundle,
     SearchOptions,
     TrainOptions,
+    WindowOptions,
     forecast_errors,
     make_forecaster,
     search_action_classifier,
@@ -32,7 +35,8 @@ from sayhi.models.action import PAPER_GRIDS
 from sayhi.schema import LABELS
 from sayhi.timing import Smoothing, TimingClassifier, smooth
 
-__all__ = ["Preset", "PRESETS", "ExperimentResult", "run_experiment", "evaluate_runs"]
+__all__ = ["Preset", "PRESETS", "ExperimentResult", "run_experiment", "evaluate_runs",
+           "evaluate_actions", "compare_policies"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,11 @@ class Preset:
     rf_trees: int = 100
     smoothing_dwell: tuple[int, ...] = (1, 2, 3, 5, 8)
     smoothing_hysteresis: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3)
+    #: sayhi's policy, and the held-out simulated datasets (seeds x interactions).
+    policy: PolicyOptions = field(default_factory=PolicyOptions)
+    holdout_seeds: tuple[int, ...] = (1, 2, 3)
+    holdout_n: int = 60
+    n_boot: int = 1000
 
     def deviations(self) -> list[str]:
         """What this preset does differently from the paper (for the report)."""
@@ -83,7 +92,11 @@ class Preset:
 PRESETS = {
     "quick": Preset("quick", n_interactions=40, n_test=8, epochs=2, max_samples_per_ts=None,
                     frame_step=3, grid=False, rf_trees=30,
-                    smoothing_dwell=(1, 3), smoothing_hysteresis=(0.0, 0.2)),
+                    smoothing_dwell=(1, 3), smoothing_hysteresis=(0.0, 0.2),
+                    policy=PolicyOptions(window=WindowOptions(n_components=12, max_iter=30),
+                                         folds=2, min_close_s=(0.5, 1.5), evidence_frames=(10,),
+                                         threshold=(0.5, 0.6, 0.7), max_wait_s=(None, 4.0)),
+                    holdout_n=12, n_boot=200),
     "demo": Preset("demo", epochs=12, max_samples_per_ts=None, frame_step=2, grid=False),
     "paper": Preset("paper"),
 }  # fmt: skip
@@ -98,6 +111,8 @@ class ExperimentResult:
     figures: dict = field(default_factory=dict)
     timelines: list = field(default_factory=list)
     bundle: ModelBundle | None = None
+    policy: object = None  # sayhi's WindowPolicy, once compare_policies has run
+    policy_training: dict = field(default_factory=dict)
 
 
 def _seconds(t0: float) -> float:
@@ -106,16 +121,22 @@ def _seconds(t0: float) -> float:
 
 def evaluate_runs(runs: dict, test, smoothing: Smoothing = Smoothing()) -> dict:
     """Frame metrics (now and 5 frames ahead) and events for per-interaction scores."""
+    names = np.asarray(LABELS, dtype=object)
+    return evaluate_actions({i.interaction_id: names[smooth(runs[i.interaction_id], smoothing)]
+                             for i in test}, test)  # fmt: skip
+
+
+def evaluate_actions(actions: dict, test) -> dict:
+    """Frame metrics (now and 5 frames ahead) and events for per-interaction actions (str)."""
     y_now, y_ahead, p_now, p_ahead, events = [], [], [], [], []
     for inter in test:
-        scores = runs[inter.interaction_id]
-        actions = np.asarray(LABELS, dtype=object)[smooth(scores, smoothing)]
+        acts = actions[inter.interaction_id]
         y_now.append(inter.labels)
-        p_now.append(actions)
+        p_now.append(acts)
         y_ahead.append(inter.labels[5:])
-        p_ahead.append(actions[:-5])
+        p_ahead.append(acts[:-5])
         if inter.opener != "unknown":
-            events.append(interaction_events(inter.interaction_id, inter.opener, actions,
+            events.append(interaction_events(inter.interaction_id, inter.opener, acts,
                                              inter.labels, inter.utterance_frame))  # fmt: skip
     now = report_from_confusion(confusion(np.concatenate(y_now), np.concatenate(p_now)))
     ahead = report_from_confusion(confusion(np.concatenate(y_ahead), np.concatenate(p_ahead)))
@@ -280,3 +301,42 @@ def run_experiment(
             "scores": sc.tolist(), "utterance_frame": inter.utterance_frame,
         })  # fmt: skip
     return res
+
+
+PAPER_PIPELINE = "paper's pipeline (BlockRNN + SVC)"
+OURS = "sayhi policy (window classifier + commit rule)"
+
+
+def compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset,
+                     progress: Callable[[str], None] = print, seed: int = 0) -> None:  # fmt: skip
+    """Train sayhi's policy on the train split; compare it with the paper's pipeline.
+
+    Adds to ``res.figures["comparison"]``: every rule (both policies, the
+    classifier without its commit rule, the Furhat rule, the shortcut
+    baselines) on the test split and on freshly simulated held-out datasets
+    (``preset.holdout_seeds`` x ``preset.holdout_n``), figures with 95 %
+    bootstrap intervals, paired differences against the paper's pipeline.
+    """
+    from sayhi.simulate import SimulationOptions, simulate
+
+    train = list(ds.interactions("train"))
+    test = list(ds.interactions("test"))
+    times = res.figures.setdefault("seconds", {})
+    t0 = time.perf_counter()
+    policy_opts = replace(preset.policy, window=replace(preset.policy.window, seed=seed))
+    res.policy, res.policy_training = train_policy(train, policy_opts, progress)
+    times["train_sayhi_policy"] = _seconds(t0)
+    paper = TimingClassifier(res.bundle.forecaster, ActionScorer(res.bundle.action))
+    rules = standard_rules({PAPER_PIPELINE: paper, OURS: res.policy}, train)
+    held = {f"seed {s}": [i for i in simulate(SimulationOptions(
+        n_interactions=preset.holdout_n, n_test=1, seed=s))] for s in preset.holdout_seeds}  # fmt: skip
+    out = res.figures.setdefault("comparison", {})
+    t0 = time.perf_counter()
+    progress(f"comparing on the {len(test)} test interactions")
+    out["test split"] = compare({"test": test}, rules, PAPER_PIPELINE, preset.n_boot, seed)
+    progress(f"comparing on {len(held)} held-out simulated datasets of {preset.holdout_n} "
+             "interactions")  # fmt: skip
+    out["held-out seeds"] = compare(held, rules, PAPER_PIPELINE, preset.n_boot, seed)
+    times["compare_policies"] = _seconds(t0)
+    res.figures["sayhi_policy"] = {"commit_rule": res.policy.rule.__dict__,
+                                   "training": res.policy_training}  # fmt: skip

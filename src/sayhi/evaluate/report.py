@@ -10,6 +10,7 @@ import numpy as np
 
 from sayhi._atomic import staged_folder
 from sayhi.data import ClassDistribution
+from sayhi.evaluate._compare import comparison_rows
 from sayhi.evaluate._metrics import (
     PAPER_FORECAST_RMSE,
     PAPER_TABLE_II,
@@ -122,6 +123,14 @@ def experiment_tables(fig: dict) -> list[Table]:
                         ["dwell", "hysteresis", "accuracy", "macro F1", "ready", "collision",
                          "median delay"], rows,
                         note + " Sensitivity on the test set; not used to select a model."))  # fmt: skip
+    for where, cmp in fig.get("comparison", {}).items():
+        cols, rows = comparison_rows(cmp)
+        sets = ", ".join(f"{d} ({n})" for d, n in cmp["datasets"].items())
+        tables.append(Table(f"Policies side by side, {where}: {sets} interactions", cols, rows,
+                            note + " Value [95 % bootstrap interval over interactions]; rates in %,"
+                            " times in s; over several datasets the mean of the per-dataset "
+                            "figures. Paired rows: the difference on the same resampled "
+                            "interactions."))  # fmt: skip
     return tables
 
 

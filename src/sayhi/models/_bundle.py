@@ -83,6 +83,22 @@ class TrainOptions:
     frame_step: int = 1
     seed: int = 0
 
+    def check(self) -> None:
+        """Raise ConfigError for options that cannot train (before anything trains)."""
+        from sayhi.schema import parse_groups
+
+        if self.forecaster not in ("blockrnn", "zero", "constant"):
+            raise ConfigError(f"unknown forecaster {self.forecaster!r}; use blockrnn, zero or "
+                              "constant")  # fmt: skip
+        for name in ("epochs", "hidden_dim", "batch_size", "frame_step"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.action not in ("svc", "rf"):
+            raise ConfigError(f"unknown action classifier {self.action!r}; use svc or rf")
+        if self.search.grid is not None and self.search.folds < 2:
+            raise ConfigError(f"folds must be at least 2, got {self.search.folds}")
+        parse_groups(self.groups)
+
 
 def make_forecaster(opts: TrainOptions):
     if opts.forecaster == "blockrnn":
@@ -100,7 +116,15 @@ def make_forecaster(opts: TrainOptions):
 def train_bundle(
     dataset, opts: TrainOptions, progress: Callable[[str], None] = print
 ) -> ModelBundle:
-    """Train a forecaster and an action classifier on a dataset's train split."""
+    """Train a forecaster and an action classifier on a dataset's train split.
+
+    Raises
+    ------
+    ConfigError
+        For options that cannot train (checked before any training) or a
+        train split without every label.
+    """
+    opts.check()
     train = list(dataset.interactions("train"))
     if not train:
         raise ConfigError(

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from sayhi.errors import NotFittedError, SchemaError
+from sayhi.errors import ConfigError, NotFittedError, SchemaError
 
 __all__ = [
     "BlockRNNForecaster",
@@ -123,9 +123,9 @@ class Forecaster(BaseEstimator):
         for name in ("input_chunk_length", "output_chunk_length"):
             value = getattr(self, name)
             if not isinstance(value, int | np.integer) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
         if self.input_chunk_length < self.min_input_length:
-            raise ValueError(
+            raise ConfigError(
                 f"{type(self).__name__} needs input_chunk_length >= {self.min_input_length}, "
                 f"got {self.input_chunk_length}"
             )
@@ -301,22 +301,22 @@ class BlockRNNForecaster(Forecaster):
         from sayhi.models._forecast_net import RNN_KINDS
 
         if self.model not in RNN_KINDS:
-            raise ValueError(f"model must be one of {RNN_KINDS}, got {self.model!r}")
+            raise ConfigError(f"model must be one of {RNN_KINDS}, got {self.model!r}")
         for name in ("hidden_dim", "n_rnn_layers", "n_epochs", "batch_size"):
             value = getattr(self, name)
             if not isinstance(value, int | np.integer) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
         if self.max_samples_per_ts is not None and self.max_samples_per_ts < 1:
-            raise ValueError(
+            raise ConfigError(
                 f"max_samples_per_ts must be a positive integer or None, got "
                 f"{self.max_samples_per_ts!r}"
             )
         if self.n_threads is not None and self.n_threads < 1:
-            raise ValueError(
+            raise ConfigError(
                 f"n_threads must be a positive integer or None, got {self.n_threads!r}"
             )
         if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout!r}")
+            raise ConfigError(f"dropout must be in [0, 1), got {self.dropout!r}")
 
     def _fit(self, series: list[np.ndarray], val_series: list[np.ndarray] | None) -> None:
         from sayhi.models._forecast_darts import fit_block_rnn
@@ -326,7 +326,7 @@ class BlockRNNForecaster(Forecaster):
         # darts cannot cut a training window from a shorter interaction.
         train = [s for s in series if len(s) >= need]
         if not train:
-            raise ValueError(
+            raise ConfigError(
                 f"no interaction has the {need} frames (input_chunk_length + "
                 f"output_chunk_length) that one training window needs"
             )
@@ -379,7 +379,7 @@ def _check_series(
         series = [series]
     out = [np.asarray(s, dtype=np.float32) for s in series]
     if not out:
-        raise ValueError(f"{name} is empty; pass one (N, C) array per interaction")
+        raise ConfigError(f"{name} is empty; pass one (N, C) array per interaction")
     if n_features is None:
         n_features = out[0].shape[1] if out[0].ndim == 2 else -1
     for i, s in enumerate(out):

@@ -18,6 +18,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from sayhi.errors import ConfigError
+
 __all__ = ["BlockRNNNet", "RNN_KINDS"]
 
 RNN_KINDS = ("RNN", "LSTM", "GRU")
@@ -61,7 +63,7 @@ class BlockRNNNet(nn.Module):
     ):
         super().__init__()
         if rnn not in RNN_KINDS:
-            raise ValueError(f"rnn must be one of {RNN_KINDS}, got {rnn!r}")
+            raise ConfigError(f"rnn must be one of {RNN_KINDS}, got {rnn!r}")
         self.n_features = n_features
         self.input_chunk_length = input_chunk_length
         self.output_chunk_length = output_chunk_length

@@ -42,22 +42,31 @@ class WindowOptions:
         Gradient boosting (scikit-learn's ``HistGradientBoostingClassifier``).
     pca_frames : int
         At most this many training frames fit the PCA.
+    frame_step : int
+        The trees learn from every ``frame_step``-th frame (features are
+        computed on every frame; neighbouring frames are near copies).
+    threads : int
+        Threads of the tree fit (more than the free cores slows it down
+        many times over on a shared machine).
     seed : int
     """
 
     n_components: int = 24
     context: ContextOptions = field(default_factory=ContextOptions)
-    max_iter: int = 150
+    max_iter: int = 80
     learning_rate: float = 0.1
     max_depth: int = 6
     max_leaf_nodes: int = 31
     l2: float = 1.0
     pca_frames: int = 8000
+    frame_step: int = 2
+    threads: int = 1
     seed: int = 0
 
     def check(self) -> None:
         """Raise ConfigError for settings that cannot train."""
-        for name in ("n_components", "max_iter", "max_depth", "pca_frames"):
+        for name in ("n_components", "max_iter", "max_depth", "pca_frames", "frame_step",
+                     "threads"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"window classifier: {name} must be at least 1, "
                                   f"got {getattr(self, name)}")  # fmt: skip
@@ -98,10 +107,12 @@ class WindowClassifier:
         return self.trees.predict_proba(self.features(x))
 
 
-def _pca(x: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+def _pca(x: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    from sklearn.utils.extmath import randomized_svd
+
     mean = x.mean(axis=0)
-    _, _, vt = np.linalg.svd(x - mean, full_matrices=False)
-    return mean.astype(np.float32), vt[:k].astype(np.float32)
+    _, _, vt = randomized_svd(x - mean, k, random_state=seed)  # -> (k, C)
+    return mean.astype(np.float32), vt.astype(np.float32)
 
 
 def fit_window_classifier(interactions: Sequence, options: WindowOptions = WindowOptions()
@@ -113,9 +124,14 @@ def fit_window_classifier(interactions: Sequence, options: WindowOptions = Windo
     ConfigError
         If the options cannot train, or a label of ``LABELS`` has no frame.
     """
-    from sklearn.ensemble import HistGradientBoostingClassifier
+    from threadpoolctl import threadpool_limits
 
     options.check()
+    with threadpool_limits(options.threads):
+        return _fit(interactions, options)
+
+
+def _fit(interactions: Sequence, options: WindowOptions) -> WindowClassifier:
     y = np.concatenate([i.labels for i in interactions])
     missing = [lab for lab in LABELS if lab not in set(y)]
     if missing:
@@ -123,19 +139,28 @@ def fit_window_classifier(interactions: Sequence, options: WindowOptions = Windo
     rng = np.random.default_rng(options.seed)
     x_all = np.concatenate([i.features for i in interactions])
     pick = rng.choice(len(x_all), min(len(x_all), options.pca_frames), replace=False)
-    mean, comps = _pca(x_all[np.sort(pick)].astype(np.float64), options.n_components)
+    mean, comps = _pca(x_all[np.sort(pick)].astype(np.float64), options.n_components,
+                       options.seed)
     del x_all
-    feats = np.concatenate([context_features(i.features, mean, comps, options.context)
+    step = slice(None, None, options.frame_step)
+    feats = np.concatenate([context_features(i.features, mean, comps, options.context)[step]
                             for i in interactions])  # fmt: skip
-    gb = HistGradientBoostingClassifier(
+    y = np.concatenate([i.labels[step] for i in interactions])
+    gb = _boosting(options).fit(feats, y)
+    if tuple(gb.classes_) != LABELS:
+        raise ModelError(f"classes {tuple(gb.classes_)} differ from {LABELS}")
+    return WindowClassifier(mean, comps, TreeEnsemble.from_sklearn(gb), options)
+
+
+def _boosting(options: WindowOptions):
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    return HistGradientBoostingClassifier(
         max_iter=options.max_iter, learning_rate=options.learning_rate,
         max_depth=options.max_depth, max_leaf_nodes=options.max_leaf_nodes,
         l2_regularization=options.l2, class_weight="balanced", early_stopping=False,
         random_state=options.seed,
-    ).fit(feats, y)  # fmt: skip
-    if tuple(gb.classes_) != LABELS:
-        raise ModelError(f"classes {tuple(gb.classes_)} differ from {LABELS}")
-    return WindowClassifier(mean, comps, TreeEnsemble.from_sklearn(gb), options)
+    )  # fmt: skip
 
 
 def options_to_json(options: WindowOptions) -> dict:

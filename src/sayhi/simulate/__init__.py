@@ -19,8 +19,8 @@ import numpy as np
 
 from sayhi.data import Interaction, assign_splits
 from sayhi.errors import ConfigError
-from sayhi.simulate._render import Camera, render
 from sayhi.simulate._body import face_templates
+from sayhi.simulate._render import Camera, render
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
 
 __all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario"]

@@ -28,7 +28,7 @@ import numpy as np
 
 from sayhi.errors import ConfigError, SchemaError
 from sayhi.schema import FPS, LABELS, N_FEATURES
-from sayhi.timing._classifier import Decision
+from sayhi.timing._classifier import Decision, TimingRun
 
 __all__ = ["CommitRule", "WindowPolicy", "commit_actions"]
 
@@ -153,10 +153,10 @@ class WindowPolicy:
         self._frame += 1
         return decision
 
-    def run(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Scores (N, 3) and action indices (N,) of a whole recorded interaction."""
+    def run(self, features: np.ndarray) -> TimingRun:
+        """Actions and scores of a whole recorded interaction (the same as calling ``step``)."""
         scores = self.classifier.scores(features)
-        return scores, commit_actions(scores, self.rule)
+        return TimingRun(commit_actions(scores, self.rule), scores, np.zeros(len(scores), bool))
 
 
 KIND = "sayhi.window-policy"

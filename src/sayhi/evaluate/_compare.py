@@ -1,0 +1,133 @@
+"""Decision rules side by side on the same interactions, with intervals (pure).
+
+A *rule* here is anything that gives each interaction its decided actions
+(str, N): a policy run as deployed, a baseline. :func:`compare` scores every
+rule on the same interactions (one or several datasets), bootstraps every
+figure, and takes paired differences against a reference rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from sayhi.evaluate._bootstrap import (
+    bootstrap_figures,
+    concat_records,
+    paired_difference,
+    score_rule,
+)
+from sayhi.schema import LABELS
+
+__all__ = ["policy_runs", "compare", "comparison_rows", "standard_rules", "HEADLINE"]
+
+#: The figures a comparison table shows, in order (event metrics first).
+HEADLINE = ("collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "missed_rate",
+            "macro_f1", "accuracy", "listen_recall", "speak_recall")  # fmt: skip
+_NAMES = np.asarray(LABELS, dtype=object)
+
+
+def policy_runs(policy, interactions: Sequence) -> tuple[dict, dict]:
+    """Run a policy over interactions as deployed (a fresh visitor each).
+
+    Returns ``(acted, raw)``: per interaction id the actions after the
+    policy's own decision rule, and the plain argmax of its scores.
+    """
+    acted, raw = {}, {}
+    for inter in interactions:
+        if hasattr(policy, "run"):
+            run = policy.run(inter.features)
+            actions, scores = run.actions, run.scores
+        else:  # any Policy: step through the frames
+            policy.reset()
+            decisions = [policy.step(row) for row in inter.features]
+            actions = np.array([LABELS.index(d.action) for d in decisions])
+            scores = np.stack([d.scores for d in decisions])
+        acted[inter.interaction_id] = _NAMES[actions]
+        raw[inter.interaction_id] = _NAMES[np.argmax(scores, axis=1)]
+    return acted, raw
+
+
+def compare(datasets: dict[str, Sequence], rules: dict[str, Callable], reference: str,
+            n_boot: int = 1000, seed: int = 0) -> dict:  # fmt: skip
+    """Score rules on the interactions of each dataset; figures, intervals, paired differences.
+
+    Parameters
+    ----------
+    datasets : dict
+        Dataset name -> its (held-out) interactions.
+    rules : dict
+        Rule name -> ``f(dataset_name, interactions) -> {interaction_id: actions}``.
+    reference : str
+        The rule the others are compared with (paired).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``{"datasets": {name: n}, "rules": {rule: {figure: interval}},
+        "vs_reference": {rule: {figure: interval of the difference}}}``.
+    """
+    records = {}
+    for name, rule in rules.items():
+        parts = [score_rule(inters, rule(d, inters), dataset=d) for d, inters in datasets.items()]
+        records[name] = concat_records(parts)
+    out = {"datasets": {d: len(i) for d, i in datasets.items()}, "reference": reference,
+           "n_boot": n_boot, "rules": {}, "vs_reference": {}}  # fmt: skip
+    for name, rec in records.items():
+        out["rules"][name] = {k: v.to_json() for k, v in bootstrap_figures(rec, n_boot, seed).items()}
+        if name != reference:
+            diff = paired_difference(rec, records[reference], n_boot, seed)
+            out["vs_reference"][name] = {k: v.to_json() for k, v in diff.items()}
+    return out
+
+
+def _fmt(iv: dict, figure: str, signed: bool = False) -> str:
+    if iv["value"] is None:
+        return "–"
+    seconds = figure.endswith("_s")
+    f = (lambda x: f"{x:+.1f}" if signed else f"{x:.1f}") if seconds else (
+        lambda x: f"{100 * x:+.1f}" if signed else f"{100 * x:.1f}")  # fmt: skip
+    if iv["low"] is None:
+        return f(iv["value"])
+    return f"{f(iv['value'])} [{f(iv['low'])}, {f(iv['high'])}]"
+
+
+def comparison_rows(result: dict, figures: Sequence[str] = HEADLINE) -> tuple[list, list]:
+    """Columns and rows of a comparison table (rates in %, times in s, 95 % intervals)."""
+    cols = ["rule", *[f.replace("_rate", "").replace("_s", " (s)").replace("_", " ")
+                      for f in figures]]  # fmt: skip
+    rows = [[name, *[_fmt(figs[f], f) for f in figures]] for name, figs in result["rules"].items()]
+    for name, figs in result["vs_reference"].items():
+        rows.append([f"{name} − {result['reference']} (paired)",
+                     *[_fmt(figs[f], f, signed=True) for f in figures]])  # fmt: skip
+    return cols, rows
+
+
+
+def standard_rules(policies: dict, train: Sequence | None = None) -> dict[str, Callable]:
+    """Rules for :func:`compare`: each policy as deployed, its classifier's argmax where it
+    differs, the Furhat rule and, given training interactions, the shortcut baselines."""
+    from sayhi.evaluate._baselines import ShortcutBaseline, furhat_rule
+
+    cache: dict = {}
+
+    def runs(name, d, inters):
+        if (name, d) not in cache:
+            cache[(name, d)] = policy_runs(policies[name], inters)
+        return cache[(name, d)]
+
+    rules: dict[str, Callable] = {}
+    for name, policy in policies.items():
+        rules[name] = lambda d, inters, name=name: runs(name, d, inters)[0]
+        if hasattr(policy, "rule"):  # a commit rule: show its classifier alone too
+            rules[f"{name}: classifier argmax (no commit rule)"] = (
+                lambda d, inters, name=name: runs(name, d, inters)[1])  # fmt: skip
+    rules["Furhat rule (distance proxy < 1 m -> speak)"] = lambda d, inters: {
+        i.interaction_id: furhat_rule(i.features, 1.0) for i in inters}  # fmt: skip
+    if train is not None:
+        for with_time in (False, True):
+            base = ShortcutBaseline(with_time).fit(train)
+            rules[base.name] = lambda d, inters, base=base: {
+                i.interaction_id: base.actions(i.features) for i in inters}  # fmt: skip
+    return rules

@@ -1,0 +1,116 @@
+"""sayhi's window policy: trees as arrays, streaming = batch, model folder, commit rule."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sayhi.errors import ConfigError, ModelError
+from sayhi.evaluate import PolicyOptions, train_policy
+from sayhi.models import TreeEnsemble, WindowOptions, fit_window_classifier
+from sayhi.schema import LABELS
+from sayhi.simulate import SimulationOptions, simulate
+from sayhi.timing import (
+    CommitRule,
+    WindowPolicy,
+    commit_actions,
+    load_policy,
+    save_window_policy,
+)
+
+SMALL = WindowOptions(n_components=6, max_iter=8, frame_step=4, pca_frames=500)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return list(simulate(SimulationOptions(n_interactions=10, n_test=3, seed=3)))
+
+
+@pytest.fixture(scope="module")
+def model(sim):
+    return fit_window_classifier([i for i in sim if i.meta["split"] == "train"], SMALL)
+
+
+def test_exported_trees_give_sklearns_probabilities():
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(600, 7))
+    y = np.array(LABELS)[(X[:, 0] > 0).astype(int) + (X[:, 1] > 0.5)]
+    gb = HistGradientBoostingClassifier(max_iter=20, max_depth=4).fit(X, y)
+    trees = TreeEnsemble.from_sklearn(gb)
+    Xt = rng.normal(size=(50, 7))
+    assert np.allclose(trees.predict_proba(Xt), gb.predict_proba(Xt), atol=1e-9)
+    again = TreeEnsemble.from_arrays(trees.arrays(), trees.depth)
+    assert np.allclose(again.predict_proba(Xt), gb.predict_proba(Xt), atol=1e-9)
+
+
+def test_streaming_steps_equal_the_batch_run(sim, model):
+    policy = WindowPolicy(model, CommitRule(min_close_s=0.5, evidence_frames=5, threshold=0.55,
+                                            max_wait_s=3.0))  # fmt: skip
+    for inter in sim[:3]:
+        run = policy.run(inter.features)
+        policy.reset()
+        steps = [policy.step(row) for row in inter.features]
+        assert [d.action for d in steps] == list(run.labels)
+        assert np.allclose(np.stack([d.scores for d in steps]), run.scores, atol=1e-6)
+
+
+def test_commit_rule_greets_once_and_never_takes_it_back():
+    scores = np.tile([0.1, 0.1, 0.8], (40, 1))  # far
+    scores[10:] = [0.45, 0.45, 0.1]  # close, undecided
+    scores[25:30] = [0.1, 0.8, 0.1]  # speak evidence
+    scores[30:] = [0.8, 0.1, 0.1]  # would listen again
+    acts = np.asarray(LABELS)[commit_actions(scores, CommitRule(1.0, 3, 0.6, None))]
+    assert set(acts[:11]) == {"wait"} and set(acts[12:25]) == {"listen"}
+    first = list(acts).index("speak")
+    assert 25 <= first <= 27 and set(acts[first:]) == {"speak"}
+    # without evidence, max_wait_s greets 2 s after the visitor came close
+    flat = scores.copy()
+    flat[25:30] = [0.45, 0.45, 0.1]
+    acts = np.asarray(LABELS)[commit_actions(flat, CommitRule(1.0, 3, 0.6, 2.0))]
+    assert list(acts).index("speak") in (31, 32, 33)
+
+
+def test_policy_folder_round_trips_through_load_policy(tmp_path, sim, model):
+    policy = WindowPolicy(model, CommitRule(0.5, 10, 0.6, 4.0))
+    folder = save_window_policy(policy, tmp_path / "pol", {"note": "test"})
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["kind"] == "sayhi.window-policy" and manifest["commit_rule"]["max_wait_s"] == 4.0
+    assert sorted(p.name for p in folder.iterdir()) == ["manifest.json", "window.safetensors"]
+    loaded = load_policy(folder)
+    x = sim[0].features
+    assert np.array_equal(loaded.run(x).actions, policy.run(x).actions)
+    assert loaded.step(x[0]).action in LABELS
+
+
+def test_damaged_policy_folders_are_refused(tmp_path, model):
+    folder = save_window_policy(WindowPolicy(model), tmp_path / "pol")
+    (folder / "window.safetensors").write_bytes(b"not safetensors")
+    with pytest.raises(ModelError, match="could not be read"):
+        load_policy(folder)
+    folder = save_window_policy(WindowPolicy(model), tmp_path / "pol2")
+    m = json.loads((folder / "manifest.json").read_text())
+    m["commit_rule"]["threshold"] = 7
+    (folder / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelError, match="commit rule"):
+        load_policy(folder)
+
+
+def test_commit_rule_is_tuned_on_training_folds_only(sim):
+    train = [i for i in sim if i.meta["split"] == "train"]
+    opts = PolicyOptions(window=SMALL, folds=2, min_close_s=(0.5,), evidence_frames=(5,),
+                         threshold=(0.5, 0.7), max_wait_s=(None,))  # fmt: skip
+    policy, record = train_policy(train, opts, progress=lambda m: None)
+    assert record["n_interactions"] == len(train) and record["commit_rule_tuning"]["n_rules"] == 2
+    assert policy.rule.threshold in (0.5, 0.7)
+
+
+@pytest.mark.parametrize("opts, message", [
+    (PolicyOptions(folds=1), "folds must be at least 2"),
+    (PolicyOptions(window=WindowOptions(max_iter=0)), "max_iter must be at least 1"),
+    (PolicyOptions(threshold=()), "grid is empty"),
+])  # fmt: skip
+def test_bad_policy_options_fail_before_training(opts, message):
+    with pytest.raises(ConfigError, match=message):
+        train_policy([], opts, progress=lambda m: None)
