@@ -77,3 +77,52 @@ def test_model_of_another_schema_is_refused(tmp_path, capsys, interactions):
     assert main(["evaluate", str(model), str(root)]) == 2
     err = _err(capsys)
     assert "trained on feature schema 'mediapipe-1682-xyz'" in err and "retrain" in err
+
+
+@pytest.fixture(scope="module")
+def small_sim(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sim") / "ds"
+    assert main(["simulate", "--out", str(root), "--n", "12", "--n-test", "4", "--seed", "4"]) == 0
+    return root
+
+
+def test_train_checks_options_before_training(small_sim, tmp_path, capsys):
+    assert main(["train", str(small_sim), "--out", str(tmp_path / "m"), "--groups", "bogus"]) == 2
+    err = _err(capsys)
+    assert "unknown feature group 'bogus'" in err and "training forecaster" not in (
+        capsys.readouterr().out)  # fmt: skip
+    assert main(["train", str(small_sim), "--out", str(tmp_path / "m"), "--epochs", "0"]) == 2
+    assert "epochs must be at least 1, got 0" in _err(capsys)
+    assert main(["train", str(small_sim), "--out", str(tmp_path / "m"), "--policy", "magic"]) == 2
+    assert "--policy must be paper or window" in _err(capsys)
+    assert not (tmp_path / "m").exists()
+
+
+def test_window_policy_trains_evaluates_and_benchmarks(small_sim, tmp_path, capsys):
+    pol = tmp_path / "pol"
+    assert main(["train", str(small_sim), "--out", str(pol), "--policy", "window",
+                 "--max-iter", "10", "--folds", "2"]) == 0  # fmt: skip
+    assert json.loads((pol / "manifest.json").read_text())["kind"] == "sayhi.window-policy"
+    assert main(["evaluate", str(pol), str(small_sim), "--n-boot", "50",
+                 "--out", str(tmp_path / "ev.json")]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "bootstrap" in out and "Furhat" in out
+    ev = json.loads((tmp_path / "ev.json").read_text())
+    n_test = sum(map(sum, ev["now"]["confusion_pred_by_true"]))
+    assert n_test == sum(len(pd.read_parquet(p)) for p in (small_sim / "interactions").glob("*")
+                         if p.stem in set(pd.read_csv(small_sim / "manifest.csv").query(
+                             "split == 'test'").interaction_id))  # fmt: skip
+    figs = ev["comparison"]["rules"]["pol (as deployed)"]
+    assert figs["macro_f1"]["low"] <= figs["macro_f1"]["value"] <= figs["macro_f1"]["high"]
+    assert main(["benchmark", str(pol), "--seed", "7", "--seed", "8", "--n", "4",
+                 "--train", str(small_sim), "--n-boot", "20", "--out", str(tmp_path / "b.json")]) == 0  # fmt: skip
+    res = json.loads((tmp_path / "b.json").read_text())
+    assert res["datasets"] == {"seed 7": 4, "seed 8": 4}
+    assert "shortcut: distance + time" in res["rules"] and "Δ" not in res["reference"]
+
+
+def test_evaluate_refuses_a_folder_that_is_no_policy(small_sim, tmp_path, capsys):
+    (tmp_path / "m").mkdir()
+    (tmp_path / "m" / "manifest.json").write_text(json.dumps({"kind": "sayhi.forecaster"}))
+    assert main(["evaluate", str(tmp_path / "m"), str(small_sim)]) == 2
+    assert "which is not a policy" in _err(capsys)

@@ -81,7 +81,7 @@ from sayhi.evaluate._policy_training import PolicyOptions  # noqa: E402
 from sayhi.models._bundle import TrainOptions  # noqa: E402
 from sayhi.timing import Smoothing  # noqa: E402
 
-_T, _S = TrainOptions(), Smoothing()
+_T, _S, _P = TrainOptions(), Smoothing(), PolicyOptions()
 
 
 @app.command()
@@ -98,7 +98,10 @@ def train(
     action: str = typer.Option(_T.action, help="Action classifier: svc (paper's choice) or rf."),
     groups: str = typer.Option(_T.groups, help="Feature groups, e.g. all, face, all+distance."),
     grid: bool = typer.Option(False, "--grid/--no-grid", help="Grid search (paper's grid)."),
-    folds: int = typer.Option(_T.search.folds, help="Grouped CV folds (paper: 10)."),
+    folds: int = typer.Option(None, help=f"Grouped CV folds: of the grid search (default "
+                              f"{_T.search.folds}, the paper's) or of the window policy's "
+                              f"commit-rule tuning (default {_P.folds})."),
+    max_iter: int = typer.Option(_P.window.max_iter, help="Window policy: boosting iterations."),
     frame_step: int = typer.Option(_T.frame_step, help="Train the classifier on every k-th frame."),
     scheduler: str = typer.Option(None, help="Dask scheduler address for the grid search."),
     seed: int = typer.Option(_T.seed),
@@ -121,14 +124,14 @@ def train(
         from sayhi.evaluate import train_policy
         from sayhi.timing import save_window_policy
 
-        opts = PolicyOptions()
-        opts = replace(opts, window=replace(opts.window, seed=seed))
+        opts = replace(_P, folds=folds or _P.folds,
+                       window=replace(_P.window, seed=seed, max_iter=max_iter))
         pol, record = train_policy(_train_split(ds), opts, _progress_printer())
         record |= {"dataset": str(ds.root), "simulated": bool(ds.info.simulated)}
         save_window_policy(pol, out, record)
     else:
-        _train_paper(ds, out, epochs, forecaster, action, groups, grid, folds, frame_step,
-                     scheduler, seed)  # fmt: skip
+        _train_paper(ds, out, epochs, forecaster, action, groups, grid, folds or _T.search.folds,
+                     frame_step, scheduler, seed)  # fmt: skip
     console.print(f"model written to [bold]{out}[/bold]")
 
 

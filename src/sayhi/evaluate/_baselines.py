@@ -71,8 +71,7 @@ class ShortcutBaseline:
 
     @property
     def name(self) -> str:
-        return ("shortcut: distance + time since close (tree)" if self.with_time
-                else "shortcut: distance only (tree)")  # fmt: skip
+        return "shortcut: distance + time" if self.with_time else "shortcut: distance"
 
     def fit(self, interactions) -> ShortcutBaseline:
         from sklearn.tree import DecisionTreeClassifier

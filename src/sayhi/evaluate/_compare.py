@@ -94,12 +94,15 @@ def _fmt(iv: dict, figure: str, signed: bool = False) -> str:
 
 
 def comparison_rows(result: dict, figures: Sequence[str] = HEADLINE) -> tuple[list, list]:
-    """Columns and rows of a comparison table (rates in %, times in s, 95 % intervals)."""
+    """Columns and rows of a comparison table (rates in %, times in s, 95 % intervals).
+
+    Rows ``Δ name`` are paired differences against the reference rule.
+    """
     cols = ["rule", *[f.replace("_rate", "").replace("_s", " (s)").replace("_", " ")
                       for f in figures]]  # fmt: skip
     rows = [[name, *[_fmt(figs[f], f) for f in figures]] for name, figs in result["rules"].items()]
     for name, figs in result["vs_reference"].items():
-        rows.append([f"{name} − {result['reference']} (paired)",
+        rows.append([f"Δ {name}",
                      *[_fmt(figs[f], f, signed=True) for f in figures]])  # fmt: skip
     return cols, rows
 
@@ -121,9 +124,9 @@ def standard_rules(policies: dict, train: Sequence | None = None) -> dict[str, C
     for name, policy in policies.items():
         rules[name] = lambda d, inters, name=name: runs(name, d, inters)[0]
         if hasattr(policy, "rule"):  # a commit rule: show its classifier alone too
-            rules[f"{name}: classifier argmax (no commit rule)"] = (
+            rules[f"{name}, no commit rule"] = (
                 lambda d, inters, name=name: runs(name, d, inters)[1])  # fmt: skip
-    rules["Furhat rule (distance proxy < 1 m -> speak)"] = lambda d, inters: {
+    rules["Furhat rule (< 1 m)"] = lambda d, inters: {
         i.interaction_id: furhat_rule(i.features, 1.0) for i in inters}  # fmt: skip
     if train is not None:
         for with_time in (False, True):

@@ -25,11 +25,13 @@ from sayhi.models import (
     ActionScorer,
     ModelBundle,
     SearchOptions,
+    TrainingData,
     TrainOptions,
     WindowOptions,
     forecast_errors,
-    make_forecaster,
-    search_action_classifier,
+    train_action,
+    train_forecaster,
+    training_record,
 )
 from sayhi.models.action import PAPER_GRIDS
 from sayhi.schema import LABELS
@@ -154,26 +156,24 @@ def run_experiment(
     times = fig.setdefault("seconds", {})
 
     progress("loading the dataset")
+    data = TrainingData.load(ds)
     train = list(ds.interactions("train"))
     test = list(ds.interactions("test"))
     fig["table_i"] = class_distribution(
         {"train": [i.labels for i in train], "test": [i.labels for i in test]}
     ).to_json()
 
-    # ---- pose forecasters --------------------------------------------------------
+    # ---- pose forecasters (the same stage as `sayhi train`) ----------------------
     opts = TrainOptions(epochs=preset.epochs, max_samples_per_ts=preset.max_samples_per_ts,
-                        seed=seed)  # fmt: skip
+                        frame_step=preset.frame_step, seed=seed)  # fmt: skip
     progress(f"training the BlockRNN forecaster ({preset.epochs} epochs)")
-    t0 = time.perf_counter()
-    blockrnn = make_forecaster(opts).fit([i.features for i in train])
-    times["train_blockrnn"] = _seconds(t0)
+    blockrnn, times["train_blockrnn"] = train_forecaster(data, opts)
+    one = TrainingData(ds, data.series[:1], data.X[:1], data.y[:1], data.groups[:1])
     forecasters = {
         "blockrnn": blockrnn,
-        "zero_velocity": make_forecaster(replace(opts, forecaster="zero")).fit(
-            [i.features for i in train[:1]]),
-        "constant_velocity": make_forecaster(replace(opts, forecaster="constant")).fit(
-            [i.features for i in train[:1]]),
-    }  # fmt: skip
+        "zero_velocity": train_forecaster(one, replace(opts, forecaster="zero"))[0],
+        "constant_velocity": train_forecaster(one, replace(opts, forecaster="constant"))[0],
+    }
     progress("scoring forecasts on the test interactions")
     fig["forecast"] = {
         name: forecast_errors(f, [i.features for i in test]).to_dict()
@@ -181,10 +181,6 @@ def run_experiment(
     }
 
     # ---- action classifiers (Table II, III) ------------------------------------
-    X = np.concatenate([i.features for i in train])
-    y = np.concatenate([i.labels for i in train])
-    g = np.concatenate([np.full(len(i), i.interaction_id, dtype=object) for i in train])
-    step = slice(None, None, preset.frame_step)
     Xt = np.concatenate([i.features for i in test])
     yt = np.concatenate([i.labels for i in test])
     scorers, table_ii = {}, {}
@@ -193,17 +189,16 @@ def run_experiment(
     for kind, groups in (("svc", "all"), ("svc", "face"), ("rf", "all"), ("rf", "face"),
                          ("svc", "all+distance")):  # fmt: skip
         grid = PAPER_GRIDS[kind] if preset.grid else None
-        search = SearchOptions(grid=grid, folds=preset.folds, n_jobs=-1)
+        stage = replace(opts, action=kind, groups=groups,
+                        search=SearchOptions(grid=grid, folds=preset.folds, n_jobs=-1))  # fmt: skip
+        stage.check()
         progress(f"training action classifier {kind} on {groups} features "
-                 f"({len(X[step])} frames{', grid search' if grid else ''})")  # fmt: skip
-        t0 = time.perf_counter()
-        params = {"n_estimators": preset.rf_trees, "n_jobs": -1} if kind == "rf" else {}
-        if grid:
-            params.pop("n_estimators", None)
-        result = search_action_classifier(kind, groups, X[step], y[step], g[step], search, params)
+                 f"({len(data.X[::preset.frame_step])} frames{', grid search' if grid else ''})")  # fmt: skip
+        params = {} if kind != "rf" else {"n_jobs": -1} if grid else {
+            "n_estimators": preset.rf_trees, "n_jobs": -1}  # fmt: skip
+        result, times[f"train_{kind}_{groups}"] = train_action(data, stage, params)
         if kind == "rf":
             result.model[-1].set_params(n_jobs=1)  # live: one row at a time
-        times[f"train_{kind}_{groups}"] = _seconds(t0)
         scorer = ActionScorer(result.model)
         scorers[(kind, groups)] = scorer
         t0 = time.perf_counter()
@@ -213,17 +208,15 @@ def run_experiment(
         table_ii[f"{kind}/{groups}"] = {
             "accuracy": rep.accuracy, "macro_f1": rep.macro_f1,
             "best_params": result.best_params, "cv": result.cv_scores,
-            "n_train_frames": int(len(X[step])),
+            "n_train_frames": int(len(data.X[:: preset.frame_step])),
             "n_columns": int(scorer.select.transform(Xt[:1]).shape[1]),
         }  # fmt: skip
         if (kind, groups) == ("svc", "all"):
             fig["table_iii"] = rep.to_json()
-            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, {
-                "dataset": str(ds.root), "simulated": res.simulated,
-                "n_interactions": len(train), "n_frames": int(len(X)),
-                "n_frames_action": int(len(X[step])), "preset": preset.name,
-                "epochs": preset.epochs, "best_params": result.best_params,
-            })  # fmt: skip
+            record = training_record(data, stage, result, {
+                "forecaster": times["train_blockrnn"], "action": times["train_svc_all"]})
+            record["preset"] = preset.name
+            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record)
     fig["table_ii"] = table_ii
 
     # ---- timing classifier (Tables IV, V) and its variants ------------------------
@@ -290,6 +283,8 @@ def run_experiment(
         "events"
     ].to_json()
 
+    fig["seconds"] = {k: round(v, 2) for k, v in times.items()}
+
     # ---- timelines of a few test interactions -------------------------------------
     users = [i for i in test if i.opener == "user"][:2]
     robots = [i for i in test if i.opener == "robot"][:2]
@@ -303,8 +298,8 @@ def run_experiment(
     return res
 
 
-PAPER_PIPELINE = "paper's pipeline (BlockRNN + SVC)"
-OURS = "sayhi policy (window classifier + commit rule)"
+PAPER_PIPELINE = "paper pipeline"
+OURS = "sayhi policy"
 
 
 def compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset,

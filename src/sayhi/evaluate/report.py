@@ -129,8 +129,10 @@ def experiment_tables(fig: dict) -> list[Table]:
         tables.append(Table(f"Policies side by side, {where}: {sets} interactions", cols, rows,
                             note + " Value [95 % bootstrap interval over interactions]; rates in %,"
                             " times in s; over several datasets the mean of the per-dataset "
-                            "figures. Paired rows: the difference on the same resampled "
-                            "interactions."))  # fmt: skip
+                            f"figures. Δ rows: minus {cmp['reference']}, paired (the same "
+                            "resampled interactions). 'no commit rule': the classifier's argmax "
+                            "per frame. Shortcuts: depth-5 trees on the distance proxy (and the "
+                            "seconds since it first fell to 2.5 m)."))  # fmt: skip
     return tables
 
 

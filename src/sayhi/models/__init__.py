@@ -2,11 +2,15 @@
 
 from sayhi.models._bundle import (
     ModelBundle,
+    TrainingData,
     TrainOptions,
     load_bundle,
     make_forecaster,
     save_bundle,
+    train_action,
     train_bundle,
+    train_forecaster,
+    training_record,
 )
 from sayhi.models._context import ContextOptions
 from sayhi.models._store import read_manifest, staged_folder, versions, write_manifest
@@ -42,7 +46,8 @@ __all__ = [
     "ContextOptions", "TreeEnsemble", "WindowClassifier", "WindowOptions",
     "fit_window_classifier", "load_window_arrays", "save_window_arrays",
     # bundle and action classifier
-    "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
+    "ModelBundle", "TrainingData", "TrainOptions", "train_action", "train_forecaster",
+    "training_record", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",
     "make_action_classifier", "save_action_classifier", "search_action_classifier",
     # forecast

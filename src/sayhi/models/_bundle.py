@@ -36,8 +36,8 @@ from sayhi.models.action import (
 )
 from sayhi.schema import LABELS
 
-__all__ = ["ModelBundle", "TrainOptions", "train_bundle", "save_bundle", "load_bundle",
-           "make_forecaster"]  # fmt: skip
+__all__ = ["ModelBundle", "TrainOptions", "TrainingData", "train_bundle", "train_forecaster",
+           "train_action", "training_record", "save_bundle", "load_bundle", "make_forecaster"]  # fmt: skip
 
 KIND = "sayhi.timing-model"
 
@@ -113,6 +113,71 @@ def make_forecaster(opts: TrainOptions):
     raise ConfigError(f"unknown forecaster {opts.forecaster!r}; use blockrnn, zero or constant")
 
 
+@dataclass(frozen=True)
+class TrainingData:
+    """A dataset's train split as the training stages need it (from ``Dataset.arrays``)."""
+
+    dataset: object
+    series: list  # one (N_i, 1714) array per interaction, for the forecaster
+    X: np.ndarray
+    y: np.ndarray
+    groups: np.ndarray  # interaction id of each frame
+
+    @classmethod
+    def load(cls, dataset) -> TrainingData:
+        """The train split of ``dataset``; a ConfigError if it is empty or lacks a label."""
+        if "train" not in set(dataset.manifest["split"]):
+            raise ConfigError(
+                f"dataset '{dataset.root}' has no interactions in split 'train'; assign splits "
+                "with `sayhi dataset split`"
+            )
+        X, y, groups = dataset.arrays("train")
+        missing = [lab for lab in LABELS if lab not in set(y)]
+        if missing:
+            raise ConfigError(
+                f"the train split of '{dataset.root}' has no frame labelled {missing}; the action "
+                f"classifier needs all of {list(LABELS)} (label more interactions or re-split)"
+            )
+        cuts = np.flatnonzero(groups[1:] != groups[:-1]) + 1
+        return cls(dataset, np.split(X, cuts), X, y, groups)
+
+
+def train_forecaster(data: TrainingData, opts: TrainOptions) -> tuple[object, float]:
+    """Stage 1: the forecaster on the train series; returns it and the seconds taken."""
+    t0 = time.perf_counter()
+    return make_forecaster(opts).fit(data.series), time.perf_counter() - t0
+
+
+def train_action(data: TrainingData, opts: TrainOptions, params: dict | None = None):
+    """Stage 2: the action classifier on every ``frame_step``-th frame; (SearchResult, seconds)."""
+    sel = slice(None, None, opts.frame_step)
+    t0 = time.perf_counter()
+    result = search_action_classifier(opts.action, opts.groups, data.X[sel], data.y[sel],
+                                      data.groups[sel], opts.search, params)  # fmt: skip
+    return result, time.perf_counter() - t0
+
+
+def training_record(data: TrainingData, opts: TrainOptions, result, seconds: dict) -> dict:
+    """The training record a model folder keeps (the same for `sayhi train` and the demo)."""
+    ds = data.dataset
+    return {
+        "dataset": str(ds.root),
+        "dataset_name": ds.info.name,
+        "simulated": bool(ds.info.simulated),
+        "n_interactions": len(data.series),
+        "n_frames": int(len(data.X)),
+        "n_frames_action": int(len(data.X[:: opts.frame_step])),
+        "class_counts": {
+            str(k): int(v) for k, v in zip(*np.unique(data.y, return_counts=True), strict=True)
+        },
+        "forecaster": opts.forecaster,
+        "epochs": opts.epochs if opts.forecaster == "blockrnn" else None,
+        "best_params": result.best_params,
+        "cv": result.cv_scores,
+        "seconds": seconds,
+    }
+
+
 def train_bundle(
     dataset, opts: TrainOptions, progress: Callable[[str], None] = print
 ) -> ModelBundle:
@@ -125,49 +190,13 @@ def train_bundle(
         train split without every label.
     """
     opts.check()
-    train = list(dataset.interactions("train"))
-    if not train:
-        raise ConfigError(
-            f"dataset '{dataset.root}' has no interactions in split 'train'; assign splits with "
-            "`sayhi dataset split`"
-        )
-    present = {lab for i in train for lab in i.labels}
-    missing = [lab for lab in LABELS if lab not in present]
-    if missing:
-        raise ConfigError(
-            f"the train split of '{dataset.root}' has no frame labelled {missing}; the action "
-            f"classifier needs all of {list(LABELS)} (label more interactions or re-split)"
-        )
-    series = [i.features for i in train]
-    progress(f"training forecaster {opts.forecaster} on {len(series)} interactions")
-    t0 = time.perf_counter()
-    forecaster = make_forecaster(opts).fit(series)
-    t_fc = time.perf_counter() - t0
-    X = np.concatenate(series)
-    y = np.concatenate([i.labels for i in train])
-    groups = np.concatenate([np.full(len(i), i.interaction_id, dtype=object) for i in train])
-    sel = slice(None, None, opts.frame_step)
-    progress(f"training action classifier {opts.action} on {len(X[sel])} frames ({opts.groups})")
-    t0 = time.perf_counter()
-    result = search_action_classifier(opts.action, opts.groups, X[sel], y[sel], groups[sel],
-                                      opts.search)  # fmt: skip
-    t_ac = time.perf_counter() - t0
-    training = {
-        "dataset": str(dataset.root),
-        "dataset_name": dataset.info.name,
-        "simulated": bool(dataset.info.simulated),
-        "n_interactions": len(train),
-        "n_frames": int(len(X)),
-        "n_frames_action": int(len(X[sel])),
-        "class_counts": {
-            str(k): int(v) for k, v in zip(*np.unique(y, return_counts=True), strict=True)
-        },
-        "forecaster": opts.forecaster,
-        "epochs": opts.epochs if opts.forecaster == "blockrnn" else None,
-        "best_params": result.best_params,
-        "cv": result.cv_scores,
-        "seconds": {"forecaster": t_fc, "action": t_ac},
-    }
+    data = TrainingData.load(dataset)
+    progress(f"training forecaster {opts.forecaster} on {len(data.series)} interactions")
+    forecaster, t_fc = train_forecaster(data, opts)
+    progress(f"training action classifier {opts.action} on "
+             f"{len(data.X[:: opts.frame_step])} frames ({opts.groups})")  # fmt: skip
+    result, t_ac = train_action(data, opts)
+    training = training_record(data, opts, result, {"forecaster": t_fc, "action": t_ac})
     return ModelBundle(forecaster, result.model, opts.action, opts.groups, training)
 
 

@@ -84,7 +84,9 @@ def base_rows(x: np.ndarray, mean: np.ndarray, components: np.ndarray,
               distance: DistanceOptions = DistanceOptions()) -> np.ndarray:  # fmt: skip
     """Base rows (N, K + 16 + 6) of feature rows (N, 1714); PCA ``components`` (K, 1714)."""
     x = np.asarray(x, dtype=np.float32).reshape(-1, N_FEATURES)
-    pca = (x - mean) @ components.T  # -> (N, K)
+    # float64: a row alone and the same row in a batch must project to the
+    # same value (a tree threshold can fall between two float32 roundings)
+    pca = (x.astype(np.float64) - mean) @ components.T.astype(np.float64)  # -> (N, K)
     face = (x[:, FACE_SLICE] != 0).any(axis=1)
     pose = (x[:, POSE_SLICE] != 0).any(axis=1)
     hands = (x[:, LEFT_HAND_SLICE] != 0).any(axis=1) | (x[:, RIGHT_HAND_SLICE] != 0).any(axis=1)

@@ -82,7 +82,7 @@ class Visitor:
     fidget_rate: float  # spontaneous mouth movements per second
     wave: bool
     smile: float
-    patience_s: float  # a visitor waiting for the robot looks around more after this
+    patience_s: float  # a visitor standing close looks around more after this
     crosses_arms: bool
     tells: bool  # a visitor who will open and shows it early
     face_mix: tuple[float, ...]  # weights of the real face identities in this face
@@ -125,23 +125,16 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
         height, shoulder = rng.normal(1.65, 0.07), rng.normal(0.92, 0.05)
     else:
         height, shoulder = rng.normal(1.79, 0.07), rng.normal(1.0, 0.05)
-    # Both kinds of visitor look at the robot once close (those who wait for
-    # it to greet, expectantly); the user who will open differs mainly in the
-    # mouth: it starts to move well before the utterance, and more small
-    # movements overall ("minimal mouth movements", the paper's words).
+    # Both kinds of visitor look at the robot once close, those who wait for
+    # it to greet more steadily (expectantly); the user who will open differs
+    # mainly in the mouth: it starts to move well before the utterance, and
+    # more small movements overall ("minimal mouth movements", the paper's words).
     if tells:
-        gaze_ab, stop_mean, fidget_hi = (
-            (_mix(4.0, 5.0, w), _mix(3.0, 2.5, w)),
-            _mix(1.1, 1.0, w),
-            _mix(0.12, 0.25, w),
-        )
+        gaze_ab, stop_mean, fidget_hi = (4.0, 3.0), _mix(1.1, 1.0, w), _mix(0.12, 0.25, w)
         wave_p, arms_p = _mix(0.1, 0.18, w), _mix(0.2, 0.1, w)
     else:  # waiting for the robot: expectant, still, mouth closed
-        gaze_ab, stop_mean, fidget_hi = (
-            (_mix(4.0, 7.0, w), _mix(3.0, 2.0, w)),
-            _mix(1.1, 1.15, w),
-            _mix(0.12, 0.06, w),
-        )
+        gaze_ab = (_mix(4.0, 8.0, w), _mix(3.0, 2.0, w))
+        stop_mean, fidget_hi = _mix(1.1, 1.15, w), _mix(0.12, 0.06, w)
         wave_p, arms_p = _mix(0.1, 0.05, w), _mix(0.2, 0.35, w)
     early = w if tells else 0.0
     return Visitor(
@@ -157,7 +150,7 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
         fidget_rate=float(rng.uniform(0.02, fidget_hi)),
         wave=bool(rng.random() < wave_p),
         smile=float(rng.beta(1.2, 12.0)),
-        patience_s=1e9 if user else float(rng.uniform(_mix(20.0, 2.0, w), _mix(30.0, 6.0, w))),
+        patience_s=float(rng.uniform(8.0, 20.0)),
         crosses_arms=bool(rng.random() < arms_p),
         tells=bool(tells),
         face_mix=tuple(float(x) for x in rng.dirichlet(np.full(n_faces, 0.4))),
@@ -269,7 +262,7 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
     body_yaw = _ema(body_yaw, 0.5)
     close = np.arange(n) >= cross
     waited = np.maximum(0, np.arange(n) - cross) / FPS
-    bored = 1.0 - np.exp(-waited / v.patience_s)  # waiting for the robot, attention drifts
+    bored = 1.0 - np.exp(-waited / v.patience_s)  # standing there, attention drifts
     # Gaze turns to the robot as the visitor approaches, at a distance of the
     # visitor's own, not at the annotator's "close enough" (the label boundary).
     attend_m = float(np.clip(rng.normal(*b.attend_m), 1.4, 4.0))

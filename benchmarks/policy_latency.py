@@ -1,0 +1,69 @@
+"""Per-frame decision latency of sayhi's policy beside the paper's pipeline, on ONE core.
+
+Loads two model folders with ``sayhi.timing.load_policy`` (the demo writes
+both: ``sayhi-demo/policy`` and ``sayhi-demo/model``), streams the frames of
+the test interactions of a dataset through ``step()`` one at a time (a fresh
+``reset()`` per interaction, as live), and prints median and p99 per
+decision for each, and the ratio. Single-threaded BLAS/OpenMP, torch one
+thread. Measured on simulated data when the dataset is simulated.
+
+    .venv/bin/python benchmarks/policy_latency.py --policy sayhi-demo/policy \\
+        --baseline sayhi-demo/model --dataset sayhi-demo/dataset-201-seed0
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+def _latencies(policy, interactions, frames: int) -> np.ndarray:
+    out = []
+    for inter in interactions:
+        policy.reset()
+        for row in inter.features:
+            t0 = time.perf_counter()
+            policy.step(row)
+            out.append(time.perf_counter() - t0)
+            if len(out) >= frames:
+                return np.array(out) * 1e3
+    return np.array(out) * 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", required=True, help="sayhi policy folder")
+    ap.add_argument("--baseline", required=True, help="paper's timing model folder")
+    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--frames", type=int, default=1000)
+    args = ap.parse_args()
+
+    import torch
+
+    from sayhi.data import open_dataset
+    from sayhi.timing import load_policy
+
+    torch.set_num_threads(1)
+    test = list(open_dataset(args.dataset).interactions("test"))
+    results = {}
+    for name, folder in (("sayhi policy", args.policy), ("paper's pipeline", args.baseline)):
+        pol = load_policy(folder)
+        _latencies(pol, test[:1], 50)  # warm-up
+        ms = _latencies(pol, test, args.frames)
+        results[name] = ms
+        print(f"{name:18s} {len(ms)} frames: median {np.median(ms):.3f} ms, "
+              f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms")
+    a, b = results["sayhi policy"], results["paper's pipeline"]
+    print(f"ratio (paper's pipeline / sayhi policy): median {np.median(b) / np.median(a):.1f}x, "
+          f"p99 {np.percentile(b, 99) / np.percentile(a, 99):.1f}x")
+
+
+if __name__ == "__main__":
+    main()
