@@ -24,6 +24,12 @@ def _progress_printer():
     return say
 
 
+def _simulation_defaults():
+    from sayhi.simulate import SimulationOptions
+
+    return SimulationOptions()
+
+
 def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test: int,
                  overwrite: bool) -> Path:  # fmt: skip
     from dataclasses import replace
@@ -52,12 +58,15 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
         return write_dataset(out, stream(), info, overwrite=overwrite)
 
 
+_SIM = _simulation_defaults()
+
+
 @app.command()
 def simulate(
     out: Path = typer.Option(Path("sayhi-data/simulated"), "--out", "-o", help="Dataset folder."),
-    n: int = typer.Option(201, "--n", help="Number of interactions (paper: 201)."),
-    n_test: int = typer.Option(22, help="Test interactions, gender balanced (paper: 22)."),
-    seed: int = typer.Option(0, help="Random seed: the same seed gives the same dataset."),
+    n: int = typer.Option(_SIM.n_interactions, "--n", help="Number of interactions (paper: 201)."),
+    n_test: int = typer.Option(_SIM.n_test, help="Test interactions, gender balanced (paper: 22)."),
+    seed: int = typer.Option(_SIM.seed, help="Random seed: the same seed gives the same dataset."),
     separation: float = typer.Option(
         None, help="Difficulty: how much users who open differ from those who wait (0..1)."
     ),
