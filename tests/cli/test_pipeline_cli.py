@@ -135,3 +135,14 @@ def test_evaluate_refuses_a_folder_that_is_no_policy(small_sim, tmp_path, capsys
     (tmp_path / "m" / "manifest.json").write_text(json.dumps({"kind": "sayhi.forecaster"}))
     assert main(["evaluate", str(tmp_path / "m"), str(small_sim)]) == 2
     assert "which is not a policy" in _err(capsys)
+
+
+def test_benchmark_kfold_over_a_dataset(small_sim, tmp_path, capsys):
+    assert main(["benchmark", "--dataset", str(small_sim), "--folds", "2", "--n-boot", "20",
+                 "--max-iter", "8",
+                 "--out", str(tmp_path / "k.json")]) == 0  # fmt: skip
+    res = json.loads((tmp_path / "k.json").read_text())
+    assert res["datasets"] == {"fold 1": 6, "fold 2": 6} and res["reference"] == "sayhi policy"
+    assert "shortcut: distance" in res["rules"]
+    assert main(["benchmark"]) == 2
+    assert "give model folders" in _err(capsys)

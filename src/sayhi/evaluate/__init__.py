@@ -19,6 +19,7 @@ from sayhi.evaluate._compare import (
     HEADLINE,
     compare,
     comparison_rows,
+    kfold_comparison,
     policy_runs,
     standard_rules,
 )
@@ -38,11 +39,16 @@ from sayhi.evaluate._metrics import (
     confusion,
     report_from_confusion,
 )
-from sayhi.evaluate._policy_training import PolicyOptions, train_policy, tune_commit_rule
+from sayhi.evaluate._policy_training import (
+    PolicyOptions,
+    grouped_folds,
+    train_policy,
+    tune_commit_rule,
+)
 
 __all__ = [
-    "HEADLINE", "compare", "comparison_rows", "policy_runs", "standard_rules",
-    "PolicyOptions", "ShortcutBaseline", "train_policy", "tune_commit_rule",
+    "HEADLINE", "compare", "comparison_rows", "kfold_comparison", "policy_runs", "standard_rules",
+    "PolicyOptions", "ShortcutBaseline", "grouped_folds", "train_policy", "tune_commit_rule",
     "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
     "paired_difference", "score_rule",
     "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",

@@ -20,7 +20,8 @@ from sayhi.evaluate._bootstrap import (
 )
 from sayhi.schema import LABELS
 
-__all__ = ["policy_runs", "compare", "comparison_rows", "standard_rules", "HEADLINE"]
+__all__ = ["policy_runs", "compare", "comparison_rows", "standard_rules", "kfold_comparison",
+           "HEADLINE"]
 
 #: The figures a comparison table shows, in order (event metrics first).
 HEADLINE = ("collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "missed_rate",
@@ -134,3 +135,35 @@ def standard_rules(policies: dict, train: Sequence | None = None) -> dict[str, C
             rules[base.name] = lambda d, inters, base=base: {
                 i.interaction_id: base.actions(i.features) for i in inters}  # fmt: skip
     return rules
+
+
+def kfold_comparison(interactions: Sequence, folds: int, policy_options=None,
+                     n_boot: int = 1000, seed: int = 0,
+                     progress: Callable[[str], None] = print) -> dict:  # fmt: skip
+    """Grouped k-fold over one dataset: sayhi's policy and the baselines, refitted per fold.
+
+    Each fold's interactions are held out in turn; sayhi's policy (its commit
+    rule tuned on folds of the rest) and the shortcut baselines are trained
+    on the other folds and scored on it. Figures are means over the folds
+    with bootstrap intervals (resampled within each fold); the paper's
+    pipeline is not refitted (its BlockRNN takes minutes per fit).
+    """
+    from sayhi.evaluate._policy_training import PolicyOptions, grouped_folds, train_policy
+
+    policy_options = policy_options or PolicyOptions()
+    policy_options.check()
+    interactions = list(interactions)
+    parts = grouped_folds(interactions, folds, seed)
+    held, rules_by_fold = {}, {}
+    for k, idx in enumerate(parts):
+        name = f"fold {k + 1}"
+        test = [interactions[j] for j in idx]
+        keep = set(idx.tolist())
+        train = [i for j, i in enumerate(interactions) if j not in keep]
+        progress(f"{name} of {folds}: training sayhi's policy on {len(train)} interactions")
+        policy, _ = train_policy(train, policy_options, progress=lambda m: None)
+        held[name] = test
+        rules_by_fold[name] = standard_rules({"sayhi policy": policy}, train)
+    names = list(next(iter(rules_by_fold.values())))
+    rules = {r: (lambda d, inters, r=r: rules_by_fold[d][r](d, inters)) for r in names}
+    return compare(held, rules, "sayhi policy", n_boot, seed)

@@ -28,7 +28,7 @@ from sayhi.models import WindowOptions, fit_window_classifier
 from sayhi.schema import LABELS
 from sayhi.timing import CommitRule, WindowPolicy, commit_actions
 
-__all__ = ["PolicyOptions", "train_policy", "tune_commit_rule"]
+__all__ = ["PolicyOptions", "grouped_folds", "train_policy", "tune_commit_rule"]
 
 _NAMES = np.asarray(LABELS, dtype=object)
 
@@ -109,7 +109,7 @@ def tune_commit_rule(interactions: Sequence, scores: Sequence[np.ndarray],
                   "n_ready_enough": len([r for r in results if r[2] >= options.min_ready])}
 
 
-def _folds(interactions: Sequence, k: int, seed: int) -> list[np.ndarray]:
+def grouped_folds(interactions: Sequence, k: int, seed: int = 0) -> list[np.ndarray]:
     """k folds of interaction indices, each with its share of either opener."""
     rng = np.random.default_rng(seed)
     openers = np.array([i.opener for i in interactions], dtype=object)
@@ -142,7 +142,7 @@ def train_policy(interactions: Sequence, options: PolicyOptions = PolicyOptions(
                           f"{options.folds} folds")  # fmt: skip
     t0 = time.perf_counter()
     oof: list = [None] * len(interactions)
-    for k, held in enumerate(_folds(interactions, options.folds, options.window.seed)):
+    for k, held in enumerate(grouped_folds(interactions, options.folds, options.window.seed)):
         progress(f"window classifier, fold {k + 1} of {options.folds} (for the commit rule)")
         held_set = set(held.tolist())
         fit_on = [i for j, i in enumerate(interactions) if j not in held_set]
