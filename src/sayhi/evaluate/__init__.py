@@ -1,6 +1,28 @@
 """Evaluation: the paper's tables, event metrics, baselines, plots and reports."""
 
-from sayhi.evaluate._baselines import furhat_rule, median_wait_s, wait_then_speak
+from sayhi.evaluate._baselines import (
+    ShortcutBaseline,
+    furhat_rule,
+    median_wait_s,
+    wait_then_speak,
+)
+from sayhi.evaluate._bootstrap import (
+    FIGURES,
+    Interval,
+    RuleRecords,
+    bootstrap_figures,
+    concat_records,
+    paired_difference,
+    score_rule,
+)
+from sayhi.evaluate._compare import (
+    HEADLINE,
+    compare,
+    comparison_rows,
+    kfold_comparison,
+    policy_runs,
+    standard_rules,
+)
 from sayhi.evaluate._events import (
     EventSummary,
     InteractionEvents,
@@ -17,8 +39,18 @@ from sayhi.evaluate._metrics import (
     confusion,
     report_from_confusion,
 )
+from sayhi.evaluate._policy_training import (
+    PolicyOptions,
+    grouped_folds,
+    train_policy,
+    tune_commit_rule,
+)
 
 __all__ = [
+    "HEADLINE", "compare", "comparison_rows", "kfold_comparison", "policy_runs", "standard_rules",
+    "PolicyOptions", "ShortcutBaseline", "grouped_folds", "train_policy", "tune_commit_rule",
+    "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
+    "paired_difference", "score_rule",
     "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",
     "PAPER_TABLE_II", "PAPER_TABLE_III", "PAPER_TABLE_IV", "PAPER_TABLE_V", "confusion",
     "furhat_rule", "interaction_events", "median_wait_s", "report_from_confusion",

@@ -17,22 +17,28 @@ import numpy as np
 
 from sayhi.data import Dataset, class_distribution
 from sayhi.evaluate._baselines import furhat_rule, median_wait_s, wait_then_speak
+from sayhi.evaluate._compare import compare, standard_rules
 from sayhi.evaluate._events import interaction_events, summarise_events
 from sayhi.evaluate._metrics import confusion, report_from_confusion
+from sayhi.evaluate._policy_training import PolicyOptions, train_policy
 from sayhi.models import (
     ActionScorer,
     ModelBundle,
     SearchOptions,
+    TrainingData,
     TrainOptions,
+    WindowOptions,
     forecast_errors,
-    make_forecaster,
-    search_action_classifier,
+    train_action,
+    train_forecaster,
+    training_record,
 )
 from sayhi.models.action import PAPER_GRIDS
 from sayhi.schema import LABELS
 from sayhi.timing import Smoothing, TimingClassifier, smooth
 
-__all__ = ["Preset", "PRESETS", "ExperimentResult", "run_experiment", "evaluate_runs"]
+__all__ = ["Preset", "PRESETS", "ExperimentResult", "run_experiment", "evaluate_runs",
+           "evaluate_actions", "compare_policies"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,11 @@ class Preset:
     rf_trees: int = 100
     smoothing_dwell: tuple[int, ...] = (1, 2, 3, 5, 8)
     smoothing_hysteresis: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3)
+    #: sayhi's policy, and the held-out simulated datasets (seeds x interactions).
+    policy: PolicyOptions = field(default_factory=PolicyOptions)
+    holdout_seeds: tuple[int, ...] = (1, 2, 3)
+    holdout_n: int = 60
+    n_boot: int = 1000
 
     def deviations(self) -> list[str]:
         """What this preset does differently from the paper (for the report)."""
@@ -83,7 +94,11 @@ class Preset:
 PRESETS = {
     "quick": Preset("quick", n_interactions=40, n_test=8, epochs=2, max_samples_per_ts=None,
                     frame_step=3, grid=False, rf_trees=30,
-                    smoothing_dwell=(1, 3), smoothing_hysteresis=(0.0, 0.2)),
+                    smoothing_dwell=(1, 3), smoothing_hysteresis=(0.0, 0.2),
+                    policy=PolicyOptions(window=WindowOptions(n_components=12, max_iter=30),
+                                         folds=2, min_close_s=(0.5, 1.5), evidence_frames=(10,),
+                                         threshold=(0.5, 0.6, 0.7), max_wait_s=(None, 4.0)),
+                    holdout_n=12, n_boot=200),
     "demo": Preset("demo", epochs=12, max_samples_per_ts=None, frame_step=2, grid=False),
     "paper": Preset("paper"),
 }  # fmt: skip
@@ -98,6 +113,8 @@ class ExperimentResult:
     figures: dict = field(default_factory=dict)
     timelines: list = field(default_factory=list)
     bundle: ModelBundle | None = None
+    policy: object = None  # sayhi's WindowPolicy, once compare_policies has run
+    policy_training: dict = field(default_factory=dict)
 
 
 def _seconds(t0: float) -> float:
@@ -106,16 +123,22 @@ def _seconds(t0: float) -> float:
 
 def evaluate_runs(runs: dict, test, smoothing: Smoothing = Smoothing()) -> dict:
     """Frame metrics (now and 5 frames ahead) and events for per-interaction scores."""
+    names = np.asarray(LABELS, dtype=object)
+    return evaluate_actions({i.interaction_id: names[smooth(runs[i.interaction_id], smoothing)]
+                             for i in test}, test)  # fmt: skip
+
+
+def evaluate_actions(actions: dict, test) -> dict:
+    """Frame metrics (now and 5 frames ahead) and events for per-interaction actions (str)."""
     y_now, y_ahead, p_now, p_ahead, events = [], [], [], [], []
     for inter in test:
-        scores = runs[inter.interaction_id]
-        actions = np.asarray(LABELS, dtype=object)[smooth(scores, smoothing)]
+        acts = actions[inter.interaction_id]
         y_now.append(inter.labels)
-        p_now.append(actions)
+        p_now.append(acts)
         y_ahead.append(inter.labels[5:])
-        p_ahead.append(actions[:-5])
+        p_ahead.append(acts[:-5])
         if inter.opener != "unknown":
-            events.append(interaction_events(inter.interaction_id, inter.opener, actions,
+            events.append(interaction_events(inter.interaction_id, inter.opener, acts,
                                              inter.labels, inter.utterance_frame))  # fmt: skip
     now = report_from_confusion(confusion(np.concatenate(y_now), np.concatenate(p_now)))
     ahead = report_from_confusion(confusion(np.concatenate(y_ahead), np.concatenate(p_ahead)))
@@ -133,26 +156,24 @@ def run_experiment(
     times = fig.setdefault("seconds", {})
 
     progress("loading the dataset")
+    data = TrainingData.load(ds)
     train = list(ds.interactions("train"))
     test = list(ds.interactions("test"))
     fig["table_i"] = class_distribution(
         {"train": [i.labels for i in train], "test": [i.labels for i in test]}
     ).to_json()
 
-    # ---- pose forecasters --------------------------------------------------------
+    # ---- pose forecasters (the same stage as `sayhi train`) ----------------------
     opts = TrainOptions(epochs=preset.epochs, max_samples_per_ts=preset.max_samples_per_ts,
-                        seed=seed)  # fmt: skip
+                        frame_step=preset.frame_step, seed=seed)  # fmt: skip
     progress(f"training the BlockRNN forecaster ({preset.epochs} epochs)")
-    t0 = time.perf_counter()
-    blockrnn = make_forecaster(opts).fit([i.features for i in train])
-    times["train_blockrnn"] = _seconds(t0)
+    blockrnn, times["train_blockrnn"] = train_forecaster(data, opts)
+    one = TrainingData(ds, data.series[:1], data.X[:1], data.y[:1], data.groups[:1])
     forecasters = {
         "blockrnn": blockrnn,
-        "zero_velocity": make_forecaster(replace(opts, forecaster="zero")).fit(
-            [i.features for i in train[:1]]),
-        "constant_velocity": make_forecaster(replace(opts, forecaster="constant")).fit(
-            [i.features for i in train[:1]]),
-    }  # fmt: skip
+        "zero_velocity": train_forecaster(one, replace(opts, forecaster="zero"))[0],
+        "constant_velocity": train_forecaster(one, replace(opts, forecaster="constant"))[0],
+    }
     progress("scoring forecasts on the test interactions")
     fig["forecast"] = {
         name: forecast_errors(f, [i.features for i in test]).to_dict()
@@ -160,10 +181,6 @@ def run_experiment(
     }
 
     # ---- action classifiers (Table II, III) ------------------------------------
-    X = np.concatenate([i.features for i in train])
-    y = np.concatenate([i.labels for i in train])
-    g = np.concatenate([np.full(len(i), i.interaction_id, dtype=object) for i in train])
-    step = slice(None, None, preset.frame_step)
     Xt = np.concatenate([i.features for i in test])
     yt = np.concatenate([i.labels for i in test])
     scorers, table_ii = {}, {}
@@ -172,17 +189,16 @@ def run_experiment(
     for kind, groups in (("svc", "all"), ("svc", "face"), ("rf", "all"), ("rf", "face"),
                          ("svc", "all+distance")):  # fmt: skip
         grid = PAPER_GRIDS[kind] if preset.grid else None
-        search = SearchOptions(grid=grid, folds=preset.folds, n_jobs=-1)
+        stage = replace(opts, action=kind, groups=groups,
+                        search=SearchOptions(grid=grid, folds=preset.folds, n_jobs=-1))  # fmt: skip
+        stage.check()
         progress(f"training action classifier {kind} on {groups} features "
-                 f"({len(X[step])} frames{', grid search' if grid else ''})")  # fmt: skip
-        t0 = time.perf_counter()
-        params = {"n_estimators": preset.rf_trees, "n_jobs": -1} if kind == "rf" else {}
-        if grid:
-            params.pop("n_estimators", None)
-        result = search_action_classifier(kind, groups, X[step], y[step], g[step], search, params)
+                 f"({len(data.X[::preset.frame_step])} frames{', grid search' if grid else ''})")  # fmt: skip
+        params = {} if kind != "rf" else {"n_jobs": -1} if grid else {
+            "n_estimators": preset.rf_trees, "n_jobs": -1}  # fmt: skip
+        result, times[f"train_{kind}_{groups}"] = train_action(data, stage, params)
         if kind == "rf":
             result.model[-1].set_params(n_jobs=1)  # live: one row at a time
-        times[f"train_{kind}_{groups}"] = _seconds(t0)
         scorer = ActionScorer(result.model)
         scorers[(kind, groups)] = scorer
         t0 = time.perf_counter()
@@ -192,17 +208,15 @@ def run_experiment(
         table_ii[f"{kind}/{groups}"] = {
             "accuracy": rep.accuracy, "macro_f1": rep.macro_f1,
             "best_params": result.best_params, "cv": result.cv_scores,
-            "n_train_frames": int(len(X[step])),
+            "n_train_frames": int(len(data.X[:: preset.frame_step])),
             "n_columns": int(scorer.select.transform(Xt[:1]).shape[1]),
         }  # fmt: skip
         if (kind, groups) == ("svc", "all"):
             fig["table_iii"] = rep.to_json()
-            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, {
-                "dataset": str(ds.root), "simulated": res.simulated,
-                "n_interactions": len(train), "n_frames": int(len(X)),
-                "n_frames_action": int(len(X[step])), "preset": preset.name,
-                "epochs": preset.epochs, "best_params": result.best_params,
-            })  # fmt: skip
+            record = training_record(data, stage, result, {
+                "forecaster": times["train_blockrnn"], "action": times["train_svc_all"]})
+            record["preset"] = preset.name
+            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record)
     fig["table_ii"] = table_ii
 
     # ---- timing classifier (Tables IV, V) and its variants ------------------------
@@ -269,6 +283,8 @@ def run_experiment(
         "events"
     ].to_json()
 
+    fig["seconds"] = {k: round(v, 2) for k, v in times.items()}
+
     # ---- timelines of a few test interactions -------------------------------------
     users = [i for i in test if i.opener == "user"][:2]
     robots = [i for i in test if i.opener == "robot"][:2]
@@ -280,3 +296,42 @@ def run_experiment(
             "scores": sc.tolist(), "utterance_frame": inter.utterance_frame,
         })  # fmt: skip
     return res
+
+
+PAPER_PIPELINE = "paper pipeline"
+OURS = "sayhi policy"
+
+
+def compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset,
+                     progress: Callable[[str], None] = print, seed: int = 0) -> None:  # fmt: skip
+    """Train sayhi's policy on the train split; compare it with the paper's pipeline.
+
+    Adds to ``res.figures["comparison"]``: every rule (both policies, the
+    classifier without its commit rule, the Furhat rule, the shortcut
+    baselines) on the test split and on freshly simulated held-out datasets
+    (``preset.holdout_seeds`` x ``preset.holdout_n``), figures with 95 %
+    bootstrap intervals, paired differences against the paper's pipeline.
+    """
+    from sayhi.simulate import SimulationOptions, simulate
+
+    train = list(ds.interactions("train"))
+    test = list(ds.interactions("test"))
+    times = res.figures.setdefault("seconds", {})
+    t0 = time.perf_counter()
+    policy_opts = replace(preset.policy, window=replace(preset.policy.window, seed=seed))
+    res.policy, res.policy_training = train_policy(train, policy_opts, progress)
+    times["train_sayhi_policy"] = _seconds(t0)
+    paper = TimingClassifier(res.bundle.forecaster, ActionScorer(res.bundle.action))
+    rules = standard_rules({PAPER_PIPELINE: paper, OURS: res.policy}, train)
+    held = {f"seed {s}": [i for i in simulate(SimulationOptions(
+        n_interactions=preset.holdout_n, n_test=1, seed=s))] for s in preset.holdout_seeds}  # fmt: skip
+    out = res.figures.setdefault("comparison", {})
+    t0 = time.perf_counter()
+    progress(f"comparing on the {len(test)} test interactions")
+    out["test split"] = compare({"test": test}, rules, PAPER_PIPELINE, preset.n_boot, seed)
+    progress(f"comparing on {len(held)} held-out simulated datasets of {preset.holdout_n} "
+             "interactions")  # fmt: skip
+    out["held-out seeds"] = compare(held, rules, PAPER_PIPELINE, preset.n_boot, seed)
+    times["compare_policies"] = _seconds(t0)
+    res.figures["sayhi_policy"] = {"commit_rule": res.policy.rule.__dict__,
+                                   "training": res.policy_training}  # fmt: skip

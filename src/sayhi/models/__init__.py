@@ -2,12 +2,17 @@
 
 from sayhi.models._bundle import (
     ModelBundle,
+    TrainingData,
     TrainOptions,
     load_bundle,
     make_forecaster,
     save_bundle,
+    train_action,
     train_bundle,
+    train_forecaster,
+    training_record,
 )
+from sayhi.models._context import ContextOptions
 from sayhi.models._skops import load_skops
 from sayhi.models._store import (
     file_hashes,
@@ -18,8 +23,16 @@ from sayhi.models._store import (
     versions,
     write_manifest,
 )
+from sayhi.models._trees import TreeEnsemble
 from sayhi.models._trusted import register_content_check, register_trusted_types, trusted_types
 from sayhi.models._verify import FolderReport, verify_model_folder
+from sayhi.models._window_model import (
+    WindowClassifier,
+    WindowOptions,
+    fit_window_classifier,
+    load_window_arrays,
+    save_window_arrays,
+)
 from sayhi.models.action import (
     ActionScorer,
     SearchOptions,
@@ -54,8 +67,12 @@ __all__ = [
     # model folders that are safe to share
     "file_hashes", "listed_file", "verify_files", "register_content_check",
     "register_trusted_types", "trusted_types", "FolderReport", "verify_model_folder", "load_skops",
+    # window classifier (sayhi's policy)
+    "ContextOptions", "TreeEnsemble", "WindowClassifier", "WindowOptions",
+    "fit_window_classifier", "load_window_arrays", "save_window_arrays",
     # bundle and action classifier
-    "ModelBundle", "TrainOptions", "load_bundle", "make_forecaster", "save_bundle",
+    "ModelBundle", "TrainingData", "TrainOptions", "train_action", "train_forecaster",
+    "training_record", "load_bundle", "make_forecaster", "save_bundle",
     "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",
     "make_action_classifier", "save_action_classifier", "search_action_classifier",
     # type classifier (greetings)
