@@ -7,7 +7,7 @@ import pytest
 
 from sayhi.errors import ConfigError, ModelError
 from sayhi.evaluate import PolicyOptions, train_policy
-from sayhi.models import TreeEnsemble, WindowOptions, fit_window_classifier
+from sayhi.models import TreeEnsemble, WindowOptions, file_hashes, fit_window_classifier
 from sayhi.schema import LABELS
 from sayhi.simulate import SimulationOptions, simulate
 from sayhi.timing import (
@@ -87,6 +87,11 @@ def test_policy_folder_round_trips_through_load_policy(tmp_path, sim, model):
 def test_damaged_policy_folders_are_refused(tmp_path, model):
     folder = save_window_policy(WindowPolicy(model), tmp_path / "pol")
     (folder / "window.safetensors").write_bytes(b"not safetensors")
+    with pytest.raises(ModelError, match="differs from the file the model was saved with"):
+        load_policy(folder)
+    m = json.loads((folder / "manifest.json").read_text())
+    m["files"] = file_hashes(folder)  # as if the manifest had been made for the damaged file
+    (folder / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ModelError, match="could not be read"):
         load_policy(folder)
     folder = save_window_policy(WindowPolicy(model), tmp_path / "pol2")
