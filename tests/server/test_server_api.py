@@ -103,7 +103,8 @@ def test_scripted_visitor_end_to_end(make_client, ollama, db_url):
     for model in (Session, Utterance, Event, Consent):
         assert _count(db_url, model) == 0
     audit = client.get("/admin/audit", headers=ADMIN).json()
-    assert audit[0]["action"] == "erase" and audit[0]["detail"]["session_id"] == sid
+    assert audit[0]["action"] == "erase"
+    assert audit[0]["detail"] == {"deleted": erased.json()["deleted"]}  # counts only
 
 
 def test_nothing_is_stored_before_consent(client, db_url):
@@ -279,7 +280,7 @@ def test_keys_are_separate_and_required(client):
 def test_readiness_and_version(client):
     ready = client.get("/ready").json()
     assert ready["ready"] is True and ready["knowledge_base"] == "Deutsches Museum Bonn (starter)"
-    assert client.get("/version").json()["schema_revision"] == "0001"
+    assert client.get("/version").json()["schema_revision"] == "0002"
 
 
 def test_reload_keeps_the_old_knowledge_base_when_the_new_file_is_broken(make_client, tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import time
 
@@ -11,15 +12,26 @@ from ollama_standin import ANSWER
 from sayhi.server import PAPER_PROMPT, LLMUnavailable, OllamaClient, OllamaOptions, chat_messages
 
 
-def _client(url, **over) -> OllamaClient:
-    return OllamaClient(OllamaOptions(url=url, **{"timeout_s": 1.0, **over}))
+def _chat(url, messages, **over) -> str:
+    """One call of the real (asynchronous) client, on its own event loop."""
+
+    async def call():
+        client = OllamaClient(OllamaOptions(url=url, **{"timeout_s": 1.0, **over}))
+        try:
+            return await client.chat(messages)
+        finally:
+            await client.aclose()
+
+    return asyncio.run(call())
+
+
+HI = [{"role": "user", "content": "hi"}]
 
 
 @pytest.mark.parametrize("stream", [True, False])
 def test_chat_returns_the_whole_answer_streamed_or_not(ollama, stream):
-    client = _client(ollama.url, stream=stream, max_tokens=42, model="llama3:8b")
     messages = chat_messages(PAPER_PROMPT, [], "Wer war Konrad Zuse?")
-    assert client.chat(messages) == ANSWER
+    assert _chat(ollama.url, messages, stream=stream, max_tokens=42, model="llama3:8b") == ANSWER
     sent = ollama.requests[-1]
     assert sent["model"] == "llama3:8b" and sent["stream"] is stream
     assert sent["options"]["num_predict"] == 42
@@ -31,14 +43,13 @@ def test_chat_returns_the_whole_answer_streamed_or_not(ollama, stream):
 @pytest.mark.parametrize("stream", [True, False])
 def test_chat_gives_up_at_the_deadline(ollama, mode, stream):
     ollama.mode, ollama.delay_s = mode, 0.4 if mode == "trickle" else 3.0
-    client = _client(ollama.url, timeout_s=0.8, stream=stream)
     start = time.monotonic()
     if mode == "trickle" and not stream:
         # A non-streamed answer arrives whole: trickling only applies to streams.
-        assert client.chat([{"role": "user", "content": "hi"}]) == ANSWER
+        assert _chat(ollama.url, HI, timeout_s=0.8, stream=stream) == ANSWER
         return
     with pytest.raises(LLMUnavailable, match="longer than 0.8 s"):
-        client.chat([{"role": "user", "content": "hi"}])
+        _chat(ollama.url, HI, timeout_s=0.8, stream=stream)
     assert time.monotonic() - start < 2.5
 
 
@@ -57,7 +68,7 @@ def test_chat_turns_every_broken_answer_into_llm_unavailable(ollama, mode, messa
     ollama.mode = mode
     stream = mode != "no_content"
     with pytest.raises(LLMUnavailable, match=message):
-        _client(ollama.url, stream=stream).chat([{"role": "user", "content": "hi"}])
+        _chat(ollama.url, HI, stream=stream)
 
 
 def test_chat_reports_a_server_that_is_down():
@@ -65,13 +76,13 @@ def test_chat_reports_a_server_that_is_down():
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with pytest.raises(LLMUnavailable, match="unreachable"):
-        _client(f"http://127.0.0.1:{port}").chat([{"role": "user", "content": "hi"}])
+        _chat(f"http://127.0.0.1:{port}", HI)
 
 
 def test_a_streamed_answer_is_cut_at_the_token_cap_even_if_the_server_ignores_it(ollama):
     ollama.answer = " ".join(f"w{i}" for i in range(50))  # the stand-in ignores num_predict
     try:
-        text = _client(ollama.url, max_tokens=5).chat([{"role": "user", "content": "hi"}])
+        text = _chat(ollama.url, HI, max_tokens=5)
     finally:
         ollama.answer = ANSWER
     assert text == "w0 w1 w2 w3 w4"

@@ -1,4 +1,9 @@
-"""``sayhi serve``: run the back-end service (FastAPI under uvicorn)."""
+"""``sayhi serve``: run the back-end service (FastAPI under uvicorn).
+
+Every default comes from :class:`sayhi.server.ServerConfig` and
+:class:`sayhi.server.OllamaOptions` (imported without FastAPI: the package
+loads lazily), so the CLI and the library cannot drift apart.
+"""
 
 from __future__ import annotations
 
@@ -8,8 +13,12 @@ import typer
 from rich.console import Console
 
 from sayhi.cli._app import app
+from sayhi.server._config import ServerConfig
+from sayhi.server._llm import OllamaOptions
 
 console = Console(stderr=True)
+_D = ServerConfig.default
+_LLM = OllamaOptions()
 
 
 @app.command("serve")
@@ -25,7 +34,7 @@ def serve(
     data_dir: Path = typer.Option(
         None,
         envvar="SAYHI_DATA_DIR",
-        help="Folder for the default SQLite database and generated keys "
+        help="Folder (made 0700) for the default SQLite database and generated keys "
         "(default: $XDG_DATA_HOME/sayhi or ~/.local/share/sayhi).",
     ),
     robot_key: str = typer.Option(
@@ -37,30 +46,62 @@ def serve(
     knowledge_base: Path = typer.Option(
         None, "--kb", envvar="SAYHI_KB", help="Knowledge-base YAML (default: shipped starter)."
     ),
-    llm_url: str = typer.Option(
-        "http://127.0.0.1:11434", envvar="SAYHI_LLM_URL", help="Ollama server address."
+    llm_url: str = typer.Option(_LLM.url, envvar="SAYHI_LLM_URL", help="Ollama server address."),
+    llm_model: str = typer.Option(_LLM.model, envvar="SAYHI_LLM_MODEL", help="Ollama model name."),
+    llm_timeout: float = typer.Option(
+        _LLM.timeout_s,
+        min=0.1,
+        help="Overall deadline of an LLM call in seconds (then the fixed answer).",
     ),
-    llm_model: str = typer.Option("llama3", envvar="SAYHI_LLM_MODEL", help="Ollama model name."),
-    llm_timeout: float = typer.Option(8.0, min=0.1, help="Seconds before the fixed answer."),
-    llm_max_tokens: int = typer.Option(96, min=1, help="Token cap of an LLM answer."),
-    llm_stream: bool = typer.Option(True, help="Stream the LLM answer (NDJSON)."),
+    llm_max_tokens: int = typer.Option(_LLM.max_tokens, min=1, help="Token cap of an LLM answer."),
+    llm_max_chars: int = typer.Option(
+        _LLM.max_chars, min=1, help="Character cap of an LLM answer."
+    ),
+    llm_max_concurrent: int = typer.Option(
+        _D("llm_max_concurrent"), min=1, help="LLM calls at once; one more is 503 + Retry-After."
+    ),
+    llm_stream: bool = typer.Option(_LLM.stream, help="Stream the LLM answer (NDJSON)."),
     no_llm: bool = typer.Option(
         False, "--no-llm", help="No LLM: uncovered questions get the fixed answer."
     ),
     prompt: str = typer.Option(
-        None, envvar="SAYHI_LLM_PROMPT", help="LLM system prompt (default: the paper's)."
+        _D("prompt"),
+        envvar="SAYHI_LLM_PROMPT",
+        help="LLM system prompt.",
+        show_default="the paper's",
+    ),
+    history_turns: int = typer.Option(
+        _D("history_turns"), min=0, help="Earlier utterances the LLM sees."
     ),
     experiment: bool = typer.Option(
-        False, help="Assign greet-first / listen-first at random (block randomisation)."
+        _D("experiment"), help="Assign greet-first / listen-first at random (block randomisation)."
     ),
-    seed: int = typer.Option(0, min=0, help="Seed of the block randomisation (recorded)."),
-    block_size: int = typer.Option(4, min=2, help="Block length of the randomisation (even)."),
-    retention_days: float = typer.Option(30.0, help="Purge removes sessions older than this."),
+    seed: int = typer.Option(
+        _D("experiment_seed"), min=0, help="Seed of the block randomisation (recorded)."
+    ),
+    block_size: int = typer.Option(
+        _D("block_size"), min=2, help="Block length of the randomisation (even)."
+    ),
+    retention_days: float = typer.Option(
+        _D("retention_days"), help="Purge removes sessions older than this."
+    ),
     purge_every: float = typer.Option(
-        24.0, min=0, help="Hours between automatic purges, the first at start (0: off)."
+        _D("purge_every_h"),
+        min=0,
+        help="Hours between automatic purges, the first at start (0: off).",
     ),
-    consent_ttl: float = typer.Option(300.0, help="Seconds a buzzer press stays valid."),
-    max_body_kib: int = typer.Option(64, min=1, help="Largest request body in KiB."),
+    consent_ttl: float = typer.Option(
+        _D("consent_ttl_s"), help="Seconds a buzzer press stays valid (the person leaving ends it)."
+    ),
+    max_body_kib: int = typer.Option(
+        _D("max_body_bytes") // 1024, min=1, help="Largest request body in KiB."
+    ),
+    max_json_depth: int = typer.Option(
+        _D("max_json_depth"), min=2, help="Deepest JSON nesting of a request body."
+    ),
+    body_timeout: float = typer.Option(
+        _D("body_timeout_s"), help="Seconds a client has to send a request body (then 408)."
+    ),
     log_level: str = typer.Option("info", help="uvicorn log level."),
 ) -> None:
     """Run the back-end: sessions, consent, utterances, dialogue, maintenance.
@@ -71,16 +112,11 @@ def serve(
     """
     import uvicorn
 
-    from sayhi.server import (
-        PAPER_PROMPT,
-        OllamaOptions,
-        ServerConfig,
-        create_app,
-        default_data_dir,
-        load_or_create_keys,
-    )
+    from sayhi.server import create_app, default_data_dir, load_or_create_keys
+    from sayhi.server._config import private_folder
+    from sayhi.server._db import safe_url
 
-    data_dir = data_dir or default_data_dir()
+    data_dir = private_folder(data_dir or default_data_dir())
     if database_url is None:
         database_url = f"sqlite:///{(data_dir / 'sayhi.db').resolve()}"
     key_file = data_dir / "keys.json"
@@ -96,6 +132,7 @@ def serve(
             model=llm_model,
             timeout_s=llm_timeout,
             max_tokens=llm_max_tokens,
+            max_chars=llm_max_chars,
             stream=llm_stream,
         )
     config = ServerConfig(
@@ -104,7 +141,9 @@ def serve(
         admin_key=admin_key,
         knowledge_base=knowledge_base,
         llm=llm,
-        prompt=prompt or PAPER_PROMPT,
+        prompt=prompt,
+        history_turns=history_turns,
+        llm_max_concurrent=llm_max_concurrent,
         experiment=experiment,
         experiment_seed=seed,
         block_size=block_size,
@@ -112,9 +151,9 @@ def serve(
         purge_every_h=purge_every,
         consent_ttl_s=consent_ttl,
         max_body_bytes=max_body_kib * 1024,
+        max_json_depth=max_json_depth,
+        body_timeout_s=body_timeout,
     )
-    from sayhi.server._db import safe_url
-
     application = create_app(config)  # migrates and loads the KB: fails here, not later
     console.print(f"database: {safe_url(database_url)}")
     console.print(f"knowledge base: {application.state.service.dialogue.kb.name}")

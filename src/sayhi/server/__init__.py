@@ -1,56 +1,67 @@
 """The back-end service (``sayhi serve``): sessions, consent, dialogue, persistence.
 
 Pure parts (no I/O): ``_kb`` (knowledge-base format), ``_nlu`` (intent
-matching), ``_dialogue`` (prompt, history, sentence limit), ``_experiment``
+matching), ``_dialogue`` (prompt, history, answer limits), ``_experiment``
 (block randomisation). Edge parts: ``_llm`` (Ollama client), ``_db``
-(SQLAlchemy + Alembic), ``_service`` (transactions), ``_api`` (FastAPI).
+(SQLAlchemy + Alembic), ``_service`` (transactions), ``_edge`` (request
+limits), ``_logsafe`` (log filter), ``_auth`` (keys and roles), ``_api``
+(the FastAPI app) and its routers ``_api_*``.
+
+The names below are imported on first use, so ``sayhi --help`` and the
+CLI's option defaults (read from :class:`ServerConfig`) do not load
+FastAPI, SQLAlchemy and scikit-learn.
 """
 
-from sayhi.server._api import create_app
-from sayhi.server._config import ServerConfig, default_data_dir, load_or_create_keys
-from sayhi.server._db import create_db_engine, migrate
-from sayhi.server._dialogue import PAPER_PROMPT, Turn, chat_messages, limit_sentences
-from sayhi.server._experiment import CONDITIONS, assign_condition
-from sayhi.server._kb import Intent, KnowledgeBase, KnowledgeBaseError, parse_knowledge_base
-from sayhi.server._llm import LLMUnavailable, OllamaClient, OllamaOptions
-from sayhi.server._manager import (
-    Answer,
-    DialogueManager,
-    load_knowledge_base,
-    shipped_knowledge_base,
-)
-from sayhi.server._nlu import DEFAULT_THRESHOLD, IntentMatch, IntentMatcher, guess_language
-from sayhi.server._service import ConflictError, NotFoundError, Service
+from __future__ import annotations
 
-__all__ = [
-    "CONDITIONS",
-    "DEFAULT_THRESHOLD",
-    "PAPER_PROMPT",
-    "Answer",
-    "ConflictError",
-    "DialogueManager",
-    "Intent",
-    "IntentMatch",
-    "IntentMatcher",
-    "KnowledgeBase",
-    "KnowledgeBaseError",
-    "LLMUnavailable",
-    "NotFoundError",
-    "OllamaClient",
-    "OllamaOptions",
-    "ServerConfig",
-    "Service",
-    "Turn",
-    "assign_condition",
-    "chat_messages",
-    "create_app",
-    "create_db_engine",
-    "default_data_dir",
-    "guess_language",
-    "limit_sentences",
-    "load_knowledge_base",
-    "load_or_create_keys",
-    "migrate",
-    "parse_knowledge_base",
-    "shipped_knowledge_base",
-]
+import importlib
+
+_HOMES = {
+    "create_app": "_api",
+    "ServerConfig": "_config",
+    "default_data_dir": "_config",
+    "load_or_create_keys": "_config",
+    "create_db_engine": "_db",
+    "migrate": "_db",
+    "PAPER_PROMPT": "_dialogue",
+    "Turn": "_dialogue",
+    "chat_messages": "_dialogue",
+    "limit_chars": "_dialogue",
+    "limit_sentences": "_dialogue",
+    "CONDITIONS": "_experiment",
+    "assign_condition": "_experiment",
+    "Intent": "_kb",
+    "KnowledgeBase": "_kb",
+    "KnowledgeBaseError": "_kb",
+    "parse_knowledge_base": "_kb",
+    "LLMUnavailable": "_llm",
+    "OllamaClient": "_llm",
+    "OllamaOptions": "_llm",
+    "Answer": "_manager",
+    "DialogueManager": "_manager",
+    "LLMBusy": "_manager",
+    "load_knowledge_base": "_manager",
+    "shipped_knowledge_base": "_manager",
+    "DEFAULT_THRESHOLD": "_nlu",
+    "IntentMatch": "_nlu",
+    "IntentMatcher": "_nlu",
+    "guess_language": "_nlu",
+    "ConflictError": "_service",
+    "NotFoundError": "_service",
+    "Service": "_service",
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'sayhi.server' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"sayhi.server.{home}"), name)
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

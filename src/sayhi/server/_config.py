@@ -1,18 +1,19 @@
-"""The server's configuration: one frozen object, checked once."""
+"""The server's configuration: one frozen object, checked once; the key file."""
 
 from __future__ import annotations
 
 import json
 import os
 import secrets
-from dataclasses import dataclass, field
+import tempfile
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from sayhi.errors import ConfigError
 from sayhi.server._dialogue import PAPER_PROMPT
 from sayhi.server._llm import OllamaOptions
 
-__all__ = ["ServerConfig", "default_data_dir", "load_or_create_keys"]
+__all__ = ["ServerConfig", "default_data_dir", "load_or_create_keys", "private_folder"]
 
 
 def default_data_dir() -> Path:
@@ -30,7 +31,7 @@ class ServerConfig:
     database_url : str
         ``sqlite:///path.db`` (embedded default) or ``postgresql+psycopg://...``.
     robot_key, admin_key : str
-        The two API keys (at least 16 characters, different from each other).
+        The API keys of the two roles (at least 16 characters, all different).
     knowledge_base : Path, optional
         A knowledge-base YAML file; default: the shipped museum starter.
     llm : OllamaOptions or None
@@ -40,7 +41,10 @@ class ServerConfig:
     max_sentences : int
         Longest LLM answer, in sentences.
     history_turns : int
-        How many earlier utterances the LLM sees.
+        How many earlier utterances the LLM sees (only these are read).
+    llm_max_concurrent : int
+        LLM calls in flight at once; one more is refused with 503 and
+        ``Retry-After`` before anything is stored.
     experiment : bool
         Assign greet-first / listen-first at random (the field study); off for
         normal operation.
@@ -51,9 +55,15 @@ class ServerConfig:
     purge_every_h : float
         Run the purge at start and then every so many hours (0: only on request).
     consent_ttl_s : float
-        How long a buzzer press stays valid without a session.
+        How long a buzzer press stays valid without a session (the person
+        leaving ends it earlier).
     max_body_bytes : int
-        Largest accepted request body.
+        Largest accepted request body (413 beyond).
+    max_json_depth : int
+        Deepest accepted nesting of JSON arrays and objects in a body (422 beyond).
+    body_timeout_s : float
+        Time a client has to send its whole request body (408 and the
+        connection closed beyond).
     """
 
     database_url: str
@@ -64,6 +74,7 @@ class ServerConfig:
     prompt: str = PAPER_PROMPT
     max_sentences: int = 2
     history_turns: int = 10
+    llm_max_concurrent: int = 16
     experiment: bool = False
     experiment_seed: int = 0
     block_size: int = 4
@@ -71,36 +82,73 @@ class ServerConfig:
     purge_every_h: float = 24.0
     consent_ttl_s: float = 300.0
     max_body_bytes: int = 64 * 1024
+    max_json_depth: int = 32
+    body_timeout_s: float = 10.0
 
     def __post_init__(self):
-        for name in ("robot_key", "admin_key"):
-            if len(getattr(self, name)) < 16:
-                raise ConfigError(f"{name} must be at least 16 characters long")
-        if secrets.compare_digest(self.robot_key.encode(), self.admin_key.encode()):
-            raise ConfigError("robot_key and admin_key must differ")
+        keys = self.api_keys()
+        for role, key in keys.items():
+            if len(key) < 16:
+                raise ConfigError(f"{role}_key must be at least 16 characters long")
+        values = list(keys.values())
+        for i, a in enumerate(values):
+            if any(secrets.compare_digest(a.encode(), b.encode()) for b in values[i + 1 :]):
+                raise ConfigError("robot_key and admin_key must differ")
         checks = {
             "max_sentences": self.max_sentences >= 1,
             "history_turns": self.history_turns >= 0,
+            "llm_max_concurrent": self.llm_max_concurrent >= 1,
             "experiment_seed": self.experiment_seed >= 0,
             "block_size": self.block_size >= 2 and self.block_size % 2 == 0,
             "retention_days": self.retention_days > 0,
             "purge_every_h": self.purge_every_h >= 0,
             "consent_ttl_s": self.consent_ttl_s > 0,
             "max_body_bytes": self.max_body_bytes >= 1024,
+            "max_json_depth": self.max_json_depth >= 2,
+            "body_timeout_s": self.body_timeout_s > 0,
         }
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f"{name} has an invalid value: {getattr(self, name)!r}")
-        if self.llm is not None and (self.llm.timeout_s <= 0 or self.llm.max_tokens < 1):
-            raise ConfigError("LLM timeout must be > 0 s and max tokens >= 1")
+        llm = self.llm
+        if llm is not None and (llm.timeout_s <= 0 or llm.max_tokens < 1 or llm.max_chars < 1):
+            raise ConfigError("LLM timeout must be > 0 s, max tokens and max chars >= 1")
         if not self.prompt.strip():
             raise ConfigError("the LLM prompt must not be empty")
+
+    def api_keys(self) -> dict[str, str]:
+        """The API key of each role, by role name (the roles ``_auth`` knows).
+
+        A new role (e.g. a read-only ``viewer``) is one more field and one more
+        entry here; the routes name the roles they admit.
+        """
+        return {"robot": self.robot_key, "admin": self.admin_key}
+
+    @classmethod
+    def default(cls, name: str):
+        """The default of field ``name`` (the CLI's defaults come from here)."""
+        return next(f.default for f in fields(cls) if f.name == name)
+
+
+def private_folder(path: Path) -> Path:
+    """Create ``path`` (and parents) if missing; the folder itself is made 0700.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    if path.stat().st_uid == os.getuid():
+        os.chmod(path, 0o700)
+    return path
 
 
 def load_or_create_keys(path: Path) -> tuple[str, str]:
     """Read the robot and admin keys from ``path``, creating random ones if absent.
 
-    The file is written with owner-only permissions, atomically.
+    The file is written with owner-only permissions (0600), atomically, from a
+    fresh temporary file (a leftover one with other permissions is not reused).
 
     Raises
     ------
@@ -110,17 +158,26 @@ def load_or_create_keys(path: Path) -> tuple[str, str]:
     if path.exists():
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
-            return str(data["robot_key"]), str(data["admin_key"])
+            keys = str(data["robot_key"]), str(data["admin_key"])
         except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
             raise ConfigError(
                 f"key file '{path}' is not valid (expected JSON with robot_key and admin_key); "
                 "fix or delete it to create new keys"
             ) from exc
+        if path.stat().st_mode & 0o077 and path.stat().st_uid == os.getuid():
+            os.chmod(path, 0o600)  # written by an older sayhi with a looser mode
+        return keys
     keys = {"robot_key": secrets.token_urlsafe(24), "admin_key": secrets.token_urlsafe(24)}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        json.dump(keys, fh)
-    os.replace(tmp, path)
+    private_folder(path.parent)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o600)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(keys, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return keys["robot_key"], keys["admin_key"]

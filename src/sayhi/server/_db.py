@@ -5,11 +5,19 @@ The schema is owned by the Alembic migrations shipped in
 that they agree). An acknowledged write is committed before the answer leaves
 the server: SQLite runs in WAL mode with ``synchronous=FULL``, so a killed
 process (or a power cut) loses nothing that was acknowledged.
+
+Privacy at this level: SQL parameters (what visitors said) never appear in
+SQLAlchemy's error messages (``hide_parameters``); an SQLite database is
+created 0600 (its WAL and shared-memory files inherit the mode) in a folder
+created 0700, deletes overwrite the freed bytes (``secure_delete``), and
+:func:`flush_deleted` checkpoints the WAL after an erasure.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import logging
+import os
 from pathlib import Path
 
 from sqlalchemy import (
@@ -17,6 +25,7 @@ from sqlalchemy import (
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     String,
     Text,
@@ -42,6 +51,7 @@ __all__ = [
     "Utterance",
     "as_utc",
     "create_db_engine",
+    "flush_deleted",
     "migrate",
     "safe_url",
     "utcnow",
@@ -133,7 +143,11 @@ class Event(Base):
     """A time-stamped event of a session (timing decision, presence, greeting...)."""
 
     __tablename__ = "events"
-    __table_args__ = (UniqueConstraint("session_id", "seq", name="uq_events_session_seq"),)
+    __table_args__ = (
+        UniqueConstraint("session_id", "seq", name="uq_events_session_seq"),
+        # A retried event (same client_ref) is stored once (migration 0002).
+        Index("uq_events_session_ref", "session_id", "client_ref", unique=True),
+    )
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     session_id: Mapped[str] = mapped_column(
         String(36), ForeignKey("sessions.id", ondelete="CASCADE"), index=True
@@ -142,6 +156,7 @@ class Event(Base):
     type: Mapped[str] = mapped_column(String(32))
     at: Mapped[dt.datetime] = mapped_column(_TS)
     data: Mapped[dict] = mapped_column(JSON)
+    client_ref: Mapped[str | None] = mapped_column(String(64), nullable=True)
 
 
 class Counter(Base):
@@ -186,14 +201,33 @@ def create_db_engine(url: str) -> Engine:
     try:
         if parsed.get_backend_name() == "sqlite":
             if parsed.database and parsed.database != ":memory:":
-                Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
-            engine = create_engine(parsed, connect_args={"timeout": 30, "check_same_thread": False})
+                _private_sqlite_file(Path(parsed.database).expanduser())
+            engine = create_engine(
+                parsed,
+                connect_args={"timeout": 30, "check_same_thread": False},
+                hide_parameters=True,
+            )
             _sqlite_pragmas(engine)
         else:
-            engine = create_engine(parsed, pool_pre_ping=True, pool_size=10, max_overflow=20)
+            engine = create_engine(
+                parsed, pool_pre_ping=True, pool_size=10, max_overflow=20, hide_parameters=True
+            )
     except (ArgumentError, ImportError) as exc:  # e.g. an uninstalled driver
         raise ConfigError(f"cannot use database {safe_url(parsed)}: {exc}") from exc
+    except OSError as exc:
+        raise ConfigError(f"cannot create database {safe_url(parsed)}: {exc}") from exc
     return engine
+
+
+def _private_sqlite_file(path: Path) -> None:
+    # SQLite creates its files 0644 and gives the -wal and -shm files the mode of
+    # the database file: create that one 0600 first, in a folder created 0700.
+    if not path.parent.exists():
+        path.parent.mkdir(parents=True, mode=0o700)
+    os.close(os.open(path, os.O_RDWR | os.O_CREAT, 0o600))
+    for name in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
+        if name.exists() and name.stat().st_uid == os.getuid():
+            os.chmod(name, 0o600)  # one written by an older sayhi
 
 
 def _sqlite_pragmas(engine: Engine) -> None:
@@ -207,6 +241,8 @@ def _sqlite_pragmas(engine: Engine) -> None:
         cur.execute("PRAGMA synchronous=FULL")
         cur.execute("PRAGMA foreign_keys=ON")
         cur.execute("PRAGMA busy_timeout=30000")
+        # Deleted rows are overwritten, not only unlinked (erasure means erased).
+        cur.execute("PRAGMA secure_delete=ON")
         cur.close()
 
     @event.listens_for(engine, "begin")
@@ -216,6 +252,27 @@ def _sqlite_pragmas(engine: Engine) -> None:
         # waiting. Readers (READ_ONLY) stay deferred and run beside the writer (WAL).
         read_only = conn.get_execution_options().get(READ_ONLY, False)
         conn.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
+
+
+def flush_deleted(engine: Engine) -> None:
+    """After deleting personal data: move the WAL into the database file and empty it.
+
+    The WAL keeps the pages as they were until a checkpoint; ``TRUNCATE``
+    copies the current pages (deleted rows zeroed by ``secure_delete``) into
+    the database file and truncates the WAL to zero bytes. PostgreSQL: nothing
+    (its dead rows go with the next vacuum).
+    """
+    if engine.dialect.name != "sqlite":
+        return
+    raw = engine.raw_connection()
+    try:
+        busy, _, _ = raw.cursor().execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+    finally:
+        raw.close()
+    if busy:
+        logging.getLogger("sayhi.server").warning(
+            "WAL checkpoint after an erasure was blocked by a reader; the next one completes it"
+        )
 
 
 def migrate(engine: Engine, revision: str = "head") -> str:

@@ -10,6 +10,7 @@ __all__ = [
     "PAPER_PROMPT",
     "Turn",
     "chat_messages",
+    "limit_chars",
     "limit_sentences",
 ]
 
@@ -92,3 +93,29 @@ def limit_sentences(text: str, max_sentences: int = 2) -> str:
         if count == max_sentences:
             return text[: mark.end()].strip()
     return text.strip()
+
+
+def limit_chars(text: str, max_chars: int) -> str:
+    """Cut ``text`` to at most ``max_chars`` characters, at a word boundary where there is one.
+
+    A cut answer ends with "…" (counted in ``max_chars``).
+
+    Parameters
+    ----------
+    text : str
+        The model's answer.
+    max_chars : int
+        Longest answer kept (at least 1).
+
+    Returns
+    -------
+    str
+        ``text`` itself when it is short enough.
+    """
+    if len(text) <= max_chars:
+        return text
+    cut = text[: max_chars - 1]
+    if not text[max_chars - 1].isspace():  # the cut falls inside a word: drop that word
+        parts = cut.rsplit(None, 1)
+        cut = parts[0] if len(parts) > 1 else cut
+    return cut.rstrip() + "…"

@@ -3,19 +3,30 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from sayhi.server._dialogue import Turn, chat_messages, limit_sentences
+from sayhi.errors import SayhiError
+from sayhi.server._dialogue import Turn, chat_messages, limit_chars, limit_sentences
 from sayhi.server._kb import KnowledgeBase, KnowledgeBaseError, parse_knowledge_base
 from sayhi.server._llm import LLMUnavailable, OllamaClient
-from sayhi.server._nlu import IntentMatcher
+from sayhi.server._nlu import IntentMatch, IntentMatcher
 
-__all__ = ["Answer", "DialogueManager", "load_knowledge_base", "shipped_knowledge_base"]
+__all__ = [
+    "Answer",
+    "DialogueManager",
+    "LLMBusy",
+    "LLMGate",
+    "Plan",
+    "load_knowledge_base",
+    "shipped_knowledge_base",
+]
 
 log = logging.getLogger("sayhi.server")
 
@@ -57,6 +68,67 @@ class Answer:
     llm_error: str | None = None
 
 
+class LLMBusy(SayhiError, RuntimeError):
+    """Every LLM slot is taken; ``retry_after_s`` says when one frees at the latest."""
+
+    def __init__(self, message: str, retry_after_s: int):
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class LLMGate:
+    """At most ``limit`` LLM calls at once; one more is refused at once, not queued.
+
+    Used from the event loop only (no lock needed). Each reservation counts
+    ``hold_s`` (the LLM deadline) from its start, which tells a refused caller
+    when the oldest call will have ended.
+    """
+
+    def __init__(self, limit: int, hold_s: float):
+        self.limit = limit
+        self.hold_s = hold_s
+        self._until: dict[object, float] = {}
+
+    @property
+    def in_flight(self) -> int:
+        """Reservations held now."""
+        return len(self._until)
+
+    @contextmanager
+    def reserve(self) -> Iterator[None]:
+        """Hold one slot for the block.
+
+        Raises
+        ------
+        LLMBusy
+            If all ``limit`` slots are held.
+        """
+        now = time.monotonic()
+        if len(self._until) >= self.limit:
+            wait = max(1, math.ceil(min(self._until.values()) - now))
+            raise LLMBusy(
+                f"the LLM is busy with {len(self._until)} questions; retry in {wait} s "
+                "(nothing was stored)",
+                wait,
+            )
+        token = object()
+        self._until[token] = now + self.hold_s + 1.0  # + the two transactions around it
+        try:
+            yield
+        finally:
+            del self._until[token]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What an utterance will get: the intent match, on the knowledge base in force."""
+
+    kb: KnowledgeBase
+    match: IntentMatch
+    needs_llm: bool
+    started: float
+
+
 class DialogueManager:
     """Answers user utterances; the knowledge base can be swapped while running.
 
@@ -72,6 +144,8 @@ class DialogueManager:
         Longest LLM answer in sentences.
     history_turns : int
         Earlier utterances passed to the LLM.
+    llm_max_concurrent : int
+        LLM calls in flight at once (see :class:`LLMGate`).
     """
 
     def __init__(
@@ -81,12 +155,15 @@ class DialogueManager:
         prompt: str,
         max_sentences: int = 2,
         history_turns: int = 10,
+        llm_max_concurrent: int = 16,
     ):
         self.kb_path = Path(kb_path)
         self.llm = llm
         self.prompt = prompt
         self.max_sentences = max_sentences
         self.history_turns = history_turns
+        hold = llm.options.timeout_s if llm is not None else 0.0
+        self.gate = LLMGate(llm_max_concurrent, hold)
         self._lock = threading.Lock()
         self._matcher = IntentMatcher(load_knowledge_base(self.kb_path))
 
@@ -108,12 +185,21 @@ class DialogueManager:
             self._matcher = matcher  # one reference swap: requests see old or new, whole
         return matcher.kb
 
-    def answer(self, text: str, language: str | None, history: Sequence[Turn]) -> Answer:
-        """Answer ``text`` given the session's earlier utterances."""
-        start = time.perf_counter()
+    def plan(self, text: str, language: str | None) -> Plan:
+        """Match ``text`` against the knowledge base: will it need the LLM?"""
+        started = time.perf_counter()
         matcher = self._matcher
         match = matcher.match(text, language)
-        kb = matcher.kb
+        needs_llm = match.intent is None and self.llm is not None
+        return Plan(matcher.kb, match, needs_llm, started)
+
+    def reserve(self, plan: Plan | None):
+        """A context holding an LLM slot if ``plan`` needs one (LLMBusy if none is free)."""
+        return self.gate.reserve() if plan is not None and plan.needs_llm else nullcontext()
+
+    async def answer(self, text: str, plan: Plan, history: Sequence[Turn]) -> Answer:
+        """Answer ``text`` (matched as ``plan``) given the session's earlier utterances."""
+        match, kb = plan.match, plan.kb
 
         def done(reply: str, source: str, error: str | None = None) -> Answer:
             return Answer(
@@ -122,7 +208,7 @@ class DialogueManager:
                 intent=match.intent if source == "intent" else None,
                 score=match.score,
                 language=match.language,
-                latency_ms=round((time.perf_counter() - start) * 1000, 2),
+                latency_ms=round((time.perf_counter() - plan.started) * 1000, 2),
                 llm_error=error,
             )
 
@@ -132,11 +218,12 @@ class DialogueManager:
             return done(kb.fallback[match.language], "fallback", "LLM disabled")
         messages = chat_messages(self.prompt, history, text, self.history_turns)
         try:
-            reply = limit_sentences(self.llm.chat(messages), self.max_sentences)
+            raw = await self.llm.chat(messages)
         except LLMUnavailable as exc:
             # The visitor gets the fixed answer; the operator sees why in the log.
             log.warning("LLM fallback failed, fixed answer given: %s", exc)
             return done(kb.fallback[match.language], "fallback", str(exc))
+        reply = limit_sentences(limit_chars(raw, self.llm.options.max_chars), self.max_sentences)
         if not reply:
             return done(kb.fallback[match.language], "fallback", "LLM answer was blank")
         return done(reply, "llm")

@@ -1,4 +1,8 @@
-"""Request and response bodies of the API (pydantic); strict limits on every field."""
+"""Request and response bodies of the API (pydantic); strict limits on every field.
+
+Response models read ORM rows directly (``from_attributes``): a route returns
+the row and FastAPI validates it through its ``response_model``.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +11,26 @@ import json
 import uuid
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    AfterValidator,
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    model_validator,
+)
+
+from sayhi.server._db import as_utc
 
 __all__ = [
     "STATION_PATTERN",
     "AnswerOut",
+    "AuditOut",
     "ConsentIn",
     "ConsentOut",
     "EndIn",
+    "EndReason",
     "EraseIn",
     "EventIn",
     "EventOut",
@@ -29,7 +45,7 @@ __all__ = [
 ]
 
 MAX_TEXT_CHARS = 2000
-END_REASONS = ("finished", "user_left", "person_lost", "timeout")
+EndReason = Literal["finished", "user_left", "person_lost", "timeout"]
 _EARLIEST = dt.datetime(2000, 1, 1, tzinfo=dt.UTC)
 _LATEST = dt.datetime(2200, 1, 1, tzinfo=dt.UTC)
 
@@ -84,10 +100,26 @@ StationId = Annotated[
 Timestamp = Annotated[dt.datetime, AfterValidator(_utc)]
 Text = Annotated[str, Field(min_length=1, max_length=MAX_TEXT_CHARS), AfterValidator(_no_nul)]
 Language = Annotated[str, Field(pattern=r"^[a-z]{2,3}(-[A-Za-z]{2,4})?$", max_length=8)]
+ClientRef = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9._:-]+$",
+        description="The robot's own id for this write: a retry with the same client_ref "
+        "is answered from the stored row instead of stored twice.",
+    ),
+]
+#: A stored time, aware UTC (SQLite hands back naive ones).
+UtcTime = Annotated[dt.datetime, AfterValidator(as_utc)]
 
 
 class _In(BaseModel):
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
 
 
 class ConsentIn(_In):
@@ -96,18 +128,18 @@ class ConsentIn(_In):
     station_id: StationId
 
 
-class ConsentOut(BaseModel):
-    consent_id: uuid.UUID
+class ConsentOut(_Out):
+    consent_id: uuid.UUID = Field(validation_alias=AliasChoices("id", "consent_id"))
     station_id: str
-    given_at: dt.datetime
-    expires_at: dt.datetime
+    given_at: UtcTime
+    expires_at: UtcTime
 
 
 class PresenceIn(_In):
     """A presence change at a station, as the robot's person detection sees it."""
 
     station_id: StationId
-    present: bool
+    present: StrictBool = Field(description="true or false (JSON booleans only).")
 
 
 class PresenceOut(BaseModel):
@@ -117,7 +149,7 @@ class PresenceOut(BaseModel):
     data-privacy agreement (nothing about them is stored). ``greet`` /
     ``listen``: the experiment condition of this consented visitor.
     ``decide``: no experiment: let the timing classifier decide. ``idle``:
-    nobody there.
+    nobody there (a consent not yet used for a session ends with the person).
     """
 
     action: Literal["remind_consent", "greet", "listen", "decide", "idle"]
@@ -129,11 +161,11 @@ class SessionIn(_In):
     station_id: StationId
 
 
-class SessionOut(BaseModel):
-    session_id: uuid.UUID
+class SessionOut(_Out):
+    session_id: uuid.UUID = Field(validation_alias=AliasChoices("id", "session_id"))
     station_id: str
-    started_at: dt.datetime
-    ended_at: dt.datetime | None
+    started_at: UtcTime
+    ended_at: UtcTime | None
     end_reason: str | None
     condition: str | None
     experiment_seed: int | None
@@ -141,9 +173,16 @@ class SessionOut(BaseModel):
     utterances: int = 0
     events: int = 0
 
+    @classmethod
+    def of(cls, row: Any, utterances: int = 0, events: int = 0) -> SessionOut:
+        """The session ``row`` with its counts of utterances and events."""
+        return cls.model_validate(row).model_copy(
+            update={"utterances": utterances, "events": events}
+        )
+
 
 class EndIn(_In):
-    reason: Literal["finished", "user_left", "person_lost", "timeout"]
+    reason: EndReason
 
 
 class UtteranceIn(_In):
@@ -154,22 +193,15 @@ class UtteranceIn(_In):
     at: Timestamp | None = Field(None, description="When it was said (default: now).")
     language: Language | None = Field(None, description="ISO code from the ASR, e.g. 'de'.")
     asr_confidence: float | None = Field(None, ge=0.0, le=1.0, allow_inf_nan=False)
-    client_ref: str | None = Field(
-        None,
-        min_length=1,
-        max_length=64,
-        pattern=r"^[A-Za-z0-9._:-]+$",
-        description="The robot's own id for this utterance: a retry with the same "
-        "client_ref is answered from the stored row instead of stored twice.",
-    )
+    client_ref: ClientRef | None = None
 
 
-class UtteranceOut(BaseModel):
+class UtteranceOut(_Out):
     id: int
     seq: int
     speaker: str
     text: str
-    spoken_at: dt.datetime
+    spoken_at: UtcTime
     language: str | None
     asr_confidence: float | None
     client_ref: str | None
@@ -180,7 +212,7 @@ class UtteranceOut(BaseModel):
     reply_to: int | None
 
 
-class AnswerOut(BaseModel):
+class AnswerOut(_Out):
     text: str
     source: Literal["intent", "llm", "fallback"]
     intent: str | None
@@ -189,7 +221,7 @@ class AnswerOut(BaseModel):
     latency_ms: float
 
 
-class UtterancePosted(BaseModel):
+class UtterancePosted(_Out):
     utterance: UtteranceOut
     answer: AnswerOut | None = None
     reply: UtteranceOut | None = None
@@ -201,14 +233,24 @@ class EventIn(_In):
     type: str = Field(pattern=r"^[a-z][a-z0-9_]{0,31}$", examples=["timing_decision"])
     at: Timestamp | None = None
     data: Annotated[dict[str, Any], AfterValidator(_json_data)] = Field(default_factory=dict)
+    client_ref: ClientRef | None = None
 
 
-class EventOut(BaseModel):
+class EventOut(_Out):
     id: int
     seq: int
     type: str
-    at: dt.datetime
+    at: UtcTime
     data: dict[str, Any]
+    client_ref: str | None = None
+
+
+class AuditOut(_Out):
+    id: int
+    at: UtcTime
+    actor: str
+    action: str
+    detail: dict[str, Any]
 
 
 class PurgeIn(_In):

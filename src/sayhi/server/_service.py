@@ -1,19 +1,27 @@
 """The service: every operation on the database, each one transaction.
 
-The HTTP layer (``_api``) only translates between JSON and these calls. A
+The HTTP layer (``_api_*``) only translates between JSON and these calls. A
 write is committed before its call returns, so a 2xx answer means the row is
 on disk. Per-session sequence numbers are taken under a lock on the session
 row (PostgreSQL ``FOR UPDATE``; SQLite's ``BEGIN IMMEDIATE`` write lock).
+
+Every method is blocking (run in the worker threads) except
+:meth:`Service.add_utterance`, which awaits the LLM on the event loop between
+its two transactions, so a hanging model holds no thread and no database
+connection.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
-from sqlalchemy import and_, delete, func, or_, select, text
+import anyio.to_thread
+from sqlalchemy import and_, delete, func, or_, select, text, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session as OrmSession
@@ -30,13 +38,14 @@ from sayhi.server._db import (
     Session,
     Utterance,
     as_utc,
+    flush_deleted,
     utcnow,
 )
 from sayhi.server._dialogue import Turn
 from sayhi.server._experiment import assign_condition
 from sayhi.server._manager import Answer, DialogueManager
 
-__all__ = ["ConflictError", "NotFoundError", "Service"]
+__all__ = ["ConflictError", "NotFoundError", "Page", "Service"]
 
 
 class NotFoundError(SayhiError, LookupError):
@@ -45,6 +54,30 @@ class NotFoundError(SayhiError, LookupError):
 
 class ConflictError(SayhiError, ValueError):
     """The request contradicts the current state (ended session, no consent...)."""
+
+
+@dataclass(frozen=True)
+class Page:
+    """One page of a list: its rows and, when more follow, the key of the last row."""
+
+    rows: list
+    next_key: tuple | None
+
+
+def _page(rows: list, limit: int, key) -> Page:
+    # The query asked for limit + 1 rows: one more means another page follows.
+    if len(rows) <= limit:
+        return Page(rows, None)
+    return Page(rows[:limit], key(rows[limit - 1]))
+
+
+@dataclass
+class _Stored:
+    """What the first transaction of an utterance left: the row, and what comes next."""
+
+    utterance: Utterance
+    reply: Utterance | None = None
+    history: list[Turn] | None = None  # None: nothing more to do
 
 
 class Service:
@@ -139,7 +172,10 @@ class Service:
         """Tell the robot what to do about a person at ``station_id``.
 
         Nothing is stored unless the visitor consented; then the experiment
-        condition is assigned (once per consent) and recorded with it.
+        condition is assigned (once per consent) and recorded with it. A
+        consent belongs to one presence period: when the person leaves
+        (``present`` false), a consent not yet used for a session ends, so the
+        next person must press the buzzer again.
 
         Returns
         -------
@@ -147,6 +183,17 @@ class Service:
             ``idle``, ``remind_consent``, ``greet``, ``listen`` or ``decide``.
         """
         if not present:
+            now = utcnow()
+            with self._tx() as db:
+                db.execute(
+                    update(Consent)
+                    .where(
+                        Consent.station_id == station_id,
+                        Consent.session_id.is_(None),
+                        Consent.expires_at > now,
+                    )
+                    .values(expires_at=now)
+                )
             return "idle", None
         with self._tx() as db:
             consent = self._open_consent(db, station_id)
@@ -193,11 +240,8 @@ class Service:
         ).first()
         if session is None:
             raise NotFoundError(f"session '{session_id}' does not exist")
-        if active and session.ended_at is not None:
-            raise ConflictError(
-                f"session '{session_id}' ended at {as_utc(session.ended_at).isoformat()} "
-                f"({session.end_reason}); start a new session"
-            )
+        if active:
+            _check_active(session)
         return session
 
     def end_session(self, session_id: str, reason: str) -> Session:
@@ -227,9 +271,19 @@ class Service:
         started_before: dt.datetime | None = None,
         limit: int = 100,
         offset: int = 0,
-    ) -> list[Session]:
-        """Sessions matching every given filter, newest first."""
+        after: tuple[dt.datetime, str] | None = None,
+    ) -> Page:
+        """Sessions matching every given filter, newest first, a page at a time.
+
+        ``after`` is the ``(started_at, id)`` key of the previous page's last row
+        (its ``next_key``); ``offset`` skips rows instead (kept for old clients).
+        """
         stmt = select(Session)
+        if after is not None:
+            at, sid = after
+            stmt = stmt.where(
+                or_(Session.started_at < at, and_(Session.started_at == at, Session.id > sid))
+            )
         if station_id is not None:
             stmt = stmt.where(Session.station_id == station_id)
         if status == "active":
@@ -242,9 +296,10 @@ class Service:
             stmt = stmt.where(Session.started_at >= started_after)
         if started_before is not None:
             stmt = stmt.where(Session.started_at < started_before)
-        stmt = stmt.order_by(Session.started_at.desc(), Session.id).limit(limit).offset(offset)
+        stmt = stmt.order_by(Session.started_at.desc(), Session.id).limit(limit + 1).offset(offset)
         with self._read() as db:
-            return list(db.scalars(stmt))
+            rows = list(db.scalars(stmt))
+        return _page(rows, limit, lambda row: (as_utc(row.started_at), row.id))
 
     # --- utterances and events --------------------------------------------------------
 
@@ -253,7 +308,7 @@ class Service:
         top = db.scalar(select(func.max(model.seq)).where(model.session_id == session_id))
         return (top or 0) + 1
 
-    def add_utterance(
+    async def add_utterance(
         self,
         session_id: str,
         speaker: str,
@@ -265,7 +320,9 @@ class Service:
     ) -> tuple[Utterance, Utterance | None, Answer | None]:
         """Store an utterance; for a user utterance, answer it and store the answer.
 
-        A retry with a ``client_ref`` already stored returns the stored rows.
+        A retry with a ``client_ref`` already stored returns the stored rows. An
+        utterance that needs the LLM while every LLM slot is taken is refused
+        (LLMBusy) before anything is stored.
 
         Returns
         -------
@@ -273,10 +330,33 @@ class Service:
             ``reply`` is the robot's stored answer row, ``answer`` its provenance
             (both None for a robot utterance).
         """
+        plan = self.dialogue.plan(text, language) if speaker == "user" else None
+        with self.dialogue.reserve(plan):
+            first = await _in_thread(
+                self._store_utterance,
+                session_id,
+                speaker,
+                text,
+                at,
+                language,
+                asr_confidence,
+                client_ref,
+            )
+            if first.history is None:
+                reply = first.reply
+                return first.utterance, reply, None if reply is None else _answer_of(reply)
+            # The LLM may take seconds: answer outside any transaction, on the event loop.
+            answer = await self.dialogue.answer(first.utterance.text, plan, first.history)
+            reply = await _in_thread(self._store_answer, session_id, first.utterance, answer)
+        return first.utterance, reply, answer
+
+    def _store_utterance(
+        self, session_id, speaker, text, at, language, asr_confidence, client_ref
+    ) -> _Stored:
         now = utcnow()
-        stored = None
         with self._tx() as db:
             self._locked_session(db, session_id, active=True)
+            stored = None
             if client_ref is not None:
                 stored = db.scalars(
                     select(Utterance).where(
@@ -288,14 +368,12 @@ class Service:
                         f"client_ref '{client_ref}' was already used for a different utterance "
                         "in this session; use a new client_ref"
                     )
-                if stored is not None:
-                    reply = db.scalars(
-                        select(Utterance).where(Utterance.reply_to == stored.id)
-                    ).first()
-                    if speaker == "robot" or reply is not None:
-                        return stored, reply, None if reply is None else _answer_of(reply)
-                    utterance = stored  # the answer was lost before it was stored: answer now
-            if stored is None:
+            if stored is not None:
+                reply = db.scalars(select(Utterance).where(Utterance.reply_to == stored.id)).first()
+                if speaker == "robot" or reply is not None:
+                    return _Stored(stored, reply)
+                utterance = stored  # the answer was lost before it was stored: answer now
+            else:
                 utterance = Utterance(
                     session_id=session_id,
                     seq=self._next_seq(db, Utterance, session_id),
@@ -310,20 +388,24 @@ class Service:
                 )
                 db.add(utterance)
                 db.flush()
-            history = [
-                Turn(s, t)
-                for s, t in db.execute(
-                    select(Utterance.speaker, Utterance.text)
-                    .where(Utterance.session_id == session_id, Utterance.seq < utterance.seq)
-                    .order_by(Utterance.seq)
-                )
-            ]
-        if speaker == "robot":
-            return utterance, None, None
-        # The LLM may take seconds: answer outside any transaction.
-        answer = self.dialogue.answer(
-            utterance.text, utterance.language, history[-self.config.history_turns :]
-        )
+            if speaker == "robot":
+                return _Stored(utterance)
+            return _Stored(utterance, history=self._history(db, session_id, utterance.seq))
+
+    def _history(self, db: OrmSession, session_id: str, before_seq: int) -> list[Turn]:
+        # Only the turns the LLM will see are read, newest first, then put in order.
+        n = self.config.history_turns
+        if n == 0:
+            return []
+        rows = db.execute(
+            select(Utterance.speaker, Utterance.text)
+            .where(Utterance.session_id == session_id, Utterance.seq < before_seq)
+            .order_by(Utterance.seq.desc())
+            .limit(n)
+        ).all()
+        return [Turn(speaker, said) for speaker, said in reversed(rows)]
+
+    def _store_answer(self, session_id: str, utterance: Utterance, answer: Answer) -> Utterance:
         with self._tx() as db:
             self._locked_session(db, session_id, active=False)
             # A concurrent retry of the same client_ref may have answered first.
@@ -331,7 +413,7 @@ class Service:
                 select(Utterance).where(Utterance.reply_to == utterance.id)
             ).first()
             if earlier is not None:
-                return utterance, earlier, _answer_of(earlier)
+                return earlier
             reply = Utterance(
                 session_id=session_id,
                 seq=self._next_seq(db, Utterance, session_id),
@@ -347,45 +429,82 @@ class Service:
                 reply_to=utterance.id,
             )
             db.add(reply)
-        return utterance, reply, answer
+        return reply
 
-    def utterances(self, session_id: str) -> list[Utterance]:
-        """The session's utterances in order (NotFoundError for an unknown id)."""
+    def utterances(self, session_id: str, after: int = 0, limit: int = 500) -> Page:
+        """The session's utterances in order, those with ``seq > after``, a page at a time.
+
+        Raises
+        ------
+        NotFoundError
+            For an unknown session id.
+        """
+        return self._seq_page(Utterance, session_id, after, limit)
+
+    def _seq_page(self, model, session_id: str, after: int, limit: int) -> Page:
         with self._read() as db:
             if db.get(Session, session_id) is None:
                 raise NotFoundError(f"session '{session_id}' does not exist")
-            return list(
+            rows = list(
                 db.scalars(
-                    select(Utterance)
-                    .where(Utterance.session_id == session_id)
-                    .order_by(Utterance.seq)
+                    select(model)
+                    .where(model.session_id == session_id, model.seq > after)
+                    .order_by(model.seq)
+                    .limit(limit + 1)
                 )
             )
+        return _page(rows, limit, lambda row: (row.seq,))
 
     def add_event(
-        self, session_id: str, type_: str, data: dict, at: dt.datetime | None = None
+        self,
+        session_id: str,
+        type_: str,
+        data: dict,
+        at: dt.datetime | None = None,
+        client_ref: str | None = None,
     ) -> Event:
-        """Append an event to an active session."""
+        """Append an event to an active session.
+
+        A retry with a ``client_ref`` already stored returns the stored event
+        (also after the session ended); the same ``client_ref`` with another
+        type or data is a ConflictError.
+        """
         with self._tx() as db:
-            self._locked_session(db, session_id, active=True)
+            session = self._locked_session(db, session_id, active=False)
+            if client_ref is not None:
+                stored = db.scalars(
+                    select(Event).where(
+                        Event.session_id == session_id, Event.client_ref == client_ref
+                    )
+                ).first()
+                if stored is not None:
+                    if (stored.type, stored.data) != (type_, data):
+                        raise ConflictError(
+                            f"client_ref '{client_ref}' was already used for a different event "
+                            "in this session; use a new client_ref"
+                        )
+                    return stored
+            _check_active(session)
             event = Event(
                 session_id=session_id,
                 seq=self._next_seq(db, Event, session_id),
                 type=type_,
                 at=at or utcnow(),
                 data=data,
+                client_ref=client_ref,
             )
             db.add(event)
         return event
 
-    def events(self, session_id: str) -> list[Event]:
-        """The session's events in order (NotFoundError for an unknown id)."""
-        with self._read() as db:
-            if db.get(Session, session_id) is None:
-                raise NotFoundError(f"session '{session_id}' does not exist")
-            return list(
-                db.scalars(select(Event).where(Event.session_id == session_id).order_by(Event.seq))
-            )
+    def events(self, session_id: str, after: int = 0, limit: int = 500) -> Page:
+        """The session's events in order, those with ``seq > after``, a page at a time.
+
+        Raises
+        ------
+        NotFoundError
+            For an unknown session id.
+        """
+        return self._seq_page(Event, session_id, after, limit)
 
     # --- maintenance ------------------------------------------------------------------
 
@@ -424,17 +543,17 @@ class Service:
             counts["consents"] += db.execute(
                 delete(Consent).where(Consent.given_at < cutoff)
             ).rowcount
-        self.audit(
-            "purge",
-            {"retention_days": days, "cutoff": cutoff.isoformat(), "deleted": counts},
-            actor=actor,
-        )
+        flush_deleted(self.engine)
+        self.audit("purge", {"retention_days": days, "deleted": counts}, actor=actor)
         return counts
 
     def erase(
         self, session_id: str | None = None, window: tuple[dt.datetime, dt.datetime] | None = None
     ) -> dict:
-        """Erase one session, or every session and consent touching a time window (audited).
+        """Erase one session, or every session and consent touching a time window.
+
+        The audit log gets the counts only: no session id, no time window (they
+        would say when the person was there).
 
         Raises
         ------
@@ -446,7 +565,6 @@ class Service:
                 if db.get(Session, session_id) is None:
                     raise NotFoundError(f"session '{session_id}' does not exist")
                 counts = self._erase(db, [session_id])
-                detail = {"session_id": session_id}
             else:
                 start, end = window
                 overlaps = and_(
@@ -458,8 +576,8 @@ class Service:
                 counts["consents"] += db.execute(
                     delete(Consent).where(Consent.given_at >= start, Consent.given_at <= end)
                 ).rowcount
-                detail = {"start": start.isoformat(), "end": end.isoformat()}
-        self.audit("erase", {**detail, "deleted": counts})
+        flush_deleted(self.engine)
+        self.audit("erase", {"deleted": counts})
         return counts
 
     def stats(self) -> dict:
@@ -495,6 +613,19 @@ class Service:
             "consents": consents,
             "conditions": conditions,
         }
+
+
+def _check_active(session: Session) -> None:
+    if session.ended_at is not None:
+        raise ConflictError(
+            f"session '{session.id}' ended at {as_utc(session.ended_at).isoformat()} "
+            f"({session.end_reason}); start a new session"
+        )
+
+
+async def _in_thread(fn, *args):
+    """Run blocking database work in a worker thread, off the event loop."""
+    return await anyio.to_thread.run_sync(functools.partial(fn, *args))
 
 
 def _answer_of(reply: Utterance) -> Answer:
