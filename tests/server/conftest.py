@@ -107,3 +107,38 @@ def make_client(db_url, ollama) -> Iterator[Callable[..., TestClient]]:
 @pytest.fixture
 def client(make_client) -> TestClient:
     return make_client()
+
+
+@pytest.fixture
+def live_server(db_url, ollama) -> Iterator[Callable[..., str]]:
+    """Run the app under a real uvicorn on 127.0.0.1 (a thread); returns its base URL.
+
+    For what TestClient cannot show: raw sockets, concurrency against the
+    event loop, uvicorn's connection handling.
+    """
+    import threading
+    import time
+
+    import uvicorn
+
+    servers = []
+
+    def start(**over) -> str:
+        over.setdefault("llm_url", ollama.url)
+        app = create_app(make_config(db_url, **over))
+        config = uvicorn.Config(app, host="127.0.0.1", port=0, log_level="warning")
+        server = uvicorn.Server(config)
+        thread = threading.Thread(target=server.run, daemon=True)
+        thread.start()
+        servers.append((server, thread))
+        for _ in range(200):
+            if server.started:
+                break
+            time.sleep(0.05)
+        port = server.servers[0].sockets[0].getsockname()[1]
+        return f"http://127.0.0.1:{port}"
+
+    yield start
+    for server, thread in servers:
+        server.should_exit = True
+        thread.join(timeout=30)

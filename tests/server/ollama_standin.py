@@ -16,6 +16,8 @@ ANSWER = "Mira here. The first sentence. The second one? A third that must go! A
 
 
 class _QuietServer(ThreadingHTTPServer):
+    request_queue_size = 256  # hundreds of clients at once in the load runs
+
     def handle_error(self, request, client_address):
         # A client that gave up (timeout, token cap) closes the socket early: expected.
         import sys
@@ -28,10 +30,12 @@ class OllamaStandIn:
     """Run with ``with OllamaStandIn() as o: o.url``; set ``o.mode`` per test.
 
     Modes: ``ok`` (answer as asked, streamed or not), ``slow`` (wait
-    ``delay_s`` before answering), ``trickle`` (stream one chunk every
-    ``delay_s``), ``malformed`` (not JSON), ``no_content`` (JSON without
-    message.content), ``no_done`` (stream that stops before done), ``http500``,
-    ``error`` (Ollama's ``{"error": ...}``), ``empty`` (blank answer).
+    ``delay_s`` before answering; a hanging model with a long delay),
+    ``trickle`` (stream one chunk every ``delay_s``), ``drip`` (the answer,
+    streamed or not, one byte every ``delay_s``), ``malformed`` (not JSON),
+    ``no_content`` (JSON without message.content), ``no_done`` (stream that
+    stops before done), ``http500``, ``error`` (Ollama's ``{"error": ...}``),
+    ``empty`` (blank answer). ``answer`` is the text answered (any length).
     """
 
     def __init__(self):
@@ -88,6 +92,8 @@ class OllamaStandIn:
         text = "   " if mode == "empty" else self.answer
         if mode == "slow":
             time.sleep(self.delay_s)
+        if mode == "drip":
+            return self._drip(h, text, stream, msg)
         if not stream:
             return h._send(200, json.dumps(msg(text, True)).encode())
         # NDJSON, chunked, word by word as Ollama streams tokens.
@@ -109,6 +115,26 @@ class OllamaStandIn:
         except (BrokenPipeError, ConnectionResetError):  # the client gave up (timeout)
             pass
 
+    def _drip(self, h, text, stream, msg):
+        # A server that is alive but sends one byte at a time: only an overall
+        # deadline on the client side ends the call.
+        if stream:
+            lines = [msg(text, False), {**msg("", True), "done_reason": "stop"}]
+            payload = b"".join(json.dumps(m).encode() + b"\n" for m in lines)
+        else:
+            payload = json.dumps(msg(text, True)).encode()
+        h.send_response(200)
+        h.send_header("Content-Type", "application/x-ndjson" if stream else "application/json")
+        h.send_header("Content-Length", str(len(payload)))
+        h.end_headers()
+        try:
+            for k in range(len(payload)):
+                h.wfile.write(payload[k : k + 1])
+                h.wfile.flush()
+                time.sleep(self.delay_s)
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+
     @staticmethod
     def _chunk(h, data: bytes):
         h.wfile.write(f"{len(data):x}\r\n".encode() + data + b"\r\n")
@@ -121,3 +147,21 @@ class OllamaStandIn:
     def __exit__(self, *exc):
         self._server.shutdown()
         self._server.server_close()
+
+
+def main() -> None:
+    """Run the stand-in alone (for benchmarks/load_server.py): prints its URL, serves until killed."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Ollama-protocol stand-in on 127.0.0.1")
+    parser.add_argument("--mode", default="ok")
+    parser.add_argument("--delay", type=float, default=3.0)
+    args = parser.parse_args()
+    standin = OllamaStandIn()
+    standin.mode, standin.delay_s = args.mode, args.delay
+    print(standin.url, flush=True)
+    standin._server.serve_forever()
+
+
+if __name__ == "__main__":
+    main()
