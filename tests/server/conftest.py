@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 from fastapi.testclient import TestClient
-from ollama_standin import OllamaStandIn
+from ollama_standin import ANSWER, OllamaStandIn
 from server_helpers import make_config
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
@@ -82,7 +82,7 @@ def ollama() -> Iterator[OllamaStandIn]:
 def _reset_ollama(request):
     if "ollama" in request.fixturenames:
         standin = request.getfixturevalue("ollama")
-        standin.mode, standin.delay_s = "ok", 3.0
+        standin.mode, standin.delay_s, standin.answer = "ok", 3.0, ANSWER
         standin.requests.clear()
     yield
 
