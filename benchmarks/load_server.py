@@ -1,28 +1,44 @@
-"""Load (and crash) test of ``sayhi serve`` against a real uvicorn process on loopback.
+"""Load, crash and hostile runs of ``sayhi serve`` against a real uvicorn process on loopback.
 
 Usage::
 
     python benchmarks/load_server.py                  # 50 sessions x 20 utterances, SQLite
     python benchmarks/load_server.py --crash-after 3  # kill -9 the server mid-load, restart
+    python benchmarks/load_server.py --hostile --sessions 200 --utterances 5
     python benchmarks/load_server.py \
         --database-url postgresql+psycopg://postgres@127.0.0.1:5432/test
 
-Each simulated robot gives consent, starts a session, posts its utterances
-(German and English, intents and uncovered questions) one after another, each
-with a ``client_ref``, and ends the session; all sessions run concurrently.
-A write counts as acknowledged when the server answered 2xx. With
-``--crash-after`` the server is killed with SIGKILL while the load runs and
-restarted on the same database; robots retry unacknowledged requests with the
-same ``client_ref``. At the end every session is read back through the API
-and compared with what was acknowledged: lost and duplicated rows must be 0
-(exit status 1 otherwise). Baseline: ``GET /health`` at the same concurrency,
-in the same run.
+Each simulated robot gives consent, reports presence, starts a session,
+posts its utterances (German and English, intents and uncovered questions)
+one after another, each with a ``client_ref``, and ends the session; all
+sessions run concurrently. A write counts as acknowledged when the server
+answered 2xx. With ``--crash-after`` the server is killed with SIGKILL while
+the load runs and restarted on the same database; robots retry
+unacknowledged requests with the same ``client_ref``.
+
+``--hostile`` adds what a hostile but fair world does: an LLM stand-in that
+hangs (the Ollama-protocol server of ``tests/server/ollama_standin.py``, in
+its own process; every uncovered question waits for the LLM deadline),
+``--events`` events per utterance with ``client_ref`` (timing decisions,
+commits, latency, as the live loop sends them), bad inputs mixed into the
+load (JSON nested 100 deep, a 70 KB body, ``present: "yes"``, a NUL in a
+text, a wrong key: each must get its 4xx and store nothing), and clients
+trickling request bodies one byte every 0.25 s over raw sockets (each must
+be cut off with 408). A separate process probes ``GET /health`` every 20 ms
+during the run. A 503 with ``Retry-After`` (every LLM slot taken) is waited
+out and retried, and counted apart from other 5xx answers.
+
+At the end the database itself is read (not the API): lost and duplicated
+rows must be 0, refused inputs must have stored nothing, and the server log
+must hold none of the visitors' words (exit status 1 otherwise). Baseline:
+``GET /health`` at the same concurrency before the load, in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import multiprocessing
 import os
 import signal
 import socket
@@ -30,6 +46,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
@@ -44,7 +61,10 @@ PHRASES = [
     ("Gibt es Führungen?", "de"), ("Tell me a joke about physicists", "en"),
     ("Wo ist die Garderobe?", "de"), ("Where is the exit?", "en"),
 ]  # fmt: skip
-SRC = Path(__file__).resolve().parents[1] / "src"
+EVENT_TYPES = ("timing_decision", "commit", "latency")
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
+STANDIN = ROOT / "tests" / "server" / "ollama_standin.py"
 
 
 def _free_port() -> int:
@@ -56,11 +76,11 @@ def _free_port() -> int:
 class Server:
     """A ``sayhi serve`` child process (uvicorn) that can be killed and restarted."""
 
-    def __init__(self, database_url: str, data_dir: Path, port: int, log: Path):
+    def __init__(self, database_url: str, data_dir: Path, port: int, log: Path, extra: list):
         self.args = [
             sys.executable, "-c", "import sys; from sayhi.cli import main; sys.exit(main())",
             "serve", "--port", str(port), "--database-url", database_url,
-            "--data-dir", str(data_dir), "--no-llm", "--log-level", "warning",
+            "--data-dir", str(data_dir), "--log-level", "warning", *extra,
         ]  # fmt: skip
         self.url = f"http://127.0.0.1:{port}"
         self.log = log
@@ -94,71 +114,175 @@ class Server:
             self.proc.wait(timeout=30)
 
 
+@dataclass
+class Tally:
+    """Answers the load received, over all robots."""
+
+    busy_503: int = 0  # every LLM slot taken: Retry-After waited out, retried
+    other_5xx: int = 0
+    retries: int = 0  # after a transport error or a 5xx
+    bad_sent: int = 0
+    bad_unexpected: list = field(default_factory=list)  # (what, status) not as expected
+    trickled: int = 0
+    trickle_cut: list = field(default_factory=list)  # seconds until the 408 arrived
+    trickle_wrong: int = 0
+
+
 class Robot:
     """One simulated robot: its session, its acknowledged writes, its latencies."""
 
-    def __init__(self, k: int, utterances: int):
+    def __init__(self, k: int, utterances: int, events: int):
         self.station = f"load-{k}"
         self.k = k
         self.n = utterances
+        self.n_events = events
         self.session_id: str | None = None
         self.acked: dict[str, tuple[int, int]] = {}  # client_ref -> (utterance id, reply id)
+        self.acked_events: dict[str, int] = {}  # client_ref -> event id
         self.latencies: list[float] = []
-        self.retries = 0
+        self.event_latencies: list[float] = []
 
 
-async def _retrying(client: httpx.AsyncClient, robot: Robot, method: str, url: str, **kw):
-    """Send until a 2xx/4xx answer arrives (the server may be down for a while)."""
+async def _retrying(client: httpx.AsyncClient, tally: Tally, method: str, url: str, **kw):
+    """Send until a 2xx/4xx answer arrives (the server may be down or busy for a while)."""
     while True:
         try:
             r = await client.request(method, url, **kw)
             if r.status_code < 500:
                 return r
+            if r.status_code == 503 and "Retry-After" in r.headers:
+                tally.busy_503 += 1
+                await asyncio.sleep(float(r.headers["Retry-After"]))
+                continue
+            tally.other_5xx += 1
         except httpx.TransportError:
             pass
-        robot.retries += 1
+        tally.retries += 1
         await asyncio.sleep(0.2)
 
 
-async def _run_robot(client: httpx.AsyncClient, robot: Robot) -> None:
+async def _bad_inputs(client: httpx.AsyncClient, robot: Robot, tally: Tally) -> None:
+    """Inputs that must be refused with their 4xx and store nothing."""
     h = {"X-API-Key": ROBOT_KEY}
+    deep = b'{"type": "hostile_deep", "data": {"a": ' + b"[" * 100 + b"]" * 100 + b"}}"
+    sid = robot.session_id
+    cases = [
+        ("deep JSON", 422, "POST", f"/sessions/{sid}/events",
+         {"content": deep, "headers": {**h, "Content-Type": "application/json"}}),
+        ("70 KB body", 413, "POST", f"/sessions/{sid}/events",
+         {"json": {"type": "hostile_big", "data": {"x": "y" * 70_000}}, "headers": h}),
+        ('present: "yes"', 422, "POST", "/presence",
+         {"json": {"station_id": robot.station, "present": "yes"}, "headers": h}),
+        ("NUL in a text", 422, "POST", f"/sessions/{sid}/utterances",
+         {"json": {"speaker": "user", "text": "hostile\u0000nul"}, "headers": h}),
+        ("wrong key", 401, "POST", f"/sessions/{sid}/events",
+         {"json": {"type": "hostile_key"}, "headers": {"X-API-Key": "wrong-key-0123456789"}}),
+    ]  # fmt: skip
+    for what, expected, method, url, kw in cases:
+        tally.bad_sent += 1
+        try:
+            status = (await client.request(method, url, **kw)).status_code
+        except httpx.TransportError as exc:
+            status = type(exc).__name__
+        if status != expected:
+            tally.bad_unexpected.append((what, status))
+
+
+async def _run_robot(client: httpx.AsyncClient, robot: Robot, tally: Tally, hostile: bool):
+    h = {"X-API-Key": ROBOT_KEY}
+    station = {"station_id": robot.station}
+    await _retrying(client, tally, "POST", "/consent", json=station, headers=h)
     await _retrying(
-        client, robot, "POST", "/consent", json={"station_id": robot.station}, headers=h
+        client, tally, "POST", "/presence", json={**station, "present": True}, headers=h
     )
-    r = await _retrying(
-        client, robot, "POST", "/sessions", json={"station_id": robot.station}, headers=h
-    )
+    r = await _retrying(client, tally, "POST", "/sessions", json=station, headers=h)
     if r.status_code == 409:  # the consent was stored, the answer lost: consent again
-        await _retrying(
-            client, robot, "POST", "/consent", json={"station_id": robot.station}, headers=h
-        )
-        r = await _retrying(
-            client, robot, "POST", "/sessions", json={"station_id": robot.station}, headers=h
-        )
+        await _retrying(client, tally, "POST", "/consent", json=station, headers=h)
+        r = await _retrying(client, tally, "POST", "/sessions", json=station, headers=h)
     r.raise_for_status()
-    robot.session_id = r.json()["session_id"]
+    robot.session_id = sid = r.json()["session_id"]
+    if hostile:
+        await _bad_inputs(client, robot, tally)
     for i in range(robot.n):
+        for j in range(robot.n_events):
+            ref = f"r{robot.k}-u{i}-e{j}"
+            body = {
+                "type": EVENT_TYPES[j % len(EVENT_TYPES)],
+                "data": {"label": "speak", "p": 0.5 + j / 100, "frame": i * 10 + j},
+                "client_ref": ref,
+            }
+            start = time.perf_counter()
+            r = await _retrying(
+                client, tally, "POST", f"/sessions/{sid}/events", json=body, headers=h
+            )
+            r.raise_for_status()
+            robot.event_latencies.append(time.perf_counter() - start)
+            robot.acked_events[ref] = r.json()["id"]
         text, lang = PHRASES[(robot.k + i) % len(PHRASES)]
         ref = f"r{robot.k}-u{i}"
         body = {"speaker": "user", "text": text, "language": lang, "client_ref": ref}
         start = time.perf_counter()
         r = await _retrying(
-            client, robot, "POST", f"/sessions/{robot.session_id}/utterances", json=body, headers=h
+            client, tally, "POST", f"/sessions/{sid}/utterances", json=body, headers=h
         )
         r.raise_for_status()
         robot.latencies.append(time.perf_counter() - start)
         data = r.json()
         robot.acked[ref] = (data["utterance"]["id"], data["reply"]["id"])
     r = await _retrying(
-        client,
-        robot,
-        "POST",
-        f"/sessions/{robot.session_id}/end",
-        json={"reason": "finished"},
-        headers=h,
+        client, tally, "POST", f"/sessions/{sid}/end", json={"reason": "finished"}, headers=h
     )
     if r.status_code not in (200, 409):  # 409: ended before the crash, answer lost
         r.raise_for_status()
+    await _retrying(
+        client, tally, "POST", "/presence", json={**station, "present": False}, headers=h
+    )
+
+
+async def _trickler(url: str, tally: Tally, stop: asyncio.Event) -> None:
+    """Raw-socket clients sending a body one byte every 0.25 s; the server must cut them off."""
+    host, port = url.removeprefix("http://").split(":")
+    body = b'{"station_id": "trickler-station-with-a-long-name"}'
+    while not stop.is_set():
+        reader, writer = await asyncio.open_connection(host, int(port))
+        head = (
+            f"POST /consent HTTP/1.1\r\nHost: {host}\r\nX-API-Key: {ROBOT_KEY}\r\n"
+            f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n"
+        )
+        writer.write(head.encode())
+        tally.trickled += 1
+        start = time.perf_counter()
+        answer = b""
+        for k in range(len(body)):
+            try:
+                writer.write(body[k : k + 1])
+                await writer.drain()
+                answer = await asyncio.wait_for(reader.read(4096), timeout=0.25)
+            except TimeoutError:
+                continue
+            except (ConnectionError, OSError):
+                break
+            break  # an answer or the connection closed
+        if answer.startswith(b"HTTP/1.1 408"):
+            tally.trickle_cut.append(time.perf_counter() - start)
+        else:
+            tally.trickle_wrong += 1
+        writer.close()
+
+
+def _probe(url: str, stop, out) -> None:
+    """In its own process: GET /health every 20 ms until ``stop``; send the latencies."""
+    latencies = []
+    with httpx.Client(base_url=url, timeout=30) as client:
+        while not stop.is_set():
+            start = time.perf_counter()
+            try:
+                client.get("/health").raise_for_status()
+                latencies.append(time.perf_counter() - start)
+            except httpx.HTTPError:
+                latencies.append(float("inf"))
+            time.sleep(0.02)
+    out.send(latencies)
 
 
 async def _baseline(url: str, concurrency: int, n: int) -> list[float]:
@@ -175,40 +299,81 @@ async def _baseline(url: str, concurrency: int, n: int) -> list[float]:
     return latencies
 
 
-async def _load(server: Server, robots: list[Robot], crash_after: float | None) -> dict:
+async def _load(server: Server, robots: list[Robot], tally: Tally, args) -> dict:
     limits = httpx.Limits(max_connections=len(robots), max_keepalive_connections=len(robots))
     crash = {}
+    stop = asyncio.Event()
     async with httpx.AsyncClient(base_url=server.url, timeout=60, limits=limits) as client:
-        tasks = [asyncio.create_task(_run_robot(client, r)) for r in robots]
-        if crash_after is not None:
-            await asyncio.sleep(crash_after)
+        tasks = [asyncio.create_task(_run_robot(client, r, tally, args.hostile)) for r in robots]
+        tricklers = [
+            asyncio.create_task(_trickler(server.url, tally, stop))
+            for _ in range(args.tricklers if args.hostile else 0)
+        ]
+        if args.crash_after is not None:
+            await asyncio.sleep(args.crash_after)
             acked_before = sum(len(r.acked) for r in robots)
             server.kill()
             crash["acked_before_kill"] = acked_before
             crash["restart_s"] = await asyncio.to_thread(server.start)
         await asyncio.gather(*tasks)
+        stop.set()
+        await asyncio.gather(*tricklers)
     return crash
 
 
 def _verify(url: str, robots: list[Robot]) -> dict:
+    """Read the database itself: lost, duplicated, and stored-though-refused rows."""
+    from sqlalchemy import create_engine, text
+
     lost = duplicated = rows = 0
-    h = {"X-API-Key": ADMIN_KEY}
-    with httpx.Client(base_url=url, timeout=60) as client:
-        for robot in robots:
-            stored = client.get(f"/sessions/{robot.session_id}/utterances", headers=h).json()
-            rows += len(stored)
-            ids = {u["id"] for u in stored}
-            refs = [u["client_ref"] for u in stored if u["client_ref"]]
-            replies = [u["reply_to"] for u in stored if u["reply_to"] is not None]
-            duplicated += (len(refs) - len(set(refs))) + (len(replies) - len(set(replies)))
-            for utt_id, reply_id in robot.acked.values():
-                lost += (utt_id not in ids) + (reply_id not in ids)
-            # rows nobody acknowledged and nobody retried would also be duplicates
-            duplicated += max(0, len(stored) - 2 * len(robot.acked))
-            seqs = [u["seq"] for u in stored]
-            if seqs != list(range(1, len(stored) + 1)):
-                duplicated += 1  # gaps or repeats in the order
-    return {"lost": lost, "duplicated": duplicated, "rows": rows}
+    engine = create_engine(url)
+    q_utt = text("SELECT id, seq, client_ref, reply_to FROM utterances WHERE session_id = :s")
+    q_ev = text("SELECT id, seq, client_ref FROM events WHERE session_id = :s")
+    try:
+        with engine.connect() as conn:
+            for robot in robots:
+                stored = conn.execute(q_utt, {"s": robot.session_id}).all()
+                events = conn.execute(q_ev, {"s": robot.session_id}).all()
+                rows += len(stored) + len(events)
+                ids = {u.id for u in stored}
+                ev_ids = {e.id for e in events}
+                refs = [u.client_ref for u in stored if u.client_ref]
+                ev_refs = [e.client_ref for e in events if e.client_ref]
+                replies = [u.reply_to for u in stored if u.reply_to is not None]
+                duplicated += len(refs) - len(set(refs)) + len(replies) - len(set(replies))
+                duplicated += len(ev_refs) - len(set(ev_refs))
+                for utt_id, reply_id in robot.acked.values():
+                    lost += (utt_id not in ids) + (reply_id not in ids)
+                lost += sum(e not in ev_ids for e in robot.acked_events.values())
+                # rows nobody acknowledged and nobody retried would also be duplicates
+                duplicated += max(0, len(stored) - 2 * len(robot.acked))
+                duplicated += max(0, len(events) - len(robot.acked_events))
+                for seqs in ([u.seq for u in stored], [e.seq for e in events]):
+                    if sorted(seqs) != list(range(1, len(seqs) + 1)):
+                        duplicated += 1  # gaps or repeats in the order
+            refused = conn.execute(
+                text(
+                    "SELECT (SELECT count(*) FROM events WHERE type LIKE 'hostile%') + "
+                    "(SELECT count(*) FROM utterances WHERE text LIKE 'hostile%') + "
+                    "(SELECT count(*) FROM consents WHERE station_id LIKE 'trickler%')"
+                )
+            ).scalar()
+    finally:
+        engine.dispose()
+    return {"lost": lost, "duplicated": duplicated, "rows": rows, "refused_stored": refused}
+
+
+def _ms(values) -> np.ndarray:
+    return np.array(list(values)) * 1000
+
+
+def _pct(values: np.ndarray) -> str:
+    if len(values) == 0:
+        return "none"
+    return (
+        f"p50 {np.percentile(values, 50):.1f} ms, p99 {np.percentile(values, 99):.1f} ms, "
+        f"max {values.max():.1f} ms"
+    )
 
 
 def main() -> int:
@@ -217,7 +382,16 @@ def main() -> int:
     parser.add_argument("--utterances", type=int, default=20)
     parser.add_argument("--database-url", default=None, help="default: a fresh SQLite file")
     parser.add_argument("--crash-after", type=float, default=None, help="kill -9 after S seconds")
+    parser.add_argument("--hostile", action="store_true", help="hanging LLM, bad inputs, tricklers")
+    parser.add_argument("--events", type=int, default=None, help="events per utterance")
+    parser.add_argument("--tricklers", type=int, default=8, help="concurrent trickling clients")
+    parser.add_argument("--llm-timeout", type=float, default=2.0, help="the server's LLM deadline")
+    parser.add_argument(
+        "--llm-max-concurrent", type=int, default=None, help="default: the server's"
+    )
     args = parser.parse_args()
+    if args.events is None:
+        args.events = 3 if args.hostile else 0
 
     with tempfile.TemporaryDirectory(prefix="sayhi-load-") as tmp:
         tmp = Path(tmp)
@@ -225,56 +399,107 @@ def main() -> int:
         schema = None
         if args.database_url and args.database_url.startswith("postgresql"):
             url, schema = _fresh_schema(args.database_url)
-        server = Server(url, tmp, _free_port(), tmp / "server.log")
+        standin = None
+        extra = ["--no-llm"]
+        if args.hostile:
+            standin = subprocess.Popen(
+                [sys.executable, str(STANDIN), "--mode", "slow", "--delay", "3600"],
+                stdout=subprocess.PIPE, text=True,
+            )  # fmt: skip
+            extra = ["--llm-url", standin.stdout.readline().strip(), "--llm-timeout",
+                     str(args.llm_timeout), "--body-timeout", "2"]  # fmt: skip
+            if args.llm_max_concurrent:
+                extra += ["--llm-max-concurrent", str(args.llm_max_concurrent)]
+        server = Server(url, tmp, _free_port(), tmp / "server.log", extra)
         startup = server.start()
+        tally = Tally()
+        ctx = multiprocessing.get_context("spawn")
+        stop, (receive, out) = ctx.Event(), ctx.Pipe(duplex=False)
+        prober = ctx.Process(target=_probe, args=(server.url, stop, out), daemon=True)
         try:
             base = asyncio.run(_baseline(server.url, args.sessions, 20 * args.sessions))
-            robots = [Robot(k, args.utterances) for k in range(args.sessions)]
+            robots = [Robot(k, args.utterances, args.events) for k in range(args.sessions)]
+            prober.start()
             start = time.perf_counter()
-            crash = asyncio.run(_load(server, robots, args.crash_after))
+            crash = asyncio.run(_load(server, robots, tally, args))
             wall = time.perf_counter() - start
-            result = _verify(server.url, robots)
+            stop.set()
+            probe = receive.recv()
+            prober.join(timeout=30)
+            result = _verify(url, robots)
         finally:
             server.stop()
+            if standin is not None:
+                standin.kill()
+                standin.wait()
             log = (tmp / "server.log").read_text(errors="replace")
             if schema is not None:
                 _drop_schema(args.database_url, schema)
 
-    lat = np.array([x for r in robots for x in r.latencies]) * 1000
-    base_ms = np.array(base) * 1000
-    n = len(lat)
+    lat, ev_lat = (
+        _ms(x for r in robots for x in r.latencies),
+        _ms(x for r in robots for x in r.event_latencies),
+    )
+    base_ms, probe_ms = _ms(base), _ms(probe)
+    n, n_ev = len(lat), len(ev_lat)
     db = "PostgreSQL" if url.startswith("postgresql") else "SQLite (WAL)"
+    mode = "hostile" if args.hostile else "plain"
     print(
-        f"sayhi serve load: {args.sessions} sessions x {args.utterances} utterances, "
-        f"{db}, one uvicorn process, loopback"
+        f"sayhi serve load ({mode}): {args.sessions} sessions x {args.utterances} utterances"
+        f" (+ {args.events} events each), {db}, one uvicorn process, loopback"
     )
     print(f"  server ready in {startup:.2f} s")
     print(
-        f"  utterances answered: {n} in {wall:.2f} s -> {n / wall:.1f} utterances/s "
-        f"({2 * n / wall:.1f} stored rows/s)"
+        f"  acknowledged: {n} utterances + {n_ev} events in {wall:.2f} s -> "
+        f"{(n + n_ev) / wall:.1f} requests/s ({n / wall:.1f} utterances/s)"
     )
+    print(f"  utterance latency: {_pct(lat)}")
+    if n_ev:
+        print(f"  event latency: {_pct(ev_lat)}")
     print(
-        f"  utterance latency: p50 {np.percentile(lat, 50):.1f} ms, "
-        f"p99 {np.percentile(lat, 99):.1f} ms, max {lat.max():.1f} ms"
+        f"  baseline GET /health before the load: {_pct(base_ms)}; utterance/health p50 "
+        f"ratio {np.percentile(lat, 50) / np.percentile(base_ms, 50):.1f}"
     )
+    print(f"  GET /health during the load ({len(probe_ms)} probes, own process): {_pct(probe_ms)}")
     print(
-        f"  baseline GET /health: p50 {np.percentile(base_ms, 50):.1f} ms, "
-        f"p99 {np.percentile(base_ms, 99):.1f} ms; utterance/health p50 ratio "
-        f"{np.percentile(lat, 50) / np.percentile(base_ms, 50):.1f}"
+        f"  5xx: {tally.busy_503 + tally.other_5xx} (503 LLM busy with Retry-After, waited out "
+        f"and retried: {tally.busy_503}; other 5xx: {tally.other_5xx})"
     )
+    if args.hostile:
+        print(
+            f"  bad inputs: {tally.bad_sent} sent, {tally.bad_sent - len(tally.bad_unexpected)} "
+            f"answered as expected (422/413/401) {tally.bad_unexpected[:5] or ''}"
+        )
+        cut = _ms(tally.trickle_cut)
+        print(
+            f"  trickling bodies: {tally.trickled} connections, {len(cut)} cut off with 408 "
+            f"({_pct(cut)}), {tally.trickle_wrong} not cut"
+        )
     if crash:
         print(
             f"  crash: SIGKILL after {args.crash_after:g} s with {crash['acked_before_kill']} "
             f"of {n} utterances acknowledged; restarted in {crash['restart_s']:.2f} s; "
-            f"{sum(r.retries for r in robots)} requests retried"
+            f"{tally.retries} requests retried"
         )
+    phrases = [p for p, _ in PHRASES] + ["hostile"]
+    leaked = [line for line in log.splitlines() if any(p in line for p in phrases)]
     print(
-        f"  rows read back: {result['rows']}; lost: {result['lost']}; "
-        f"duplicated: {result['duplicated']}"
+        f"  rows read back from the database: {result['rows']}; lost: {result['lost']}; "
+        f"duplicated: {result['duplicated']}; stored though refused: {result['refused_stored']}; "
+        f"server log lines with a visitor's words: {len(leaked)}"
     )
     if "Traceback" in log:
         print("  server log has a traceback:\n" + log[-3000:])
-    ok = result["lost"] == 0 and result["duplicated"] == 0 and n == args.sessions * args.utterances
+    ok = (
+        result["lost"] == 0
+        and result["duplicated"] == 0
+        and result["refused_stored"] == 0
+        and not leaked
+        and tally.other_5xx == 0
+        and not tally.bad_unexpected
+        and tally.trickle_wrong == 0
+        and n == args.sessions * args.utterances
+    )
     print("PASS" if ok else "FAIL")
     return 0 if ok else 1
 

@@ -23,7 +23,8 @@ def _run(*args: str) -> str:
         [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=600
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "lost: 0; duplicated: 0" in proc.stdout and "PASS" in proc.stdout
+    assert "lost: 0; duplicated: 0; stored though refused: 0" in proc.stdout
+    assert "PASS" in proc.stdout
     return proc.stdout
 
 
@@ -31,7 +32,7 @@ def test_every_acknowledged_write_survives_a_kill_9_during_load(tmp_path):
     out = _run("--sessions", "10", "--utterances", "20", "--crash-after", "1.0")
     acked, total = map(int, re.search(r"with (\d+) of (\d+) utterances acknowledged", out).groups())
     assert 0 <= acked < total == 200  # the kill came while the load was running
-    assert "rows read back: 400" in out
+    assert "rows read back from the database: 400" in out
 
 
 @pytest.mark.slow
@@ -42,4 +43,4 @@ def test_full_load_loses_and_duplicates_nothing(db_url, crash):
         args += ["--database-url", db_url]
     if crash:
         args += ["--crash-after", "3"]
-    assert "rows read back: 2000" in _run(*args)
+    assert "rows read back from the database: 2000" in _run(*args)
