@@ -194,3 +194,42 @@ def test_the_server_does_not_import_the_timing_classifier_stack():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_json_depth_counts_nesting_outside_strings_as_the_parser_sees_it():
+    import json
+    import random
+
+    from sayhi.server._edge import json_depth
+
+    rng = random.Random(7)
+
+    def doc(levels):
+        if levels == 0:
+            return rng.choice([1, 'a"[{\\', "]]}}", None, "\\"])
+        if rng.random() < 0.5:
+            return [doc(levels - 1) for _ in range(rng.randint(1, 3))]
+        return {f"k[{i}": doc(levels - 1) for i in range(rng.randint(1, 3))}
+
+    def depth(value):
+        if isinstance(value, dict | list):
+            items = value.values() if isinstance(value, dict) else value
+            return 1 + max((depth(v) for v in items), default=0)
+        return 0
+
+    for _ in range(300):
+        value = doc(rng.randint(0, 9))
+        assert json_depth(json.dumps(value).encode()) == depth(value)
+    assert json_depth(b"[" * 1000, stop_above=32) == 33
+
+
+@pytest.mark.parametrize(
+    "body",
+    [b'"' + b'\\"' * 32000, b'"\\' * 32000, b'"' + b"a" * 60000 + b"\\", b'"a' * 30000],
+    ids=["escaped-quotes", "quote-backslash", "trailing-backslash", "unclosed-strings"],
+)
+def test_json_depth_reads_unterminated_strings_in_one_pass(body):
+    # These took 40 s each with a backtracking string pattern (a denial of service).
+    from sayhi.server._edge import json_depth
+
+    assert json_depth(body, stop_above=32) == 0

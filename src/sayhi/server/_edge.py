@@ -16,7 +16,10 @@ from fastapi.responses import JSONResponse
 
 __all__ = ["RequestGuard", "json_depth"]
 
-_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+# A string, or an unterminated one up to the end (a lone final backslash too).
+# Possessive (*+) and always matching from a quote, so no input makes the scan
+# quadratic: escaped quotes without a closing one took 40 s with "(...)*".
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*+(?:"|\\?\Z)', re.DOTALL)
 _BRACKET = re.compile(rb"[\[\]{}]")
 
 
