@@ -120,6 +120,7 @@ class Tally:
 
     busy_503: int = 0  # every LLM slot taken: Retry-After waited out, retried
     other_5xx: int = 0
+    cut_408: int = 0  # a well-formed request whose body the server did not get in time
     retries: int = 0  # after a transport error or a 5xx
     bad_sent: int = 0
     bad_unexpected: list = field(default_factory=list)  # (what, status) not as expected
@@ -148,6 +149,9 @@ async def _retrying(client: httpx.AsyncClient, tally: Tally, method: str, url: s
     while True:
         try:
             r = await client.request(method, url, **kw)
+            if r.status_code == 408:  # nothing was processed: send it again
+                tally.cut_408 += 1
+                continue
             if r.status_code < 500:
                 return r
             if r.status_code == 503 and "Retry-After" in r.headers:
@@ -180,12 +184,9 @@ async def _bad_inputs(client: httpx.AsyncClient, robot: Robot, tally: Tally) -> 
     ]  # fmt: skip
     for what, expected, method, url, kw in cases:
         tally.bad_sent += 1
-        try:
-            status = (await client.request(method, url, **kw)).status_code
-        except httpx.TransportError as exc:
-            status = type(exc).__name__
-        if status != expected:
-            tally.bad_unexpected.append((what, status))
+        r = await _retrying(client, tally, method, url, **kw)
+        if r.status_code != expected:
+            tally.bad_unexpected.append((what, r.status_code))
 
 
 async def _run_robot(client: httpx.AsyncClient, robot: Robot, tally: Tally, hostile: bool):
@@ -271,18 +272,18 @@ async def _trickler(url: str, tally: Tally, stop: asyncio.Event) -> None:
 
 
 def _probe(url: str, stop, out) -> None:
-    """In its own process: GET /health every 20 ms until ``stop``; send the latencies."""
-    latencies = []
+    """In its own process: GET /health every 20 ms until ``stop``; send (time, latency) pairs."""
+    probes = []
     with httpx.Client(base_url=url, timeout=30) as client:
         while not stop.is_set():
-            start = time.perf_counter()
+            at, start = time.time(), time.perf_counter()
             try:
                 client.get("/health").raise_for_status()
-                latencies.append(time.perf_counter() - start)
+                probes.append((at, time.perf_counter() - start))
             except httpx.HTTPError:
-                latencies.append(float("inf"))
+                probes.append((at, float("inf")))
             time.sleep(0.02)
-    out.send(latencies)
+    out.send(probes)
 
 
 async def _baseline(url: str, concurrency: int, n: int) -> list[float]:
@@ -407,7 +408,7 @@ def main() -> int:
                 stdout=subprocess.PIPE, text=True,
             )  # fmt: skip
             extra = ["--llm-url", standin.stdout.readline().strip(), "--llm-timeout",
-                     str(args.llm_timeout), "--body-timeout", "2"]  # fmt: skip
+                     str(args.llm_timeout)]  # fmt: skip
             if args.llm_max_concurrent:
                 extra += ["--llm-max-concurrent", str(args.llm_max_concurrent)]
         server = Server(url, tmp, _free_port(), tmp / "server.log", extra)
@@ -420,11 +421,12 @@ def main() -> int:
             base = asyncio.run(_baseline(server.url, args.sessions, 20 * args.sessions))
             robots = [Robot(k, args.utterances, args.events) for k in range(args.sessions)]
             prober.start()
-            start = time.perf_counter()
+            time.sleep(5.0)  # the probe's own baseline: the idle server, same process
+            load_from, start = time.time(), time.perf_counter()
             crash = asyncio.run(_load(server, robots, tally, args))
             wall = time.perf_counter() - start
             stop.set()
-            probe = receive.recv()
+            probes = receive.recv()
             prober.join(timeout=30)
             result = _verify(url, robots)
         finally:
@@ -440,7 +442,9 @@ def main() -> int:
         _ms(x for r in robots for x in r.latencies),
         _ms(x for r in robots for x in r.event_latencies),
     )
-    base_ms, probe_ms = _ms(base), _ms(probe)
+    base_ms = _ms(base)
+    idle_ms = _ms(lat for at, lat in probes if at < load_from)
+    probe_ms = _ms(lat for at, lat in probes if at >= load_from)
     n, n_ev = len(lat), len(ev_lat)
     db = "PostgreSQL" if url.startswith("postgresql") else "SQLite (WAL)"
     mode = "hostile" if args.hostile else "plain"
@@ -460,10 +464,15 @@ def main() -> int:
         f"  baseline GET /health before the load: {_pct(base_ms)}; utterance/health p50 "
         f"ratio {np.percentile(lat, 50) / np.percentile(base_ms, 50):.1f}"
     )
-    print(f"  GET /health during the load ({len(probe_ms)} probes, own process): {_pct(probe_ms)}")
+    print(
+        f"  GET /health probed from its own process every 20 ms: idle server before the load "
+        f"{_pct(idle_ms)} ({len(idle_ms)} probes); during the load {_pct(probe_ms)} "
+        f"({len(probe_ms)} probes)"
+    )
     print(
         f"  5xx: {tally.busy_503 + tally.other_5xx} (503 LLM busy with Retry-After, waited out "
-        f"and retried: {tally.busy_503}; other 5xx: {tally.other_5xx})"
+        f"and retried: {tally.busy_503}; other 5xx: {tally.other_5xx}); well-formed requests "
+        f"cut with 408 and retried: {tally.cut_408}"
     )
     if args.hostile:
         print(

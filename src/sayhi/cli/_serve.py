@@ -60,6 +60,9 @@ def serve(
     llm_max_concurrent: int = typer.Option(
         _D("llm_max_concurrent"), min=1, help="LLM calls at once; one more is 503 + Retry-After."
     ),
+    worker_threads: int = typer.Option(
+        _D("worker_threads"), min=1, help="Threads for database work."
+    ),
     llm_stream: bool = typer.Option(_LLM.stream, help="Stream the LLM answer (NDJSON)."),
     no_llm: bool = typer.Option(
         False, "--no-llm", help="No LLM: uncovered questions get the fixed answer."
@@ -144,6 +147,7 @@ def serve(
         prompt=prompt,
         history_turns=history_turns,
         llm_max_concurrent=llm_max_concurrent,
+        worker_threads=worker_threads,
         experiment=experiment,
         experiment_seed=seed,
         block_size=block_size,

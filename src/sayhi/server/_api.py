@@ -115,6 +115,7 @@ def create_app(config: ServerConfig) -> FastAPI:
 @asynccontextmanager
 async def _lifespan(app: FastAPI):
     service: Service = app.state.service
+    anyio.to_thread.current_default_thread_limiter().total_tokens = service.config.worker_threads
     purger = None
     if service.config.purge_every_h > 0:
         purger = asyncio.create_task(_purge_periodically(service, service.config.purge_every_h))

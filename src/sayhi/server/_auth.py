@@ -27,17 +27,21 @@ __all__ = ["AdminKey", "AnyKey", "RobotKey", "ServiceDep", "get_service", "requi
 _key_header = APIKeyHeader(name="X-API-Key", auto_error=False, description="an API key")
 
 
-def get_service(request: Request) -> Service:
-    """The app's :class:`Service` (set by ``create_app``)."""
+async def get_service(request: Request) -> Service:
+    """The app's :class:`Service` (set by ``create_app``).
+
+    Dependencies that do not block are ``async``: FastAPI runs them on the
+    event loop instead of sending each one to a worker thread.
+    """
     return request.app.state.service
 
 
 def require(*roles: str) -> Callable[..., str]:
     """A dependency admitting the keys of ``roles``; it returns the caller's role."""
 
-    def check(request: Request, key: Annotated[str | None, Depends(_key_header)]) -> str:
+    async def check(request: Request, key: Annotated[str | None, Depends(_key_header)]) -> str:
         given = (key or "").encode()
-        keys = get_service(request).config.api_keys()
+        keys = request.app.state.service.config.api_keys()
         matched = {role: hmac.compare_digest(given, k.encode()) for role, k in keys.items()}
         for role in roles:
             if matched.get(role):

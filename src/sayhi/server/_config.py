@@ -45,6 +45,9 @@ class ServerConfig:
     llm_max_concurrent : int
         LLM calls in flight at once; one more is refused with 503 and
         ``Retry-After`` before anything is stored.
+    worker_threads : int
+        Threads for the blocking database work (the event loop keeps the
+        rest); fewer threads contend less with the event loop for the GIL.
     experiment : bool
         Assign greet-first / listen-first at random (the field study); off for
         normal operation.
@@ -75,6 +78,7 @@ class ServerConfig:
     max_sentences: int = 2
     history_turns: int = 10
     llm_max_concurrent: int = 16
+    worker_threads: int = 16
     experiment: bool = False
     experiment_seed: int = 0
     block_size: int = 4
@@ -98,6 +102,7 @@ class ServerConfig:
             "max_sentences": self.max_sentences >= 1,
             "history_turns": self.history_turns >= 0,
             "llm_max_concurrent": self.llm_max_concurrent >= 1,
+            "worker_threads": self.worker_threads >= 1,
             "experiment_seed": self.experiment_seed >= 0,
             "block_size": self.block_size >= 2 and self.block_size % 2 == 0,
             "retention_days": self.retention_days > 0,
