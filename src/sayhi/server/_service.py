@@ -351,8 +351,16 @@ class Service:
         return first.utterance, reply, answer
 
     def _store_utterance(
-        self, session_id, speaker, text, at, language, asr_confidence, client_ref
+        self,
+        session_id: str,
+        speaker: str,
+        text: str,
+        at: dt.datetime | None,
+        language: str | None,
+        asr_confidence: float | None,
+        client_ref: str | None,
     ) -> _Stored:
+        # First transaction: the row (or the stored one of a retry) and the context.
         now = utcnow()
         with self._tx() as db:
             self._locked_session(db, session_id, active=True)
