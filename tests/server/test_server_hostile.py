@@ -324,14 +324,17 @@ def test_erasure_leaves_only_counts_in_the_audit_log_and_no_bytes_on_disk(client
             assert conn.exec_driver_sql("PRAGMA secure_delete").scalar() == 1
 
 
-def test_before_erasure_the_text_is_on_disk(client, db_url):
+def test_before_erasure_the_text_is_on_disk(tmp_path):
     # The check above can fail: without the erasure the bytes are there.
-    if not db_url.startswith("sqlite"):
-        pytest.skip("a file check: SQLite only")
-    sid = start_session(client)
-    _say(client, sid, SECRET)
-    path = db_url.removeprefix("sqlite:///")
-    found = b"".join(open(n, "rb").read() for n in (path, f"{path}-wal") if os.path.exists(n))
+    from fastapi.testclient import TestClient
+    from server_helpers import make_config
+
+    from sayhi.server import create_app
+
+    path = tmp_path / "sayhi.db"
+    with TestClient(create_app(make_config(f"sqlite:///{path}", llm_url=None))) as client:
+        _say(client, start_session(client), SECRET)
+        found = b"".join(p.read_bytes() for p in tmp_path.iterdir() if p.name.startswith("sayhi"))
     assert b"Mustermann" in found
 
 
