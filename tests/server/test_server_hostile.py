@@ -154,6 +154,36 @@ def test_uvicorns_exception_log_is_redacted_too(client, caplog):
     assert "builtins.RuntimeError" in caplog.text
 
 
+def test_refused_requests_that_carry_personal_text_log_none_of_it(client, caplog):
+    sid = start_session(client)
+    url = f"/sessions/{sid}/utterances"
+    json_headers = {**ROBOT, "Content-Type": "application/json"}
+    caplog.set_level(logging.DEBUG)
+    answers = [
+        _say(client, sid, SECRET, client_ref="c1").status_code,
+        _say(client, sid, SECRET + " anders", client_ref="c1").status_code,  # 409 reuse
+        _say(client, sid, SECRET, asr_confidence=7).status_code,  # 422
+        client.post(
+            url,
+            content=f'{{"speaker": "user", "text": "{SECRET}\\udc00"}}'.encode(),
+            headers=json_headers,
+        ).status_code,  # fmt: skip
+        client.post(
+            url, content=SECRET.encode("latin-1") + b"\xe9", headers=json_headers
+        ).status_code,
+        client.post(
+            url, json={"speaker": "user", "text": SECRET * 2000}, headers=ROBOT
+        ).status_code,
+        client.post(
+            f"/sessions/{sid}/events",
+            json={"type": "x", "data": {SECRET: _nested(40)}},
+            headers=ROBOT,
+        ).status_code,  # fmt: skip
+    ]
+    assert answers == [201, 409, 422, 422, 400, 413, 422]
+    assert "Erika" not in caplog.text and "4711" not in caplog.text
+
+
 # --- 3. a consent belongs to one presence period -------------------------------------
 
 
