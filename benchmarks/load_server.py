@@ -444,7 +444,8 @@ def main() -> int:
     )
     base_ms = _ms(base)
     idle_ms = _ms(lat for at, lat in probes if at < load_from)
-    probe_ms = _ms(lat for at, lat in probes if at >= load_from)
+    probe_ms = _ms(lat for at, lat in probes if at >= load_from and lat != float("inf"))
+    probe_failed = sum(lat == float("inf") for at, lat in probes if at >= load_from)
     n, n_ev = len(lat), len(ev_lat)
     db = "PostgreSQL" if url.startswith("postgresql") else "SQLite (WAL)"
     mode = "hostile" if args.hostile else "plain"
@@ -467,7 +468,7 @@ def main() -> int:
     print(
         f"  GET /health probed from its own process every 20 ms: idle server before the load "
         f"{_pct(idle_ms)} ({len(idle_ms)} probes); during the load {_pct(probe_ms)} "
-        f"({len(probe_ms)} probes)"
+        f"({len(probe_ms)} probes{f'; {probe_failed} failed: server down' if probe_failed else ''})"
     )
     print(
         f"  5xx: {tally.busy_503 + tally.other_5xx} (503 LLM busy with Retry-After, waited out "
