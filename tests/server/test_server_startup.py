@@ -139,6 +139,8 @@ def test_sayhi_serve_starts_with_no_set_up_and_with_a_database_url(tmp_path, db_
         session = httpx.post(url + "/sessions", json={"station_id": "a"}, headers=headers)
         assert session.status_code == 201
         assert (tmp_path / "data" / "sayhi.db").exists() != db_url.startswith("postgresql")
+        assert (tmp_path / "data").stat().st_mode & 0o777 == 0o700  # keys and database inside
+        assert (tmp_path / "data" / "keys.json").stat().st_mode & 0o777 == 0o600
     finally:
         proc.terminate()
         _, err = proc.communicate(timeout=30)
