@@ -47,6 +47,7 @@ from sayhi.server._schemas import (
     UtterancePosted,
 )
 from sayhi.server._service import ConflictError, NotFoundError, Service
+from sayhi.server._view import ViewedService, attach_view
 
 __all__ = ["create_app"]
 
@@ -132,7 +133,7 @@ def create_app(config: ServerConfig) -> FastAPI:
     except Exception:
         engine.dispose()
         raise
-    service = Service(engine, config, dialogue)
+    service = ViewedService(engine, config, dialogue)  # a Service that also feeds /view
 
     @asynccontextmanager
     async def lifespan(_app):
@@ -157,6 +158,7 @@ def create_app(config: ServerConfig) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = service
+    attach_view(app, service, config)
     app.add_middleware(_BodyLimit, limit=config.max_body_bytes)
 
     def _check(key: str | None, *allowed: str) -> str:

@@ -12,7 +12,7 @@ from sayhi.errors import ConfigError
 from sayhi.server._dialogue import PAPER_PROMPT
 from sayhi.server._llm import OllamaOptions
 
-__all__ = ["ServerConfig", "default_data_dir", "load_or_create_keys"]
+__all__ = ["ServerConfig", "default_data_dir", "load_or_create_keys", "load_or_create_viewer_key"]
 
 
 def default_data_dir() -> Path:
@@ -31,6 +31,8 @@ class ServerConfig:
         ``sqlite:///path.db`` (embedded default) or ``postgresql+psycopg://...``.
     robot_key, admin_key : str
         The two API keys (at least 16 characters, different from each other).
+    viewer_key : str or None
+        A read-only key for the live view at ``/view`` (the admin key opens it too).
     knowledge_base : Path, optional
         A knowledge-base YAML file; default: the shipped museum starter.
     llm : OllamaOptions or None
@@ -71,13 +73,16 @@ class ServerConfig:
     purge_every_h: float = 24.0
     consent_ttl_s: float = 300.0
     max_body_bytes: int = 64 * 1024
+    viewer_key: str | None = field(default=None, repr=False)
 
     def __post_init__(self):
-        for name in ("robot_key", "admin_key"):
+        names = ("robot_key", "admin_key") + (("viewer_key",) if self.viewer_key else ())
+        for name in names:
             if len(getattr(self, name)) < 16:
                 raise ConfigError(f"{name} must be at least 16 characters long")
-        if secrets.compare_digest(self.robot_key.encode(), self.admin_key.encode()):
-            raise ConfigError("robot_key and admin_key must differ")
+        keys = [getattr(self, name).encode() for name in names]
+        if any(secrets.compare_digest(a, b) for i, a in enumerate(keys) for b in keys[i + 1 :]):
+            raise ConfigError(f"{', '.join(names)} must all differ")
         checks = {
             "max_sentences": self.max_sentences >= 1,
             "history_turns": self.history_turns >= 0,
@@ -124,3 +129,31 @@ def load_or_create_keys(path: Path) -> tuple[str, str]:
         json.dump(keys, fh)
     os.replace(tmp, path)
     return keys["robot_key"], keys["admin_key"]
+
+
+def load_or_create_viewer_key(path: Path) -> str:
+    """The live view's read-only key from the key file, added to it if absent.
+
+    Call after :func:`load_or_create_keys` (the file then exists); the file
+    keeps owner-only permissions and is replaced atomically.
+
+    Raises
+    ------
+    ConfigError
+        If the file is not a JSON object.
+    """
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(data, dict):
+            raise TypeError
+    except (OSError, ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"key file '{path}' is not valid JSON; fix or delete it") from exc
+    if isinstance(data.get("viewer_key"), str):
+        return data["viewer_key"]
+    data["viewer_key"] = secrets.token_urlsafe(24)
+    tmp = path.with_suffix(".tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        json.dump(data, fh)
+    os.replace(tmp, path)
+    return data["viewer_key"]
