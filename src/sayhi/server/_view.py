@@ -29,8 +29,13 @@ from typing import Annotated, Literal
 from urllib.parse import parse_qs
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, status
-from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
-from fastapi.responses import StreamingResponse
+from fastapi.responses import (
+    HTMLResponse,
+    JSONResponse,
+    RedirectResponse,
+    Response,
+    StreamingResponse,
+)
 from sqlalchemy import exists, func, select
 from sqlalchemy.orm import sessionmaker
 
@@ -209,6 +214,7 @@ class ViewedService(Service):
 def utterance_dict(u) -> dict:
     """An utterance row as the view shows it (the back-end's stored fields)."""
     return {
+        "id": u.id,
         "seq": u.seq,
         "speaker": u.speaker,
         "text": u.text,

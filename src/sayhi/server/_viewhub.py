@@ -287,7 +287,9 @@ class ViewHub:
             while len(st.decisions) > limit:
                 st.decisions.popleft()
             return
-        while len(st.decisions) > 1 and (_t(st.decisions[0]) or last) < last - self.options.window_s:
+        while (
+            len(st.decisions) > 1 and (_t(st.decisions[0]) or last) < last - self.options.window_s
+        ):
             st.decisions.popleft()
 
 
@@ -396,14 +398,15 @@ def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -
         elif e["type"] == "session_end":
             out["end"] = {"t": t, "reason": d.get("reason")}
     keys = ("seq", "speaker", "text", "source", "intent", "score", "latency_ms", "language")
-    out["utterances"] = [
-        {"t": t_of(u, "spoken_at"), **{k: u.get(k) for k in keys}}
-        for u in sorted(utterances, key=lambda u: u.get("seq", 0))
-    ]
+    out["utterances"], said = [], {}
+    for u in sorted(utterances, key=lambda u: u.get("seq", 0)):
+        # An answer is stamped by the server's clock, its question by the robot's:
+        # never show an answer before its question.
+        t = max(t_of(u, "spoken_at"), said.get(u.get("reply_to"), float("-inf")))
+        said[u.get("id")] = t
+        out["utterances"].append({"t": t, **{k: u.get(k) for k in keys}})
     out["decisions"] = decisions
-    times = decisions["t"] + [i["t"] for i in out["utterances"]] + [
-        c["t"] for c in out["commits"]
-    ]
+    times = decisions["t"] + [i["t"] for i in out["utterances"]] + [c["t"] for c in out["commits"]]
     if out["end"]:
         times.append(out["end"]["t"])
     out["duration"] = max(times, default=0.0)

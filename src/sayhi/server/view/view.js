@@ -148,6 +148,7 @@
     }
     ctx.fillStyle = "#fff";
     for (const p of pose) if (ok(p)) { const [x, y] = at(p); ctx.fillRect(x - 1.5, y - 1.5, 3, 3); }
+    if (!pose.some(ok)) { ctx.fillStyle = "#999"; ctx.fillText("no person detected", 8, h / 2); }
   }
 
   // --- live: stations ----------------------------------------------------------------
