@@ -138,7 +138,7 @@ class ViewedService(Service):
         super().__init__(*args, **kwargs)
         self.hub = hub or ViewHub()
         self._stations: dict[str, str] = {}  # session id -> station id
-        self._last_seq: dict[str, int] = {}  # session id -> last event seq published
+        self._shown: dict[str, set] = {}  # session id -> {(kind, seq)} shown, until it ends
         self._guard = threading.Lock()
 
     def _publish(self, session_id: str, type_: str, data: dict, at=None) -> None:
@@ -173,22 +173,31 @@ class ViewedService(Service):
     def end_session(self, session_id, reason):
         session = super().end_session(session_id, reason)
         self._publish(session_id, "session_end", {"reason": reason}, as_utc(session.ended_at))
+        with self._guard:
+            self._shown.pop(session_id, None)
+            self._stations.pop(session_id, None)
         return session
+
+    def _fresh(self, session_id: str, kind: str, seq: int) -> bool:
+        # A retried (idempotent) write answers with the stored row: show it once.
+        # A set, not the highest seq: an answered utterance may finish after a later one.
+        with self._guard:
+            seen = self._shown.setdefault(session_id, set())
+            if (kind, seq) in seen:
+                return False
+            seen.add((kind, seq))
+            return True
 
     def add_event(self, session_id, type_, data, *args, **kwargs):
         event = super().add_event(session_id, type_, data, *args, **kwargs)
-        with self._guard:  # a retried (idempotent) event is shown once
-            fresh = event.seq > self._last_seq.get(session_id, 0)
-            if fresh:
-                self._last_seq[session_id] = event.seq
-        if fresh:
+        if self._fresh(session_id, "event", event.seq):
             self._publish(session_id, event.type, event.data, as_utc(event.at))
         return event
 
     def add_utterance(self, session_id, *args, **kwargs):
         utterance, reply, answer = super().add_utterance(session_id, *args, **kwargs)
         for u in (utterance, reply):
-            if u is not None:
+            if u is not None and self._fresh(session_id, "utterance", u.seq):
                 self._publish(session_id, "utterance", utterance_dict(u), as_utc(u.spoken_at))
         return utterance, reply, answer
 

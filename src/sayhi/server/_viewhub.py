@@ -124,6 +124,7 @@ class ViewHub:
         self._seq = 0
         self._stations: dict[str, _Station] = {}
         self._sessions: dict[str, str] = {}  # session id -> station id
+        self._ended: deque = deque(maxlen=1000)  # recently ended sessions: never reopened
         self._log: deque = deque()
         self._evicted = 0  # highest seq that fell out of the backlog
 
@@ -168,6 +169,8 @@ class ViewHub:
         with self._lock:
             station = self._station(station_id)
             if station.session_id != session_id:
+                if session_id in self._ended:
+                    raise ViewEventError(f"session {session_id!r} has ended")
                 if self._sessions.get(session_id, station_id) != station_id:
                     raise ViewEventError(f"session {session_id!r} belongs to another station")
                 self._open(station, station_id, session_id, at)
@@ -182,6 +185,8 @@ class ViewHub:
                 while len(station.items) > self.options.max_items:
                     station.items.popleft()
             if type_ == "session_end":
+                if session_id not in self._ended:
+                    self._ended.append(session_id)
                 self._set_state(station, station_id, "idle", at)
 
     def forget(self, session_ids) -> list[str]:
@@ -287,9 +292,10 @@ class ViewHub:
             while len(st.decisions) > limit:
                 st.decisions.popleft()
             return
-        while (
-            len(st.decisions) > 1 and (_t(st.decisions[0]) or last) < last - self.options.window_s
-        ):
+        while len(st.decisions) > 1:
+            first = _t(st.decisions[0])  # a decision without t goes first
+            if first is not None and first >= last - self.options.window_s:
+                break
             st.decisions.popleft()
 
 
