@@ -27,6 +27,7 @@ OPERATIONS = [
     "GET /sessions/{session_id}/utterances", "POST /sessions/{session_id}/events",
     "GET /sessions/{session_id}/events", "GET /admin/stats", "POST /admin/kb/reload",
     "POST /admin/purge", "POST /admin/erase", "GET /admin/audit",
+    "GET /view/api/config", "GET /view/api/sessions", "GET /view/api/sessions/{session_id}/replay",
 ]  # fmt: skip
 
 
@@ -39,7 +40,10 @@ def _operations(db_url: str):
 
 
 def _run(op, examples: int) -> None:
-    admin = op.path.startswith("/admin") or (op.method.upper(), op.path) == ("GET", "/sessions")
+    admin = op.path.startswith(("/admin", "/view")) or (op.method.upper(), op.path) == (
+        "GET",
+        "/sessions",
+    )
     headers = ADMIN if admin else ROBOT
 
     @given(case=op.as_strategy())

@@ -34,6 +34,11 @@ def serve(
     admin_key: str = typer.Option(
         None, envvar="SAYHI_ADMIN_KEY", help="Admin API key (default: generated, in keys.json)."
     ),
+    viewer_key: str = typer.Option(
+        None,
+        envvar="SAYHI_VIEWER_KEY",
+        help="Read-only key of the live view /view (default: generated, in keys.json).",
+    ),
     knowledge_base: Path = typer.Option(
         None, "--kb", envvar="SAYHI_KB", help="Knowledge-base YAML (default: shipped starter)."
     ),
@@ -79,6 +84,7 @@ def serve(
         default_data_dir,
         load_or_create_keys,
     )
+    from sayhi.server._config import load_or_create_viewer_key
 
     data_dir = data_dir or default_data_dir()
     if database_url is None:
@@ -89,6 +95,8 @@ def serve(
         robot_key = robot_key or stored_robot
         admin_key = admin_key or stored_admin
         console.print(f"API keys: {key_file.resolve()}")
+    if viewer_key is None and key_file.exists():
+        viewer_key = load_or_create_viewer_key(key_file)
     llm = None
     if not no_llm:
         llm = OllamaOptions(
@@ -112,6 +120,7 @@ def serve(
         purge_every_h=purge_every,
         consent_ttl_s=consent_ttl,
         max_body_bytes=max_body_kib * 1024,
+        viewer_key=viewer_key,
     )
     from sayhi.server._db import safe_url
 
@@ -119,4 +128,7 @@ def serve(
     console.print(f"database: {safe_url(database_url)}")
     console.print(f"knowledge base: {application.state.service.dialogue.kb.name}")
     console.print(f"API docs: http://{host}:{port}/docs")
-    uvicorn.run(application, host=host, port=port, log_level=log_level, access_log=False)
+    console.print(f"live view: http://{host}:{port}/view (admin or viewer key)")
+    # timeout_graceful_shutdown: open /view pages keep event streams open; Ctrl-C must not wait.
+    uvicorn.run(application, host=host, port=port, log_level=log_level, access_log=False,
+                timeout_graceful_shutdown=5)  # fmt: skip

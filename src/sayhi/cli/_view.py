@@ -21,8 +21,12 @@ app.add_typer(view_app, name="view")
 def demo(
     host: str = typer.Option("127.0.0.1", help="Address to listen on."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free one)."),
-    visits: int = typer.Option(3, min=0, help="Visitors to replay (0: one after another, forever)."),
-    speed: float = typer.Option(1.0, min=0.1, max=100.0, help="Replay speed (1: the loop's 10 fps)."),
+    visits: int = typer.Option(
+        3, min=0, help="Visitors to replay (0: one after another, forever)."
+    ),
+    speed: float = typer.Option(
+        1.0, min=0.1, max=100.0, help="Replay speed (1: the loop's 10 fps)."
+    ),
     seed: int = typer.Option(0, min=0, help="Seed of the simulated data and the small policy."),
     skeleton: bool = typer.Option(True, help="The station shares the skeleton (pose2d)."),
     data_dir: Path = typer.Option(

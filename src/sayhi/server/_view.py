@@ -421,7 +421,7 @@ def view_router(
         """What this view offers: ``sessions`` (stored sessions and replays) or live only."""
         return {"role": role, "sessions": service is not None, "window_s": hub.options.window_s}
 
-    @router.get("/stream")
+    @router.get("/stream", include_in_schema=False)  # text/event-stream, never ends
     async def stream(request: Request, _: Viewer):
         """Server-sent events: ``snapshot`` (all items shown now), then ``items`` as they come."""
 
@@ -536,8 +536,10 @@ class ViewServer:
     def __init__(self, app: FastAPI, host: str = "127.0.0.1", port: int = 0):
         import uvicorn
 
+        # An open page keeps its event stream open: do not wait for it on shutdown.
         self._config = uvicorn.Config(app, host=host, port=port, log_level="warning",
-                                      access_log=False, lifespan="on")  # fmt: skip
+                                      access_log=False, lifespan="on",
+                                      timeout_graceful_shutdown=1)  # fmt: skip
         self._server = uvicorn.Server(self._config)
         self._thread = threading.Thread(target=self._server.run, name="sayhi-view", daemon=True)
         self.host = host

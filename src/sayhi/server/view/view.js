@@ -20,7 +20,7 @@
     [25, 27], [26, 28], [27, 29], [28, 30], [29, 31], [30, 32], [27, 31], [28, 32]];
 
   const view = window.sayhiView = {
-    updates: 0, items: 0, errors: [], stations: {}, charts: {}, replay: null, config: null,
+    updates: 0, batches: 0, items: 0, errors: [], stations: {}, charts: {}, replay: null, config: null,
   };
   window.addEventListener("error", (e) => view.errors.push(String(e.message)));
 
@@ -284,7 +284,11 @@
       JSON.parse(e.data).forEach(apply);
       scheduleRender();
     });
-    source.addEventListener("items", (e) => { JSON.parse(e.data).forEach(apply); scheduleRender(); });
+    source.addEventListener("items", (e) => {
+      view.batches++;
+      JSON.parse(e.data).forEach(apply);
+      scheduleRender();
+    });
     source.onopen = () => { status.textContent = "live"; status.classList.add("live"); };
     source.onerror = () => { status.textContent = "reconnecting…"; status.classList.remove("live"); };
     view.source = source;
