@@ -162,9 +162,9 @@ def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts)
     p.page.wait_for_selector(station_card(p, "bonn-2") + " .state-waiting_consent")
 
     _, interactions = policy
-    visit = DemoVisit(station_id="bonn-1", speed=2.0,
-                      questions=(("de", "Wann habt ihr heute geöffnet?"), ("de", HOSTILE),
-                                 ("de", "Wie hoch ist eigentlich der Kölner Dom?")))  # fmt: skip
+    visit = DemoVisit(station_id="bonn-1", speed=1.0,
+                      questions=(("de", "Wann habt ihr heute geöffnet?"),
+                                 ("de", "Wie hoch ist eigentlich der Kölner Dom?"), ("de", HOSTILE)))  # fmt: skip
     done = {}
     worker = threading.Thread(
         target=lambda: done.setdefault(
@@ -189,6 +189,11 @@ def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts)
         assert p.page.locator(card + " .latency tr[data-stage=policy]").count() == 1
 
         # The dialogue: greeting, answers from the knowledge base and the fixed answer.
+        transcript = (
+            "() => document.querySelectorAll('[data-station=\"bonn-1\"] .transcript li').length"
+        )
+        p.page.wait_for_function(f"() => ({transcript})() >= 6", timeout=30000)
+        p.page.screenshot(path=str(artefacts / "live-view.png"), full_page=True)
         p.page.wait_for_function(
             "() => document.querySelectorAll('[data-station=\"bonn-1\"] .transcript li').length >= 8",
             timeout=30000,
@@ -203,7 +208,6 @@ def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts)
         assert p.page.locator(card + " .transcript img").count() == 0
         commits = p.js("() => window.sayhiView.stations['bonn-1'].commits.map((c) => c.action)")
         assert commits and set(commits) <= {"listen", "greet"}
-        p.page.screenshot(path=str(artefacts / "live-view.png"))
     finally:
         worker.join(timeout=60)
     assert "sid" in done
@@ -215,7 +219,7 @@ def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts)
     assert p.page.inner_text(other + " .camera-note") == "nothing before consent"
     assert p.js("() => window.__loaded_once") is True  # no reload happened
     (artefacts / "live-view.json").write_text(json.dumps({"updates_per_s": round(rate, 1)}))
-    print(f"live view: {rate:.1f} pushed updates/s while decisions were posted at 20/s")
+    print(f"live view: {rate:.1f} pushed updates/s while decisions were posted at 10/s")
     assert p.js_errors == [] and p.console_errors == []
     robot.post("/presence", json={"station_id": "bonn-2", "present": False})
 

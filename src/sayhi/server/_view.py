@@ -429,7 +429,7 @@ def view_router(
             seq, items = hub.snapshot()
             yield _sse("snapshot", items)
             quiet_since = time.monotonic()
-            while True:
+            while not (hub.closed or await request.is_disconnected()):
                 await asyncio.sleep(push_interval_s)
                 new = hub.since(seq)
                 if new is None:  # fell behind the backlog: start over
@@ -442,8 +442,6 @@ def view_router(
                 elif time.monotonic() - quiet_since > 15:
                     yield b": keep-alive\n\n"
                     quiet_since = time.monotonic()
-                if await request.is_disconnected():
-                    break
 
         headers = {**_SECURITY_HEADERS, "X-Accel-Buffering": "no"}
         return StreamingResponse(events(), media_type="text/event-stream", headers=headers)
@@ -476,6 +474,7 @@ def view_router(
 
 def attach_view(app: FastAPI, service: ViewedService, config) -> None:
     """Mount the live view on the back-end's app (``/view``)."""
+    app.state.view_hub = service.hub
     app.include_router(view_router(service.hub, backend_keys(config), service))
 
 
@@ -501,6 +500,7 @@ def create_view_app(hub: ViewHub, viewer_key: str, push_interval_s: float = 0.1)
         If the key is shorter than 16 characters.
     """
     app = FastAPI(title="sayhi live view", docs_url=None, redoc_url=None, openapi_url=None)
+    app.state.view_hub = hub
     app.include_router(view_router(hub, ViewKeys({"viewer": viewer_key}), None, push_interval_s))
 
     @app.get("/", include_in_schema=False)
@@ -540,6 +540,7 @@ class ViewServer:
         self._config = uvicorn.Config(app, host=host, port=port, log_level="warning",
                                       access_log=False, lifespan="on",
                                       timeout_graceful_shutdown=1)  # fmt: skip
+        self.app = app
         self._server = uvicorn.Server(self._config)
         self._thread = threading.Thread(target=self._server.run, name="sayhi-view", daemon=True)
         self.host = host
@@ -567,7 +568,10 @@ class ViewServer:
         return self
 
     def stop(self) -> None:
-        """Stop serving and wait for the thread."""
+        """Stop serving (ending open event streams first) and wait for the thread."""
+        hub = getattr(self.app.state, "view_hub", None)
+        if hub is not None:
+            hub.close()
         self._server.should_exit = True
         self._thread.join(timeout=10)
 

@@ -127,6 +127,7 @@ class ViewHub:
         self._ended: deque = deque(maxlen=1000)  # recently ended sessions: never reopened
         self._log: deque = deque()
         self._evicted = 0  # highest seq that fell out of the backlog
+        self.closed = False  # set by close(): open event streams end
 
     # --- writing --------------------------------------------------------------------
 
@@ -215,6 +216,10 @@ class ViewHub:
                 self._log.extend(kept)
                 self._item(station_id, sid, "forget", None, {})
         return gone
+
+    def close(self) -> None:
+        """End the event streams of open pages (the server is stopping)."""
+        self.closed = True
 
     def sessions(self) -> list[str]:
         """The session ids the hub holds items of."""
