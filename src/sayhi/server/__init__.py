@@ -2,8 +2,11 @@
 
 Pure parts (no I/O): ``_kb`` (knowledge-base format), ``_nlu`` (intent
 matching), ``_dialogue`` (prompt, history, sentence limit), ``_experiment``
-(block randomisation). Edge parts: ``_llm`` (Ollama client), ``_db``
-(SQLAlchemy + Alembic), ``_service`` (transactions), ``_api`` (FastAPI).
+(block randomisation), ``_viewhub`` (the live view's in-memory state and
+replay timeline). Edge parts: ``_llm`` (Ollama client), ``_db``
+(SQLAlchemy + Alembic), ``_service`` (transactions), ``_api`` (FastAPI),
+``_view`` (the live view at ``/view``, and its own small server for a robot
+without a back-end).
 """
 
 from sayhi.server._api import create_app
@@ -21,6 +24,8 @@ from sayhi.server._manager import (
 )
 from sayhi.server._nlu import DEFAULT_THRESHOLD, IntentMatch, IntentMatcher, guess_language
 from sayhi.server._service import ConflictError, NotFoundError, Service
+from sayhi.server._view import ViewServer, create_view_app
+from sayhi.server._viewhub import ViewEventError, ViewHub, ViewHubOptions
 
 __all__ = [
     "CONDITIONS",
@@ -41,10 +46,15 @@ __all__ = [
     "ServerConfig",
     "Service",
     "Turn",
+    "ViewEventError",
+    "ViewHub",
+    "ViewHubOptions",
+    "ViewServer",
     "assign_condition",
     "chat_messages",
     "create_app",
     "create_db_engine",
+    "create_view_app",
     "default_data_dir",
     "guess_language",
     "limit_sentences",
