@@ -214,3 +214,34 @@ def test_the_robots_own_view_server_streams_what_the_loop_publishes():
                     if "commit" in kinds:
                         break
                 assert kinds == ["state", "commit"]  # in_session, then the commit
+
+
+@pytest.fixture(scope="module")
+def demo():
+    from sayhi.server._viewdemo import demo_policy
+
+    return demo_policy(seed=0)
+
+
+def test_the_demo_visit_posts_the_documented_events(view, demo):
+    from sayhi.server._viewdemo import DemoVisit, replay_visit
+
+    policy, interactions = demo
+    visitor = interactions[1]
+    view.headers.update(ROBOT)
+    sid = replay_visit(view, visitor, policy, DemoVisit(speed=100), sleep=lambda s: None)
+    events = view.get(f"/sessions/{sid}/events").json()
+    by_type = {}
+    for e in events:
+        by_type.setdefault(e["type"], []).append(e["data"])
+    decisions = by_type["timing_decision"]
+    assert [d["frame"] for d in decisions] == list(range(len(visitor)))
+    assert all(set(d["scores"]) == {"wait", "speak", "listen"} for d in decisions)
+    assert all(len(d["pose2d"]) == 33 for d in decisions)
+    assert len(by_type.get("commit", [])) <= 1 and len(by_type["greeting"]) == 1
+    assert by_type["greeting"][0]["opener"] in ("robot", "user")
+    assert all({"policy", "post"} <= set(d["stages"]) for d in by_type["latency"])
+    assert by_type["session_end"] == [{"reason": "user_left", "t": by_type["session_end"][0]["t"]}]
+    sources = [u["source"] for u in view.get(f"/sessions/{sid}/utterances").json()]
+    assert "intent" in sources and "fallback" in sources
+    assert view.get(f"/sessions/{sid}").json()["end_reason"] == "user_left"

@@ -108,93 +108,113 @@ def replay_visit(
     sleep : callable
         Waits (seconds); deadline-based, so posting time does not slow the clock.
     """
-    station = visit.station_id
-    tick = FRAME_S / visit.speed
+    replay = _Replay(client, visit, sleep)
+    replay.arrive()
+    replay.frames(interaction, policy)
+    replay.leave()
+    return replay.sid
 
-    def post(path: str, body: dict) -> dict:
-        response = client.post(path, json=body)
+
+class _Replay:
+    """One visit's calls, in the loop's order; times on the visit's own clock."""
+
+    def __init__(self, client, visit: DemoVisit, sleep: Callable[[float], None]):
+        self.client, self.visit, self.sleep = client, visit, sleep
+        self.station = visit.station_id
+        self.tick = FRAME_S / visit.speed
+        self.sid = ""
+        self.t0 = dt.datetime.now(dt.UTC)
+        self.t = 0.0
+        self.n_said = 0
+
+    def post(self, path: str, body: dict) -> dict:
+        response = self.client.post(path, json=body)
         response.raise_for_status()
         return response.json()
 
-    # Someone arrives: no consent yet -> the robot reminds them; nothing stored.
-    post("/presence", {"station_id": station, "present": True})
-    sleep(10 * tick)
-    post("/consent", {"station_id": station})  # the buzzer
-    post("/presence", {"station_id": station, "present": True})
-    sid = post("/sessions", {"station_id": station})["session_id"]
+    def at(self, t: float) -> str:
+        # t0 + t: a faster replay keeps its own timeline.
+        return (self.t0 + dt.timedelta(seconds=t)).isoformat()
 
-    # Times are the visit's own clock (t0 + t), so a faster replay keeps its timeline.
-    t0 = dt.datetime.now(dt.UTC)
+    def event(self, type_: str, data: dict) -> None:
+        body = {"type": type_, "data": data, "at": self.at(data.get("t", self.t))}
+        self.post(f"/sessions/{self.sid}/events", body)
 
-    def at(t: float) -> str:
-        return (t0 + dt.timedelta(seconds=t)).isoformat()
-
-    def event(type_: str, data: dict) -> None:
-        t = data.get("t", 0.0)
-        post(f"/sessions/{sid}/events", {"type": type_, "data": data, "at": at(t)})
-
-    event("state", {"state": "in_session", "station_id": station})
-    event("presence", {"present": True, "t": 0.0, "detector": "replay"})
-    policy.reset()
-    user_speaks_at = interaction.meta.get("utterance_s")
-    committed, greeted, n_ref = None, False, 0
-    step_ms, post_ms, overruns = [], [], 0
-    start = time.perf_counter()
-
-    def say(speaker: str, text: str, language: str, t: float) -> dict:
-        nonlocal n_ref
-        n_ref += 1
+    def say(self, speaker: str, text: str, language: str = "de") -> dict:
+        self.n_said += 1
         if speaker == "user":
-            event("heard", {"t": t, "language": language, "confidence": 0.9})
-        return post(f"/sessions/{sid}/utterances",
-                    {"speaker": speaker, "text": text, "language": language, "at": at(t),
-                     "client_ref": f"demo-{n_ref}"})  # fmt: skip
+            self.event("heard", {"t": self.t, "language": language, "confidence": 0.9})
+        return self.post(f"/sessions/{self.sid}/utterances",
+                         {"speaker": speaker, "text": text, "language": language,
+                          "at": self.at(self.t), "client_ref": f"demo-{self.n_said}"})  # fmt: skip
 
-    def greet(t: float, opener: str, text: str) -> None:
-        event("greeting", {"text": text, "type": "hello", "language": "de", "opener": opener,
-                           "t": t})  # fmt: skip
+    def greet(self, opener: str, text: str) -> None:
+        self.event("greeting", {"text": text, "type": "hello", "language": "de",
+                                "opener": opener, "t": self.t})  # fmt: skip
 
-    for frame, row in enumerate(interaction.features):
-        t = round(frame * FRAME_S, 3)
-        began = time.perf_counter()
-        decision = policy.step(row)
-        step_ms.append((time.perf_counter() - began) * 1000)
-        data = {"frame": frame, "t": t, "action": decision.action,
-                "scores": {k: round(float(v), 4) for k, v in zip(LABELS, decision.scores, strict=True)},
-                "forecasted": bool(decision.forecasted)}  # fmt: skip
-        if visit.skeleton:
-            data["pose2d"] = pose2d(row)
-        sent = time.perf_counter()
-        event("timing_decision", data)
-        if committed is None and decision.action in ("listen", "speak"):
-            committed = "greet" if decision.action == "speak" else "listen"
-            event("commit", {"action": committed, "frame": frame, "t": t})
-            if committed == "greet":
-                text = "Hallo! Ich bin Mira. Kann ich Ihnen helfen?"
-                greet(t, "robot", text)
-                say("robot", text, "de", t)
+    def arrive(self) -> None:
+        """Someone arrives without consent (reminded, nothing stored), presses the buzzer."""
+        self.post("/presence", {"station_id": self.station, "present": True})
+        self.sleep(10 * self.tick)
+        self.post("/consent", {"station_id": self.station})
+        self.post("/presence", {"station_id": self.station, "present": True})
+        self.sid = self.post("/sessions", {"station_id": self.station})["session_id"]
+        self.t0 = dt.datetime.now(dt.UTC)
+        self.event("state", {"state": "in_session", "station_id": self.station})
+        self.event("presence", {"present": True, "t": 0.0, "detector": "replay"})
+
+    def frames(self, interaction, policy) -> None:
+        """Every frame at 10 fps (times speed): decide, post, commit, greet; latency each second."""
+        policy.reset()
+        user_speaks_at = interaction.meta.get("utterance_s")
+        committed, greeted = None, False
+        step_ms, post_ms, overruns = [], [], 0
+        start = time.perf_counter()
+        for frame, row in enumerate(interaction.features):
+            self.t = round(frame * FRAME_S, 3)
+            began = time.perf_counter()
+            decision = policy.step(row)
+            step_ms.append((time.perf_counter() - began) * 1000)
+            sent = time.perf_counter()
+            self.event("timing_decision", self._decision(frame, row, decision))
+            if committed is None and decision.action in ("listen", "speak"):
+                committed = "greet" if decision.action == "speak" else "listen"
+                self.event("commit", {"action": committed, "frame": frame, "t": self.t})
+                if committed == "greet":
+                    text = "Hallo! Ich bin Mira. Kann ich Ihnen helfen?"
+                    self.greet("robot", text)
+                    self.say("robot", text)
+                    greeted = True
+            if not greeted and user_speaks_at is not None and self.t >= user_speaks_at:
+                self.greet("user", self.say("user", "Hallo!")["answer"]["text"])
                 greeted = True
-        if not greeted and user_speaks_at is not None and t >= user_speaks_at:
-            answer = say("user", "Hallo!", "de", t)["answer"]
-            greet(t, "user", answer["text"])
-            greeted = True
-        post_ms.append((time.perf_counter() - sent) * 1000)
-        if frame % 10 == 9:
-            event("latency", {"t": t, "n_frames": frame + 1, "overruns": overruns,
-                              "stages": {"policy": _stats(step_ms[-10:]),
-                                         "post": _stats(post_ms[-10:])}})  # fmt: skip
-        late = time.perf_counter() - (start + (frame + 1) * tick)
-        if late > 0:
-            overruns += 1
-        else:
-            sleep(-late)
-    t = round(len(interaction.features) * FRAME_S, 3)
-    for language, text in visit.questions:
-        say("user", text, language, t)
-        sleep(10 * tick)
-        t = round(t + 1.0, 3)
-    event("presence", {"present": False, "t": t, "detector": "replay"})
-    event("session_end", {"reason": "user_left", "t": t})
-    post(f"/sessions/{sid}/end", {"reason": "user_left"})
-    post("/presence", {"station_id": station, "present": False})
-    return sid
+            post_ms.append((time.perf_counter() - sent) * 1000)
+            if frame % 10 == 9:
+                self.event("latency", {"t": self.t, "n_frames": frame + 1, "overruns": overruns,
+                                       "stages": {"policy": _stats(step_ms[-10:]),
+                                                  "post": _stats(post_ms[-10:])}})  # fmt: skip
+            late = time.perf_counter() - (start + (frame + 1) * self.tick)
+            if late > 0:
+                overruns += 1
+            else:
+                self.sleep(-late)
+        self.t = round(len(interaction.features) * FRAME_S, 3)
+
+    def _decision(self, frame: int, row: np.ndarray, decision) -> dict:
+        scores = dict(zip(LABELS, (round(float(v), 4) for v in decision.scores), strict=True))
+        data = {"frame": frame, "t": self.t, "action": decision.action, "scores": scores,
+                "forecasted": bool(decision.forecasted)}  # fmt: skip
+        if self.visit.skeleton:
+            data["pose2d"] = pose2d(row)
+        return data
+
+    def leave(self) -> None:
+        """The visitor's questions (answered by the back-end), then they leave."""
+        for language, text in self.visit.questions:
+            self.say("user", text, language)
+            self.sleep(10 * self.tick)
+            self.t = round(self.t + 1.0, 3)
+        self.event("presence", {"present": False, "t": self.t, "detector": "replay"})
+        self.event("session_end", {"reason": "user_left", "t": self.t})
+        self.post(f"/sessions/{self.sid}/end", {"reason": "user_left"})
+        self.post("/presence", {"station_id": self.station, "present": False})
