@@ -43,6 +43,11 @@ def serve(
     admin_key: str = typer.Option(
         None, envvar="SAYHI_ADMIN_KEY", help="Admin API key (default: generated, in keys.json)."
     ),
+    viewer_key: str = typer.Option(
+        None,
+        envvar="SAYHI_VIEWER_KEY",
+        help="Read-only key of the live view /view (default: generated, in keys.json).",
+    ),
     knowledge_base: Path = typer.Option(
         None, "--kb", envvar="SAYHI_KB", help="Knowledge-base YAML (default: shipped starter)."
     ),
@@ -116,7 +121,7 @@ def serve(
     import uvicorn
 
     from sayhi.server import create_app, default_data_dir, load_or_create_keys
-    from sayhi.server._config import private_folder
+    from sayhi.server._config import load_or_create_viewer_key, private_folder
     from sayhi.server._db import safe_url
 
     data_dir = private_folder(data_dir or default_data_dir())
@@ -128,6 +133,8 @@ def serve(
         robot_key = robot_key or stored_robot
         admin_key = admin_key or stored_admin
         console.print(f"API keys: {key_file.resolve()}")
+    if viewer_key is None and key_file.exists():
+        viewer_key = load_or_create_viewer_key(key_file)
     llm = None
     if not no_llm:
         llm = OllamaOptions(
@@ -157,9 +164,13 @@ def serve(
         max_body_bytes=max_body_kib * 1024,
         max_json_depth=max_json_depth,
         body_timeout_s=body_timeout,
+        viewer_key=viewer_key,
     )
     application = create_app(config)  # migrates and loads the KB: fails here, not later
     console.print(f"database: {safe_url(database_url)}")
     console.print(f"knowledge base: {application.state.service.dialogue.kb.name}")
     console.print(f"API docs: http://{host}:{port}/docs")
-    uvicorn.run(application, host=host, port=port, log_level=log_level, access_log=False)
+    console.print(f"live view: http://{host}:{port}/view (admin or viewer key)")
+    # timeout_graceful_shutdown: open /view pages keep event streams open; Ctrl-C must not wait.
+    uvicorn.run(application, host=host, port=port, log_level=log_level, access_log=False,
+                timeout_graceful_shutdown=5)  # fmt: skip

@@ -2,10 +2,12 @@
 
 Pure parts (no I/O): ``_kb`` (knowledge-base format), ``_nlu`` (intent
 matching), ``_dialogue`` (prompt, history, answer limits), ``_experiment``
-(block randomisation). Edge parts: ``_llm`` (Ollama client), ``_db``
+(block randomisation), ``_viewhub`` (the live view's in-memory state and
+replay timeline). Edge parts: ``_llm`` (Ollama client), ``_db``
 (SQLAlchemy + Alembic), ``_service`` (transactions), ``_edge`` (request
 limits), ``_logsafe`` (log filter), ``_auth`` (keys and roles), ``_api``
-(the FastAPI app) and its routers ``_api_*``.
+(the FastAPI app) and its routers ``_api_*``, ``_view`` (the live view at
+``/view``, and its own small server for a robot without a back-end).
 
 The names below are imported on first use, so ``sayhi --help`` and the
 CLI's option defaults (read from :class:`ServerConfig`) do not load
@@ -21,6 +23,7 @@ _HOMES = {
     "ServerConfig": "_config",
     "default_data_dir": "_config",
     "load_or_create_keys": "_config",
+    "load_or_create_viewer_key": "_config",
     "create_db_engine": "_db",
     "migrate": "_db",
     "PAPER_PROMPT": "_dialogue",
@@ -49,6 +52,11 @@ _HOMES = {
     "ConflictError": "_service",
     "NotFoundError": "_service",
     "Service": "_service",
+    "ViewServer": "_view",
+    "create_view_app": "_view",
+    "ViewEventError": "_viewhub",
+    "ViewHub": "_viewhub",
+    "ViewHubOptions": "_viewhub",
 }
 
 __all__ = sorted(_HOMES)

@@ -6,8 +6,9 @@ Routes live in one ``APIRouter`` module per resource (``_api_maintenance``,
 ``_auth``. Errors are JSON ``{"detail": ...}`` without stack traces, SQL or
 personal text (also in the log: ``_logsafe``).
 
-To add a router (e.g. a read-only view): write ``_view.py`` with its
-``router`` and append it to :data:`ROUTERS`.
+The live view (``_view``) is mounted after them with its own key check
+(admin or the read-only viewer key); its :class:`ViewedService` is the
+app's service and feeds the view only what was stored.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from sayhi.server._edge import RequestGuard
 from sayhi.server._llm import OllamaClient
 from sayhi.server._manager import DialogueManager, LLMBusy, shipped_knowledge_base
 from sayhi.server._service import ConflictError, NotFoundError, Service
+from sayhi.server._view import ViewedService, attach_view
 
 __all__ = ["ROUTERS", "create_app"]
 
@@ -88,6 +90,7 @@ def create_app(config: ServerConfig) -> FastAPI:
     except Exception:
         engine.dispose()
         raise
+    service = ViewedService(engine, config, dialogue)  # a Service that also feeds /view
     app = FastAPI(
         title="sayhi back-end",
         version=sayhi.__version__,
@@ -98,7 +101,7 @@ def create_app(config: ServerConfig) -> FastAPI:
         ),
         lifespan=_lifespan,
     )
-    app.state.service = Service(engine, config, dialogue)
+    app.state.service = service
     app.state.schema_revision = revision
     app.add_middleware(
         RequestGuard,
@@ -109,6 +112,7 @@ def create_app(config: ServerConfig) -> FastAPI:
     _add_error_handlers(app)
     for router in ROUTERS:
         app.include_router(router)
+    attach_view(app, service, config)
     return app
 
 

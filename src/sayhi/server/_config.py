@@ -13,7 +13,10 @@ from sayhi.errors import ConfigError
 from sayhi.server._dialogue import PAPER_PROMPT
 from sayhi.server._llm import OllamaOptions
 
-__all__ = ["ServerConfig", "default_data_dir", "load_or_create_keys", "private_folder"]
+__all__ = [
+    "ServerConfig", "default_data_dir", "load_or_create_keys", "load_or_create_viewer_key",
+    "private_folder",
+]  # fmt: skip
 
 
 def default_data_dir() -> Path:
@@ -32,6 +35,8 @@ class ServerConfig:
         ``sqlite:///path.db`` (embedded default) or ``postgresql+psycopg://...``.
     robot_key, admin_key : str
         The API keys of the two roles (at least 16 characters, all different).
+    viewer_key : str or None
+        A read-only key for the live view at ``/view`` (the admin key opens it too).
     knowledge_base : Path, optional
         A knowledge-base YAML file; default: the shipped museum starter.
     llm : OllamaOptions or None
@@ -88,6 +93,7 @@ class ServerConfig:
     max_body_bytes: int = 64 * 1024
     max_json_depth: int = 32
     body_timeout_s: float = 10.0
+    viewer_key: str | None = field(default=None, repr=False)
 
     def __post_init__(self):
         keys = self.api_keys()
@@ -97,7 +103,7 @@ class ServerConfig:
         values = list(keys.values())
         for i, a in enumerate(values):
             if any(secrets.compare_digest(a.encode(), b.encode()) for b in values[i + 1 :]):
-                raise ConfigError("robot_key and admin_key must differ")
+                raise ConfigError(f"{', '.join(r + '_key' for r in keys)} must all differ")
         checks = {
             "max_sentences": self.max_sentences >= 1,
             "history_turns": self.history_turns >= 0,
@@ -127,7 +133,10 @@ class ServerConfig:
         A new role (e.g. a read-only ``viewer``) is one more field and one more
         entry here; the routes name the roles they admit.
         """
-        return {"robot": self.robot_key, "admin": self.admin_key}
+        keys = {"robot": self.robot_key, "admin": self.admin_key}
+        if self.viewer_key:
+            keys["viewer"] = self.viewer_key
+        return keys
 
     @classmethod
     def default(cls, name: str):
@@ -174,15 +183,44 @@ def load_or_create_keys(path: Path) -> tuple[str, str]:
         return keys
     keys = {"robot_key": secrets.token_urlsafe(24), "admin_key": secrets.token_urlsafe(24)}
     private_folder(path.parent)
+    _write_private_json(path, keys)
+    return keys["robot_key"], keys["admin_key"]
+
+
+def _write_private_json(path: Path, data: dict) -> None:
+    """Replace ``path`` atomically by ``data`` as JSON, mode 0600, from a fresh temporary file."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, 0o600)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(keys, fh)
+            json.dump(data, fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return keys["robot_key"], keys["admin_key"]
+
+
+def load_or_create_viewer_key(path: Path) -> str:
+    """The live view's read-only key from the key file, added to it if absent.
+
+    Call after :func:`load_or_create_keys` (the file then exists); the file
+    keeps owner-only permissions and is replaced atomically.
+
+    Raises
+    ------
+    ConfigError
+        If the file is not a JSON object.
+    """
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(data, dict):
+            raise TypeError
+    except (OSError, ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"key file '{path}' is not valid JSON; fix or delete it") from exc
+    if isinstance(data.get("viewer_key"), str):
+        return data["viewer_key"]
+    data["viewer_key"] = secrets.token_urlsafe(24)
+    _write_private_json(path, data)
+    return data["viewer_key"]
