@@ -52,10 +52,11 @@ def test_the_view_needs_the_admin_or_viewer_key(view):
 
 def test_the_viewer_key_is_read_only(view):
     sid = start_session(view)
-    assert view.get("/sessions", headers=VIEWER).status_code == 401
-    assert view.get(f"/sessions/{sid}/events", headers=VIEWER).status_code == 401
-    assert view.post("/consent", json={"station_id": "x"}, headers=VIEWER).status_code == 401
-    assert view.post("/admin/purge", json={}, headers=VIEWER).status_code == 401
+    # a known key of a role the route does not admit: 403, as the robot key on maintenance
+    assert view.get("/sessions", headers=VIEWER).status_code == 403
+    assert view.get(f"/sessions/{sid}/events", headers=VIEWER).status_code == 403
+    assert view.post("/consent", json={"station_id": "x"}, headers=VIEWER).status_code == 403
+    assert view.post("/admin/purge", json={}, headers=VIEWER).status_code == 403
 
 
 def test_login_sets_an_httponly_cookie_that_is_not_the_key(view):

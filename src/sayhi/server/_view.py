@@ -194,8 +194,8 @@ class ViewedService(Service):
             self._publish(session_id, event.type, event.data, as_utc(event.at))
         return event
 
-    def add_utterance(self, session_id, *args, **kwargs):
-        utterance, reply, answer = super().add_utterance(session_id, *args, **kwargs)
+    async def add_utterance(self, session_id, *args, **kwargs):
+        utterance, reply, answer = await super().add_utterance(session_id, *args, **kwargs)
         for u in (utterance, reply):
             if u is not None and self._fresh(session_id, "utterance", u.seq):
                 self._publish(session_id, "utterance", utterance_dict(u), as_utc(u.spoken_at))
@@ -307,14 +307,25 @@ def session_dict(s) -> dict:
     }
 
 
+def _every_row(read_page, session_id: str) -> list:
+    """Every row of a session's paged list (``Service.events`` or ``.utterances``), in order."""
+    rows, after = [], 0
+    while True:
+        page = read_page(session_id, after=after)
+        rows.extend(page.rows)
+        if page.next_key is None:
+            return rows
+        (after,) = page.next_key
+
+
 def session_replay(service: Service, session_id: str) -> dict:
     """A stored session and its timeline (:func:`replay_timeline`)."""
     session, _, _ = service.get_session(session_id)
     events = [
         {"seq": e.seq, "type": e.type, "at": as_utc(e.at).isoformat(), "data": e.data}
-        for e in service.events(session_id)
+        for e in _every_row(service.events, session_id)
     ]
-    utterances = [utterance_dict(u) for u in service.utterances(session_id)]
+    utterances = [utterance_dict(u) for u in _every_row(service.utterances, session_id)]
     info = session_dict(session)
     return {"session": info, "timeline": replay_timeline(info, events, utterances)}
 
