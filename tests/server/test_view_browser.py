@@ -153,6 +153,11 @@ def test_the_page_refuses_without_a_key(open_page, backend):
     assert p.js_errors == []
 
 
+def visitor_who_opens(interactions):
+    """A simulated visitor who says hello first: the visit then has a greeting to show."""
+    return next(i for i in interactions if i.meta["opener"] == "user")
+
+
 def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts):
     p = open_page()
     p.login()
@@ -168,7 +173,7 @@ def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts)
     done = {}
     worker = threading.Thread(
         target=lambda: done.setdefault(
-            "sid", replay_visit(robot, interactions[0], policy[0], visit)
+            "sid", replay_visit(robot, visitor_who_opens(interactions), policy[0], visit)
         )
     )
     worker.start()
@@ -226,7 +231,8 @@ def test_live_page_follows_a_replayed_visit(open_page, robot, policy, artefacts)
 
 def test_replay_shows_the_greeting_at_its_time(open_page, robot, policy, backend, artefacts):
     _, interactions = policy
-    sid = replay_visit(robot, interactions[0], policy[0], DemoVisit(station_id="bonn-3", speed=25))
+    sid = replay_visit(robot, visitor_who_opens(interactions), policy[0],
+                       DemoVisit(station_id="bonn-3", speed=25))  # fmt: skip
     admin = {"X-API-Key": KEYS["admin"]}
     events = httpx.get(f"{backend.base}/sessions/{sid}/events", headers=admin).json()
     greeting = next(e["data"] for e in events if e["type"] == "greeting")
