@@ -1,0 +1,306 @@
+"""Talking to the back-end (``sayhi serve``, docs/server.md): the network edge of the live loop.
+
+Two threads, so the 10 fps loop never waits on the network:
+
+- the **control** worker carries out the station's :class:`BackendCall`
+  (``POST /presence``, ``POST /consent`` + ``POST /sessions``) and hands back
+  a :class:`Reply`; a back-end that is down gives ``ok=False`` (no consent,
+  so no session: the safe side);
+- the **sender** sends a session's records in order from the session's
+  local log (``session.jsonl``, written first) and keeps how many were
+  acknowledged in ``sent`` next to it. A back-end that is down is retried
+  with back-off; what it missed is on disk and is sent when it is back, also
+  after a restart (:meth:`HttpBackend.resume`). Utterances carry their
+  ``client_ref`` (the server answers a retry from the stored row), events one
+  too (``client_ref`` in the body where the server knows the field, else in
+  ``data``), so nothing is lost or doubled. A session the server no longer
+  knows (404: erased or purged) is deleted locally as well.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import shutil
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+
+from sayhi._atomic import atomic_write_bytes
+from sayhi.errors import ConfigError
+from sayhi.runtime._machine import BackendCall, Reply
+
+__all__ = ["HttpBackend", "LocalBackend", "record_request"]
+
+LOG_FILE = "session.jsonl"
+SENT_FILE = "sent"
+
+
+class LocalBackend:
+    """No back-end: consent must be ``always``; sessions get a local uuid4."""
+
+    def __init__(self):
+        self._replies: list[Reply] = []
+
+    def call(self, call: BackendCall) -> None:
+        if call.op == "start_session":
+            self._replies.append(Reply("start_session", True, {"session_id": str(uuid.uuid4())}))
+        # presence has no one to ask; consent "server" needs a back-end (checked by the CLI)
+
+    def replies(self) -> list[Reply]:
+        out, self._replies = self._replies, []
+        return out
+
+    def notify(self, session_id: str, live: bool = True) -> None:
+        pass
+
+    def close(self, timeout_s: float = 0.0) -> None:
+        pass
+
+
+def record_request(session_id: str, line: dict, *, ref_in_body: bool = True) -> list[tuple]:
+    """The requests ``(path, json)`` that send one log line of a session.
+
+    A ``session_end`` line is an event and the end of the session.
+    """
+    base = f"/sessions/{session_id}"
+    kind, data = line["type"], dict(line["data"])
+    if kind == "utterance":
+        body = {k: data[k] for k in ("speaker", "text", "language", "asr_confidence",
+                                     "client_ref", "at") if data.get(k) is not None}  # fmt: skip
+        return [(base + "/utterances", body)]
+    ref = f"{session_id}:e{line['n']}"
+    event = {"type": kind, "at": line["at"], "data": data}
+    if ref_in_body:
+        event["client_ref"] = ref
+    else:
+        event["data"] = {**data, "client_ref": ref}
+    requests = [(base + "/events", event)]
+    if kind == "session_end":
+        requests.append((base + "/end", {"reason": data["reason"]}))
+    return requests
+
+
+class HttpBackend:
+    """The back-end over HTTP (see the module docstring).
+
+    Parameters
+    ----------
+    url : str
+        ``http://HOST:PORT`` of ``sayhi serve``.
+    robot_key : str
+    station_id : str
+    log_root : Path
+        The local log folder (one folder per session id).
+    timeout_s : float
+        Per request.
+    notice : callable
+        Gets a line for the operator (back-end down, back, records dropped).
+    """
+
+    def __init__(self, url: str, robot_key: str, station_id: str, log_root: Path, *,
+                 timeout_s: float = 5.0, notice=print):  # fmt: skip
+        if not url.startswith(("http://", "https://")):
+            raise ConfigError(f"--server must be an http:// or https:// URL, got {url!r}")
+        if not robot_key:
+            raise ConfigError("--server needs --robot-key (or SAYHI_ROBOT_KEY)")
+        self.url, self.station_id, self.log_root = url.rstrip("/"), station_id, Path(log_root)
+        self.notice = notice
+        self._client = httpx.Client(base_url=self.url, timeout=timeout_s,
+                                    headers={"X-API-Key": robot_key})  # fmt: skip
+        self._calls: queue.Queue = queue.Queue()
+        self._replies: queue.Queue = queue.Queue()
+        self._pending: dict[str, bool] = {}  # session id -> live (answers go to the loop)
+        self._wake = threading.Condition()
+        self._stop = False
+        self._ref_in_body = True
+        self._down = False
+        self.sent = 0
+        self._threads = [threading.Thread(target=self._control, name="backend-control",
+                                          daemon=True),
+                         threading.Thread(target=self._send_loop, name="backend-sender",
+                                          daemon=True)]  # fmt: skip
+        for th in self._threads:
+            th.start()
+
+    # ------------------------------------------------------------ the loop's side
+    def call(self, call: BackendCall) -> None:
+        self._calls.put(call)
+
+    def replies(self) -> list[Reply]:
+        out = []
+        while True:
+            try:
+                out.append(self._replies.get_nowait())
+            except queue.Empty:
+                return out
+
+    def notify(self, session_id: str, live: bool = True) -> None:
+        """A session has new lines in its log; ``live=False`` once it has ended."""
+        with self._wake:
+            self._pending[session_id] = live
+            self._wake.notify_all()
+
+    def resume(self) -> int:
+        """Queue every logged session with lines not yet acknowledged; return how many."""
+        n = 0
+        for folder in sorted(p for p in self.log_root.glob("*") if (p / LOG_FILE).is_file()):
+            if _count_lines(folder / LOG_FILE) > _sent(folder):
+                with self._wake:
+                    self._pending.setdefault(folder.name, False)
+                    self._wake.notify_all()
+                n += 1
+        return n
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Send what is left for up to ``timeout_s`` seconds, then stop (the rest stays on disk)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and (self._pending or not self._calls.empty()):
+            time.sleep(0.05)
+        self._stop = True
+        with self._wake:
+            self._wake.notify_all()
+        self._calls.put(None)
+        for th in self._threads:
+            th.join(timeout=2.0)
+        self._client.close()
+
+    @property
+    def backlog(self) -> int:
+        """Sessions with records not yet acknowledged."""
+        return len(self._pending)
+
+    # ------------------------------------------------------------------ control
+    def _control(self) -> None:
+        while not self._stop:
+            call = self._calls.get()
+            if call is None:
+                return
+            try:
+                self._replies.put(self._do(call))
+            except httpx.HTTPError as exc:
+                self._say_down(exc)
+                self._replies.put(Reply(call.op, False, {"detail": str(exc)}))
+
+    def _do(self, call: BackendCall) -> Reply:
+        station = {"station_id": self.station_id}
+        if call.op == "presence":
+            r = self._client.post("/presence", json={**station, **call.data})
+            return Reply("presence", r.status_code == 200, r.json() if r.status_code == 200 else {})
+        if call.data.get("give_consent"):
+            self._client.post("/consent", json=station).raise_for_status()
+        r = self._client.post("/sessions", json=station)
+        if r.status_code != 201:
+            return Reply("start_session", False, {"status": r.status_code, "detail": r.text[:200]})
+        body = r.json()
+        return Reply("start_session", True, {"session_id": body["session_id"],
+                                             "condition": body.get("condition")})  # fmt: skip
+
+    def _say_down(self, exc) -> None:
+        if not self._down:
+            self._down = True
+            self.notice(f"back-end {self.url} unreachable ({exc.__class__.__name__}); "
+                        "records stay on disk and are resent")  # fmt: skip
+
+    # ------------------------------------------------------------------- sender
+    def _send_loop(self) -> None:
+        offsets: dict[str, tuple[int, int]] = {}  # session -> (lines done, byte offset)
+        backoff = 0.5
+        while not self._stop:
+            with self._wake:
+                if not self._pending:
+                    self._wake.wait(0.5)
+                    continue
+                sessions = list(self._pending.items())
+            for sid, live in sessions:
+                try:
+                    self._send_session(sid, live, offsets)
+                    backoff = 0.5
+                except httpx.HTTPError as exc:
+                    self._say_down(exc)
+                    time.sleep(backoff)
+                    backoff = min(backoff * 2, 10.0)
+                    break
+
+    def _send_session(self, sid: str, live: bool, offsets: dict) -> None:
+        folder = self.log_root / sid
+        path = folder / LOG_FILE
+        if not path.is_file():
+            self._pending.pop(sid, None)
+            return
+        done, pos = offsets.get(sid) or _skip(path, _sent(folder))
+        with path.open("rb") as f:
+            f.seek(pos)
+            for raw in iter(f.readline, b""):
+                if not raw.endswith(b"\n"):
+                    break  # a line being written
+                line = json.loads(raw)
+                if not self._send_line(sid, line, live):
+                    return  # the session was erased on the server
+                done, pos = done + 1, pos + len(raw)
+                atomic_write_bytes(folder / SENT_FILE, f"{done}\n".encode())
+                offsets[sid] = (done, pos)
+        if self._down:
+            self._down = False
+            self.notice(f"back-end {self.url} reachable again")
+        with self._wake:
+            if _count_lines(path) <= done and not self._pending.get(sid, False):
+                self._pending.pop(sid, None)
+
+    def _send_line(self, sid: str, line: dict, live: bool) -> bool:
+        for path, body in record_request(sid, line, ref_in_body=self._ref_in_body):
+            r = self._client.post(path, json=body)
+            if r.status_code == 422 and "client_ref" in r.text and self._ref_in_body:
+                self._ref_in_body = False  # this server has no client_ref on events yet
+                return self._send_line(sid, line, live)
+            if r.status_code == 404:
+                self.notice(f"session {sid} is gone from the back-end (erased or purged); "
+                            "deleting its local recording")  # fmt: skip
+                shutil.rmtree(self.log_root / sid, ignore_errors=True)
+                self._pending.pop(sid, None)
+                return False
+            if r.status_code >= 500 or r.status_code == 429:
+                raise httpx.HTTPStatusError("server error", request=r.request, response=r)
+            if r.status_code >= 400 and not (path.endswith("/end") and r.status_code == 409):
+                self.notice(f"back-end refused a {line['type']} record of session {sid} "
+                            f"({r.status_code}: {r.text[:120]}); kept in the local log only")
+            elif path.endswith("/utterances") and live and body["speaker"] == "user":
+                self._deliver_answer(r, body["client_ref"])
+            self.sent += 1
+        return True
+
+    def _deliver_answer(self, r: httpx.Response, client_ref: str) -> None:
+        answer = (r.json() or {}).get("answer") if r.status_code < 300 else None
+        if answer:
+            self._replies.put(Reply("answer", True, {"text": answer["text"],
+                                                     "intent": answer.get("intent"),
+                                                     "language": answer.get("language"),
+                                                     "client_ref": client_ref}))  # fmt: skip
+        else:
+            self._replies.put(Reply("answer", False, {"client_ref": client_ref}))
+
+
+def _sent(folder: Path) -> int:
+    try:
+        return int((folder / SENT_FILE).read_text().strip() or 0)
+    except (FileNotFoundError, ValueError):
+        return 0
+
+
+def _count_lines(path: Path) -> int:
+    with path.open("rb") as f:
+        return sum(1 for raw in f if raw.endswith(b"\n"))
+
+
+def _skip(path: Path, n: int) -> tuple[int, int]:
+    pos = 0
+    with path.open("rb") as f:
+        for _ in range(n):
+            raw = f.readline()
+            if not raw:
+                break
+            pos += len(raw)
+    return n, pos

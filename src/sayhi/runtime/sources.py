@@ -1,0 +1,411 @@
+"""Where frames come from, who is there, and their features: the input edge of the live loop.
+
+Sources give :class:`Frame` objects on the loop's clock:
+
+- :class:`CameraSource`: a camera through ``sayhi.features.CameraReader``
+  (captured on its own thread; the loop always gets the newest frame, a
+  frame it was too slow for is dropped, never queued);
+- :class:`VideoSource`: a file, either as fast as possible (every frame of the
+  10 fps grid, media time as the clock) or in real time (a thread plays the
+  file at its own rate, the loop takes the newest frame);
+- :class:`ReplaySource`: a dataset's feature rows, interaction after
+  interaction with a gap of nobody in between, past the extractor.
+
+Presence detectors (``detect(rgb, t) -> bool``): OpenCV's HOG people
+detector (the offline default), MediaPipe's pose landmarker (second choice,
+``auto`` uses it when HOG finds nobody: HOG's 64x128 window misses a person
+close enough to fill the frame), and ultralytics YOLO (class person) with an
+explicit weights file. :class:`Features` is the one adapter onto the feature
+extractor, so a change of its API is met here only.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sayhi.errors import ConfigError, VideoError
+from sayhi.schema import FPS, N_FEATURES
+
+__all__ = [
+    "PRESENCE_DETECTORS", "CameraSource", "Features", "Frame", "ReplaySource", "VideoSource",
+    "open_presence",
+]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame: its time on the loop's clock, and an image or a feature row.
+
+    ``row``/``detected`` are set by a replay (no image, the features are known).
+    """
+
+    t: float
+    rgb: np.ndarray | None = None
+    row: np.ndarray | None = None
+    detected: np.ndarray | None = None
+
+
+class _Paced:
+    """Play ``(t, payload)`` items at their own rate on a thread; :meth:`read` gives the newest."""
+
+    def __init__(self, items, name: str):
+        self._items = items
+        self._cond = threading.Condition()
+        self._newest: Frame | None = None
+        self._served: Frame | None = None
+        self._done = False
+        self._error: Exception | None = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> float:
+        self._t0 = time.monotonic()
+        self._thread.start()
+        return self._t0
+
+    def _run(self) -> None:
+        try:
+            for frame in self._items:
+                if self._stop:
+                    return
+                delay = self._t0 + frame.t - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                with self._cond:
+                    self._newest = frame
+                    self._cond.notify_all()
+        except Exception as exc:  # handed to the loop by read()
+            self._error = exc
+        finally:
+            with self._cond:
+                self._done = True
+                self._cond.notify_all()
+
+    def read(self, timeout_s: float) -> Frame | None:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._newest is self._served:
+                if self._error is not None:
+                    raise self._error
+                if self._done:
+                    return None
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise VideoError(f"no frame within {timeout_s} s")
+                self._cond.wait(left)
+            self._served = self._newest
+            return self._newest
+
+    def close(self) -> None:
+        self._stop = True
+
+
+class CameraSource:
+    """A live camera (``--camera N``); always real time.
+
+    Raises
+    ------
+    VideoError
+        If the camera cannot be opened, gives no frame in time, or stops.
+    """
+
+    realtime = True
+
+    def __init__(self, index: int | str, *, timeout_s: float = 2.0):
+        from sayhi.features.video import CameraReader
+
+        self.name = f"camera {index}"
+        self.timeout_s = timeout_s
+        self._reader = CameraReader(index)
+
+    def start(self) -> None:
+        self._t0 = time.monotonic()
+
+    def read(self) -> Frame | None:
+        t, rgb = self._reader.read(self.timeout_s)
+        return Frame(max(t - self._t0, 0.0), rgb)
+
+    def close(self) -> None:
+        self._reader.close()
+
+
+class VideoSource:
+    """A video file (``--video FILE``), as fast as possible or in real time.
+
+    Raises
+    ------
+    VideoError
+        If the file cannot be opened or decoding stops early (truncated file).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, realtime: bool = False):
+        from sayhi.features.video import VideoReader
+
+        self.name = str(path)
+        self.realtime = realtime
+        self._reader = VideoReader(path)
+        self._paced = _Paced(self._frames(all_frames=True), "video") if realtime else None
+        self._it = None if realtime else self._frames(all_frames=False)
+
+    def _frames(self, all_frames: bool):
+        from sayhi.features import FrameSampler
+
+        t0 = None
+        if all_frames:
+            for _, t, rgb in self._reader:
+                t0 = t if t0 is None else t0
+                yield Frame(t - t0, rgb)
+            return
+        sampler = FrameSampler(FPS)
+        for _, t, rgb in self._reader:
+            for tick in sampler.push(t, rgb):
+                yield Frame(tick.index / FPS, tick.payload)
+        for tick in sampler.flush():
+            yield Frame(tick.index / FPS, tick.payload)
+
+    def start(self) -> None:
+        if self._paced is not None:
+            self._paced.start()
+
+    def read(self) -> Frame | None:
+        if self._paced is not None:
+            return self._paced.read(timeout_s=5.0)
+        return next(self._it, None)
+
+    def close(self) -> None:
+        if self._paced is not None:
+            self._paced.close()
+        self._reader.close()
+
+
+class ReplaySource:
+    """A dataset's feature rows at 10 fps (``--replay DATASET [--interaction ID]``).
+
+    Interactions follow one another, each preceded by ``gap_s`` of nobody, so
+    each becomes its own session. :attr:`spans` holds, per interaction, its id,
+    the clock time of its first frame and its manifest row.
+
+    Raises
+    ------
+    DatasetError
+        If the dataset is invalid or has no such interaction.
+    """
+
+    def __init__(self, dataset: str | os.PathLike, interaction_ids: list[str] | None = None,
+                 *, realtime: bool = False, gap_s: float = 4.0):  # fmt: skip
+        from sayhi.data import open_dataset
+
+        self.ds = open_dataset(dataset, require_labels=False)
+        self.ids = list(interaction_ids) if interaction_ids else self.ds.ids
+        for i in self.ids:
+            if i not in self.ds.ids:
+                from sayhi.errors import DatasetError
+
+                raise DatasetError(f"dataset '{dataset}' has no interaction {i!r}")
+        self.name = f"replay of {dataset}"
+        self.realtime = realtime
+        self.gap_s = gap_s
+        self.spans: list[tuple[str, float, dict]] = []
+        self._paced = _Paced(self._frames(), "replay") if realtime else None
+        self._it = None if realtime else self._frames()
+
+    def _frames(self):
+        k = 0
+        empty = np.zeros(N_FEATURES, dtype=np.float32)
+        nobody = np.zeros(4, dtype=bool)
+        for interaction_id in self.ids:
+            for _ in range(int(round(self.gap_s * FPS))):
+                yield Frame(k / FPS, None, empty, nobody)
+                k += 1
+            inter = self.ds.interaction(interaction_id)
+            self.spans.append((interaction_id, k / FPS, dict(inter.meta)))
+            for row, det in zip(inter.features, inter.detected, strict=True):
+                yield Frame(k / FPS, None, row, np.asarray(det, dtype=bool))
+                k += 1
+        for _ in range(int(round(self.gap_s * FPS))):
+            yield Frame(k / FPS, None, empty, nobody)
+            k += 1
+
+    def start(self) -> None:
+        if self._paced is not None:
+            self._paced.start()
+
+    def read(self) -> Frame | None:
+        if self._paced is not None:
+            return self._paced.read(timeout_s=5.0)
+        return next(self._it, None)
+
+    def close(self) -> None:
+        if self._paced is not None:
+            self._paced.close()
+
+
+class Features:
+    """Frame -> (feature row (N_FEATURES,), anybody detected): the adapter onto ``sayhi.features``.
+
+    The MediaPipe landmarkers are created on first use (video mode: one
+    extractor per stream) and closed by :meth:`close`.
+    """
+
+    def __init__(self, options=None):
+        self.options = options
+        self._extractor = None
+
+    def __call__(self, frame: Frame) -> tuple[np.ndarray, bool]:
+        if frame.row is not None:
+            return frame.row, bool(np.asarray(frame.detected).any())
+        if self._extractor is None:
+            from sayhi.features import ExtractorOptions, FeatureExtractor
+
+            self._extractor = FeatureExtractor(self.options or ExtractorOptions())
+        result = self._extractor.process(frame.rgb, frame.t)
+        return result.features, result.any_detected
+
+    def close(self) -> None:
+        if self._extractor is not None:
+            self._extractor.close()
+            self._extractor = None
+
+
+# ------------------------------------------------------------------ presence
+
+
+class HogPresence:
+    """OpenCV's HOG + linear SVM people detector (Dalal & Triggs), no model file needed."""
+
+    name = "hog"
+
+    def __init__(self, max_width: int = 480, min_score: float = 0.5):
+        import cv2
+
+        self._cv2 = cv2
+        self.max_width, self.min_score = max_width, min_score
+        self._hog = cv2.HOGDescriptor()
+        self._hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+
+    def __call__(self, rgb: np.ndarray, t: float) -> bool:
+        img = rgb
+        if img.shape[1] > self.max_width:
+            s = self.max_width / img.shape[1]
+            img = self._cv2.resize(img, None, fx=s, fy=s, interpolation=self._cv2.INTER_AREA)
+        if min(img.shape[:2]) < 128:
+            return False  # smaller than the detector's window
+        rects, weights = self._hog.detectMultiScale(img, winStride=(8, 8), padding=(8, 8),
+                                                    scale=1.05)  # fmt: skip
+        return bool(len(rects) and np.max(weights) >= self.min_score)
+
+    def close(self) -> None:
+        pass
+
+
+class MediaPipePresence:
+    """MediaPipe's pose landmarker: someone is there when a pose is found (video mode)."""
+
+    name = "mediapipe"
+
+    def __init__(self):
+        from mediapipe.tasks.python import BaseOptions, vision
+
+        from sayhi.features import find_model
+
+        import mediapipe as mp
+
+        self._mp = mp
+        path = find_model("pose").path
+        self._task = vision.PoseLandmarker.create_from_options(vision.PoseLandmarkerOptions(
+            base_options=BaseOptions(model_asset_path=str(path)),
+            running_mode=vision.RunningMode.VIDEO, num_poses=1))  # fmt: skip
+        self._last_ms = -1
+
+    def __call__(self, rgb: np.ndarray, t: float) -> bool:
+        ms = max(int(round(t * 1000)), self._last_ms + 1)
+        self._last_ms = ms
+        image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB,
+                               data=np.ascontiguousarray(rgb))  # fmt: skip
+        return bool(self._task.detect_for_video(image, ms).pose_landmarks)
+
+    def close(self) -> None:
+        self._task.close()
+
+
+class YoloPresence:
+    """ultralytics YOLO, class 0 (person), from an explicit weights file (never downloaded).
+
+    Raises
+    ------
+    ConfigError
+        If ultralytics is not installed or the weights file does not exist.
+    """
+
+    name = "yolo"
+
+    def __init__(self, weights: str | os.PathLike, min_confidence: float = 0.5):
+        weights = Path(weights)
+        if not weights.is_file():
+            raise ConfigError(f"YOLO weights '{weights}' do not exist (sayhi never downloads "
+                              "them: pass the path of a local .pt file)")  # fmt: skip
+        try:
+            from ultralytics import YOLO
+        except ImportError as exc:
+            raise ConfigError("--presence yolo needs the ultralytics package "
+                              "(pip install ultralytics)") from exc  # fmt: skip
+        self._model = YOLO(str(weights))
+        self.min_confidence = min_confidence
+
+    def __call__(self, rgb: np.ndarray, t: float) -> bool:
+        result = self._model.predict(rgb, classes=[0], conf=self.min_confidence, verbose=False)
+        return bool(len(result[0].boxes))
+
+    def close(self) -> None:
+        pass
+
+
+class AutoPresence:
+    """HOG first; MediaPipe pose when HOG finds nobody (close-ups, partial bodies)."""
+
+    name = "auto"
+
+    def __init__(self):
+        self._hog = HogPresence()
+        self._pose: MediaPipePresence | None = None
+        self.last = "hog"
+
+    def __call__(self, rgb: np.ndarray, t: float) -> bool:
+        self.last = "hog"
+        if self._hog(rgb, t):
+            return True
+        if self._pose is None:
+            self._pose = MediaPipePresence()
+        self.last = "mediapipe"
+        return self._pose(rgb, t)
+
+    def close(self) -> None:
+        if self._pose is not None:
+            self._pose.close()
+
+
+PRESENCE_DETECTORS = ("auto", "hog", "mediapipe", "yolo")
+
+
+def open_presence(kind: str = "auto", *, yolo_weights: str | None = None):
+    """A presence detector by name (see :data:`PRESENCE_DETECTORS`).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name, or ``yolo`` without ``yolo_weights``.
+    """
+    if kind == "yolo":
+        if not yolo_weights:
+            raise ConfigError("--presence yolo needs --yolo-weights PATH (a local .pt file)")
+        return YoloPresence(yolo_weights)
+    makers = {"auto": AutoPresence, "hog": HogPresence, "mediapipe": MediaPipePresence}
+    if kind not in makers:
+        raise ConfigError(f"unknown presence detector {kind!r}; use one of {PRESENCE_DETECTORS}")
+    return makers[kind]()
