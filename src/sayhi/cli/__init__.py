@@ -18,6 +18,7 @@ from sayhi.cli import _data  # noqa: E402,F401  isort: skip
 from sayhi.cli import _features  # noqa: E402,F401  isort: skip
 from sayhi.cli import _labels  # noqa: E402,F401  isort: skip
 from sayhi.cli import _serve  # noqa: E402,F401  isort: skip
+from sayhi.cli import _run  # noqa: E402,F401  isort: skip
 
 __all__ = ["app", "dataset_app", "main"]
 

@@ -31,6 +31,7 @@ from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._robot import RobotEvent
 from sayhi.schema import LABELS
+from sayhi.timing import Smoother, Smoothing
 
 __all__ = ["BackendCall", "Record", "Reply", "RobotCall", "Station", "StationOptions", "Tick"]
 
@@ -78,6 +79,10 @@ class StationOptions:
         Said, per language, when the back-end gives no answer in time.
     listen_led : tuple of int
         LED colour while listening (idle: off).
+    commit : Smoothing
+        The commit rule on the policy's scores: a new action must win
+        ``min_dwell`` frames in a row (by ``hysteresis``). It starts from
+        ``wait`` at each session, so the first switch needs the dwell too.
     """
 
     station_id: str = "station-1"
@@ -104,6 +109,7 @@ class StationOptions:
         }
     )
     listen_led: tuple[int, int, int] = (0, 180, 0)
+    commit: Smoothing = Smoothing(min_dwell=8)
 
     def __post_init__(self):
         if self.consent not in ("server", "always"):
@@ -346,6 +352,8 @@ class Station:
         self._n_utt = 0
         self._end_after_speech = False
         self.policy.reset()
+        self._commit = Smoother(self.options.commit)
+        self._commit.current = LABELS.index("wait")  # the robot starts out waiting
         self._set_state("in_session")
         self._record("session_start", t=0.0, station_id=self.options.station_id,
                       condition=condition, at=self._wall.isoformat())  # fmt: skip
@@ -377,11 +385,12 @@ class Station:
 
     def _decide(self, features: np.ndarray) -> None:
         d = self.policy.step(features)
-        self._record("timing_decision", frame=self._frame, t=self._rel(), action=d.action,
+        action = LABELS[self._commit.update(np.asarray(d.scores))]
+        self._record("timing_decision", frame=self._frame, t=self._rel(), action=action,
+                     policy_action=d.action,
                      scores={k: round(float(s), 4) for k, s in zip(LABELS, d.scores, strict=True)},
                      forecasted=bool(d.forecasted))  # fmt: skip
         self._frame += 1
-        action = d.action
         if self.condition in ("greet", "listen") and action != "wait":
             action = "speak" if self.condition == "greet" else "listen"  # the experiment's condition
         if self._phase == "timing" and action == "listen":

@@ -293,7 +293,11 @@ class LiveLoop:
             self._carry_out(effects, None, None)
         finally:
             self.summary.stages = self.times.totals()
-            for closer in (self.source.close, self.log.close, self.robot.close):
+            closers = [self.source.close, self.log.close, self.robot.close, self.features.close,
+                       self.backend.close]
+            if self.presence is not None:
+                closers.append(self.presence.close)
+            for closer in closers:
                 try:
                     closer()
                 except Exception as exc:  # closing must not hide why the run ended

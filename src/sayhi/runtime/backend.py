@@ -155,6 +155,14 @@ class HttpBackend:
                 n += 1
         return n
 
+    def session_exists(self, session_id: str) -> bool | None:
+        """Whether the back-end still has a session (None: it could not be asked)."""
+        try:
+            r = self._client.get(f"/sessions/{session_id}")
+        except httpx.HTTPError:
+            return None
+        return True if r.status_code == 200 else False if r.status_code in (404, 422) else None
+
     def close(self, timeout_s: float = 10.0) -> None:
         """Send what is left for up to ``timeout_s`` seconds, then stop (the rest stays on disk)."""
         deadline = time.monotonic() + timeout_s

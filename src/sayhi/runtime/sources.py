@@ -249,21 +249,27 @@ class ReplaySource:
 class Features:
     """Frame -> (feature row (N_FEATURES,), anybody detected): the adapter onto ``sayhi.features``.
 
-    The MediaPipe landmarkers are created on first use (video mode: one
-    extractor per stream) and closed by :meth:`close`.
+    The MediaPipe landmarkers (video mode: one extractor per stream) are
+    created at once with ``open_now`` (so the first frame of a session does
+    not wait for them), else on first use; :meth:`close` closes them.
     """
 
-    def __init__(self, options=None):
+    def __init__(self, options=None, *, open_now: bool = False):
         self.options = options
         self._extractor = None
+        if open_now:
+            self._open()
+
+    def _open(self) -> None:
+        from sayhi.features import ExtractorOptions, FeatureExtractor
+
+        self._extractor = FeatureExtractor(self.options or ExtractorOptions())
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, bool]:
         if frame.row is not None:
             return frame.row, bool(np.asarray(frame.detected).any())
         if self._extractor is None:
-            from sayhi.features import ExtractorOptions, FeatureExtractor
-
-            self._extractor = FeatureExtractor(self.options or ExtractorOptions())
+            self._open()
         result = self._extractor.process(frame.rgb, frame.t)
         return result.features, result.any_detected
 
@@ -316,22 +322,31 @@ class MediaPipePresence:
 
         import mediapipe as mp
 
-        self._mp = mp
+        from sayhi.features._extractor import _native_logs_silenced
+
+        self._mp, self._quiet = mp, _native_logs_silenced
         path = find_model("pose").path
-        self._task = vision.PoseLandmarker.create_from_options(vision.PoseLandmarkerOptions(
-            base_options=BaseOptions(model_asset_path=str(path)),
-            running_mode=vision.RunningMode.VIDEO, num_poses=1))  # fmt: skip
+        with self._quiet():
+            self._task = vision.PoseLandmarker.create_from_options(vision.PoseLandmarkerOptions(
+                base_options=BaseOptions(model_asset_path=str(path)),
+                running_mode=vision.RunningMode.VIDEO, num_poses=1))  # fmt: skip
         self._last_ms = -1
+        self._first = True
 
     def __call__(self, rgb: np.ndarray, t: float) -> bool:
         ms = max(int(round(t * 1000)), self._last_ms + 1)
         self._last_ms = ms
         image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB,
                                data=np.ascontiguousarray(rgb))  # fmt: skip
+        if self._first:  # the graph starts on the first frame, logging to fd 2
+            self._first = False
+            with self._quiet():
+                return bool(self._task.detect_for_video(image, ms).pose_landmarks)
         return bool(self._task.detect_for_video(image, ms).pose_landmarks)
 
     def close(self) -> None:
-        self._task.close()
+        with self._quiet():
+            self._task.close()
 
 
 class YoloPresence:
@@ -373,21 +388,18 @@ class AutoPresence:
 
     def __init__(self):
         self._hog = HogPresence()
-        self._pose: MediaPipePresence | None = None
+        self._pose = MediaPipePresence()
         self.last = "hog"
 
     def __call__(self, rgb: np.ndarray, t: float) -> bool:
         self.last = "hog"
         if self._hog(rgb, t):
             return True
-        if self._pose is None:
-            self._pose = MediaPipePresence()
         self.last = "mediapipe"
         return self._pose(rgb, t)
 
     def close(self) -> None:
-        if self._pose is not None:
-            self._pose.close()
+        self._pose.close()
 
 
 PRESENCE_DETECTORS = ("auto", "hog", "mediapipe", "yolo")

@@ -1,0 +1,146 @@
+"""The live system: ``sayhi run``, ``sayhi dataset from-sessions``, ``sayhi prune-sessions``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from sayhi.cli._app import app, dataset_app
+from sayhi.runtime._launch import LIVE_SMOOTHING, LaunchOptions
+from sayhi.runtime._machine import StationOptions
+from sayhi.runtime.recording import LabelRule
+
+_S = StationOptions()
+_L = LaunchOptions.__dataclass_fields__
+
+
+def _default(name: str):
+    return _L[name].default
+
+
+def _notice(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+@app.command("run")
+def run(
+    model: Path = typer.Option(..., "--model", help="Model folder (sayhi train)."),
+    camera: str = typer.Option(None, help="Camera index (0) or stream URL."),
+    video: Path = typer.Option(None, help="A video file."),
+    replay: Path = typer.Option(None, help="A dataset: its feature rows past the extractor."),
+    interaction: list[str] = typer.Option(None, help="With --replay: only this interaction "
+                                          "(repeatable)."),  # fmt: skip
+    robot: str = typer.Option(_default("robot"), help="console, console:SCRIPT, "
+                              "furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT]."),
+    server: str = typer.Option(None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."),
+    robot_key: str = typer.Option(None, envvar="SAYHI_ROBOT_KEY", help="The back-end's robot key."),
+    station: str = typer.Option(_S.station_id, help="Station id at the back-end."),
+    consent: str = typer.Option(None, help="server (buzzer, via the back-end) or always (a lab); "
+                                "default: server with --server, else always."),
+    realtime: bool = typer.Option(False, "--realtime/--as-fast-as-possible",
+                                  help="Files: play at their own rate, or as fast as possible."),
+    log: Path = typer.Option(_default("log"), help="Local log folder (one folder per session)."),
+    greeting: str = typer.Option(None, help="Always say this greeting (default: the type "
+                                 "classifier's choice)."),  # fmt: skip
+    locale: str = typer.Option(_S.locale, help="Language the robot opens in (de, en)."),
+    min_dwell: int = typer.Option(LIVE_SMOOTHING.min_dwell,
+                                  help="Commit rule: frames a new action must win in a row."),
+    hysteresis: float = typer.Option(LIVE_SMOOTHING.hysteresis,
+                                     help="Commit rule: score margin to switch action."),
+    presence: str = typer.Option(_default("presence"), help="auto (HOG, then MediaPipe pose), "
+                                 "hog, mediapipe, yolo."),  # fmt: skip
+    yolo_weights: Path = typer.Option(None, help="With --presence yolo: a local .pt file."),
+    record_video: bool = typer.Option(False, help="Also keep the sessions' frames (video.mp4)."),
+    blur_faces: bool = typer.Option(False, help="With --record-video: blur faces."),
+    reminder: str = typer.Option(_S.reminder_text, help="Said to a person without consent."),
+    reminder_interval: float = typer.Option(_S.reminder_interval_s, help="Seconds between "
+                                            "reminders."),  # fmt: skip
+    lost_after: float = typer.Option(_S.lost_after_s, help="Seconds without a person that end "
+                                     "a session."),  # fmt: skip
+    listen_timeout: float = typer.Option(_S.listen_timeout_s, help="Greet after listening this "
+                                         "long in silence."),  # fmt: skip
+    session_timeout: float = typer.Option(_S.session_timeout_s, help="Longest session, seconds."),
+    retention_days: float = typer.Option(_default("retention_days"), help="Delete local "
+                                         "session folders older than this at start."),
+) -> None:
+    """Run the robot: camera or file -> presence -> consent -> timing -> greeting -> dialogue."""
+    from sayhi.runtime import constant_greeter, default_greeter
+    from sayhi.runtime._launch import build_loop
+    from sayhi.timing import Smoothing
+
+    consent = consent or ("server" if server else "always")
+    if consent == "always":
+        _notice("consent: always (every person present is taken as consenting: a lab setting)")
+    st = StationOptions(station_id=station, consent=consent, locale=locale,
+                        reminder_text=reminder, reminder_interval_s=reminder_interval,
+                        lost_after_s=lost_after, listen_timeout_s=listen_timeout,
+                        session_timeout_s=session_timeout,
+                        commit=Smoothing(min_dwell, hysteresis))  # fmt: skip
+    opts = LaunchOptions(model=model, camera=camera, video=video, replay=replay,
+                         interactions=tuple(interaction or ()), robot=robot, server=server,
+                         robot_key=robot_key, realtime=realtime, log=log,
+                         presence=presence,
+                         yolo_weights=yolo_weights, record_video=record_video,
+                         blur_faces=blur_faces, retention_days=retention_days,
+                         station=st)  # fmt: skip
+    greeter = constant_greeter(greeting) if greeting else default_greeter()
+    loop = build_loop(opts, greeter, notice=_notice)
+    summary = loop.run()
+    total = summary.stages.get("total", {})
+    _notice(f"{summary.frames} frames, {len(summary.sessions)} session(s) "
+            f"{[r for _, r in summary.sessions]}, {summary.overruns} overrun(s), "
+            f"{summary.dropped} dropped; per frame median {total.get('median_ms', 0):.1f} ms, "
+            f"p99 {total.get('p99_ms', 0):.1f} ms; log in '{log}'")  # fmt: skip
+
+
+@dataset_app.command("from-sessions")
+def from_sessions(
+    logdir: Path = typer.Argument(..., help="The log folder of sayhi run."),
+    out: Path = typer.Option(..., "--out", "-o", help="Dataset folder to write (new)."),
+    n_test: int = typer.Option(0, help="Hold out this many sessions as the test split."),
+    close_m: float = typer.Option(LabelRule.close_m, help="Distance proxy (m) under which a "
+                                  "visitor counts as close (farther: wait)."),  # fmt: skip
+    server: str = typer.Option(None, help="Back-end: leave out (and delete) erased sessions."),
+    robot_key: str = typer.Option(None, envvar="SAYHI_ROBOT_KEY"),
+    seed: int = typer.Option(0),
+) -> None:
+    """Turn recorded sessions into a labelled dataset that `sayhi train` reads."""
+    from sayhi.errors import DatasetError
+    from sayhi.runtime.recording import sessions_to_dataset
+
+    if not logdir.is_dir():
+        raise DatasetError(f"log folder '{logdir}' does not exist")
+    if server:
+        _prune(logdir, server, robot_key, None)
+    written, skipped = sessions_to_dataset(logdir, out, rule=LabelRule(close_m=close_m),
+                                           n_test=n_test, seed=seed)  # fmt: skip
+    print(f"'{out}': {written} interaction(s) from sessions; {skipped} session(s) without an "
+          "opening left out")  # fmt: skip
+
+
+def _prune(logdir: Path, server: str | None, robot_key: str | None, retention: float | None):
+    from sayhi.runtime.backend import HttpBackend
+    from sayhi.runtime.recording import prune_sessions
+
+    backend = HttpBackend(server, robot_key or "", "prune", logdir, notice=_notice) \
+        if server else None  # fmt: skip
+    try:
+        return prune_sessions(logdir, retention_days=retention,
+                              exists=backend.session_exists if backend else None)  # fmt: skip
+    finally:
+        if backend is not None:
+            backend.close(timeout_s=0)
+
+
+@app.command("prune-sessions")
+def prune(
+    logdir: Path = typer.Argument(..., help="The log folder of sayhi run."),
+    server: str = typer.Option(None, help="Back-end: delete sessions it no longer has (erased)."),
+    robot_key: str = typer.Option(None, envvar="SAYHI_ROBOT_KEY"),
+    retention_days: float = typer.Option(None, help="Delete sessions older than this."),
+) -> None:
+    """Apply the back-end's erasure and a retention to local session recordings."""
+    removed = _prune(logdir, server, robot_key, retention_days)
+    print(f"'{logdir}': {len(removed)} session folder(s) deleted")

@@ -1,0 +1,148 @@
+"""Putting a station together from options: what ``sayhi run`` calls.
+
+:func:`build_loop` opens the source, model, robot, back-end and log and
+returns a ready :class:`~sayhi.runtime.LiveLoop`; extra sinks (a live view)
+are one ``loop.sinks.append(sink)`` away.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sayhi.errors import ConfigError
+from sayhi.runtime._greeter import Greeter
+from sayhi.runtime._machine import Station, StationOptions
+from sayhi.runtime._robot import open_robot
+from sayhi.runtime._runner import Clock, LiveLoop, RunOptions
+from sayhi.timing import Smoothing
+
+__all__ = ["LIVE_SMOOTHING", "LaunchOptions", "build_loop"]
+
+#: The live commit rule (the station's default): a new action must win 8 frames
+#: in a row (0.8 s). On the demo's simulated test set a dwell of 8 cut collisions
+#: by a quarter and premature greetings by half for 1.3 points of frame
+#: accuracy (README, event metrics).
+LIVE_SMOOTHING = StationOptions().commit
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """Everything ``sayhi run`` sets.
+
+    Parameters
+    ----------
+    camera, video, replay : one of them
+        ``camera``: index or stream URL; ``video``: a file; ``replay``: a dataset folder.
+    interactions : tuple of str
+        With ``replay``: only these interactions (default: all).
+    model : Path
+        A model folder (``load_policy``).
+    policy_smoothing : Smoothing, optional
+        Smoothing inside a timing model (None: none; the station's commit
+        rule, ``station.commit``, is the one that acts).
+    robot : str
+        ``console``, ``console:SCRIPT``, ``furhat-remote://HOST[:PORT]``, ``furhat-realtime://HOST[:PORT]``.
+    server, robot_key : str, optional
+        The back-end and its robot key.
+    realtime : bool or None
+        For files: play at their own rate (None: as fast as possible; a camera is always real time).
+    log : Path
+        The local log folder.
+    record_video, blur_faces : bool
+    presence : str
+        ``auto``, ``hog``, ``mediapipe``, ``yolo`` (with ``yolo_weights``).
+    retention_days : float
+        Local session folders older than this are deleted at start.
+    station : StationOptions
+    run : RunOptions
+    """
+
+    model: Path
+    camera: str | None = None
+    video: Path | None = None
+    replay: Path | None = None
+    interactions: tuple[str, ...] = ()
+    policy_smoothing: Smoothing | None = None
+    robot: str = "console"
+    server: str | None = None
+    robot_key: str | None = None
+    realtime: bool | None = None
+    log: Path = Path("sayhi-run")
+    record_video: bool = False
+    blur_faces: bool = False
+    presence: str = "auto"
+    yolo_weights: Path | None = None
+    retention_days: float = 30.0
+    station: StationOptions = field(default_factory=StationOptions)
+    run: RunOptions = field(default_factory=RunOptions)
+
+    def __post_init__(self):
+        given = [x is not None for x in (self.camera, self.video, self.replay)]
+        if sum(given) != 1:
+            raise ConfigError("give exactly one input: --camera N, --video FILE or --replay DATASET")
+        if self.interactions and self.replay is None:
+            raise ConfigError("--interaction only goes with --replay")
+        if self.station.consent == "server" and not self.server:
+            raise ConfigError("--consent server needs --server URL (or use --consent always "
+                              "in a lab)")  # fmt: skip
+        if self.blur_faces and not self.record_video:
+            raise ConfigError("--blur-faces only goes with --record-video")
+
+
+def _source(o: LaunchOptions):
+    from sayhi.runtime import sources
+
+    if o.camera is not None:
+        index = int(o.camera) if str(o.camera).isdigit() else o.camera
+        return sources.CameraSource(index)
+    if o.video is not None:
+        return sources.VideoSource(o.video, realtime=bool(o.realtime))
+    return sources.ReplaySource(o.replay, list(o.interactions) or None, realtime=bool(o.realtime))
+
+
+def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
+               robot_options: dict | None = None) -> LiveLoop:  # fmt: skip
+    """A :class:`LiveLoop` for ``o`` (robot: an already built one, e.g. in tests).
+
+    Raises
+    ------
+    SayhiError
+        A model of another kind or schema, an input that cannot be opened, an
+        unknown robot, a back-end URL without a key.
+    """
+    from sayhi.runtime.backend import HttpBackend, LocalBackend
+    from sayhi.runtime.recording import SessionLog, prune_sessions
+    from sayhi.runtime.sources import Features, open_presence
+    from sayhi.timing import load_policy
+
+    policy = load_policy(o.model, o.policy_smoothing)
+    source = _source(o)
+    clock = Clock(media=not source.realtime)
+    if robot is None:
+        options = dict(robot_options or {})
+        if o.robot == "console" or o.robot.startswith("console:"):
+            options.setdefault("clock", clock)
+        robot = open_robot(o.robot, **options)
+    log_root = Path(o.log)
+    log_root.mkdir(parents=True, exist_ok=True)
+    if o.server:
+        backend = HttpBackend(o.server, o.robot_key or os.environ.get("SAYHI_ROBOT_KEY", ""),
+                              o.station.station_id, log_root, notice=notice)  # fmt: skip
+        prune_sessions(log_root, retention_days=o.retention_days, exists=backend.session_exists)
+        backend.resume()
+    else:
+        backend = LocalBackend()
+        prune_sessions(log_root, retention_days=o.retention_days)
+    meta = {"station_id": o.station.station_id, "source": str(o.camera or o.video or o.replay),
+            "model": str(o.model), "robot": o.robot.split("://")[0],
+            "record_video": o.record_video, "blur_faces": o.blur_faces}  # fmt: skip
+    log = SessionLog(log_root, meta, record_video=o.record_video, blur=o.blur_faces)
+    needs_detector = o.replay is None
+    presence = open_presence(o.presence, yolo_weights=o.yolo_weights) if needs_detector else None
+    station = Station(policy, greeter, o.station)
+    features = Features(open_now=o.replay is None)
+    loop = LiveLoop(source, station, robot, backend, features=features, presence=presence,
+                    log=log, clock=clock, options=o.run, notice=notice)  # fmt: skip
+    return loop
