@@ -1,0 +1,241 @@
+"""The station's state machine, frame by frame, with a scripted policy (pure, fast)."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+import numpy as np
+import pytest
+
+from sayhi.errors import ConfigError
+from sayhi.runtime import (
+    BackendCall,
+    Record,
+    Reply,
+    RobotCall,
+    RobotEvent,
+    Station,
+    StationOptions,
+    Tick,
+    constant_greeter,
+)
+from sayhi.schema import LABELS, N_FEATURES
+from sayhi.timing import Decision, Smoothing
+
+WALL = dt.datetime(2026, 5, 1, 10, 0, tzinfo=dt.UTC)
+ROW = np.zeros(N_FEATURES, dtype=np.float32)
+
+
+class ScriptedPolicy:
+    """Says the actions it is given, one per frame, then the last one forever."""
+
+    def __init__(self, actions):
+        self.actions = list(actions)
+        self.k = 0
+        self.resets = 0
+
+    def reset(self):
+        self.k = 0
+        self.resets += 1
+
+    def step(self, features):
+        assert features.shape == (N_FEATURES,)
+        a = self.actions[min(self.k, len(self.actions) - 1)]
+        self.k += 1
+        scores = np.full(3, 0.1)
+        scores[LABELS.index(a)] = 0.8
+        return Decision(a, scores, self.k - 1, self.k > 10)
+
+
+class Driver:
+    """Feeds ticks at 10 fps and keeps every effect."""
+
+    def __init__(self, station):
+        self.st = station
+        self.t = 0.0
+        self.effects = []
+
+    def tick(self, present=True, events=(), replies=()):
+        feats = ROW if self.st.needs_features else None
+        out = self.st.step(Tick(self.t, WALL, present, feats, tuple(events), tuple(replies), "t"))
+        self.effects += [(round(self.t, 2), e) for e in out]
+        self.t += 0.1
+        return out
+
+    def run(self, n, **kw):
+        return [e for _ in range(n) for e in self.tick(**kw)]
+
+    def robot(self, method=None):
+        return [(t, e) for t, e in self.effects
+                if isinstance(e, RobotCall) and (method is None or e.method == method)]
+
+    def records(self, type_=None):
+        return [e for _, e in self.effects
+                if isinstance(e, Record) and (type_ is None or e.type == type_)]
+
+
+def _station(actions, **opts):
+    opts.setdefault("commit", Smoothing(min_dwell=3))
+    return Station(ScriptedPolicy(actions), constant_greeter("Hallo!"), StationOptions(**opts))
+
+
+def test_nothing_is_recorded_before_consent_and_the_reminder_comes_once_per_interval():
+    d = Driver(_station(["wait"], consent="server", reminder_interval_s=5.0))
+    calls = d.run(3)  # confirm_frames = 3
+    assert BackendCall("presence", {"present": True}) in calls
+    remind = Reply("presence", True, {"action": "remind_consent"})
+    for _ in range(80):  # 8 s of a person without consent, the back-end reminding each poll
+        d.tick(replies=[remind] if round(d.t * 10) % 10 == 0 else [])
+    says = d.robot("say")
+    assert len(says) == 2 and says[1][0] - says[0][0] >= 5.0
+    assert "Datenschutz" in says[0][1].args[0]
+    # no record carries a session (nothing can reach a log or the back-end), no features asked
+    assert all(r.session_id is None for r in d.records())
+    assert [r.data["state"] for r in d.records()] == ["waiting_consent"]
+    assert d.st.session_id is None and not d.st.needs_features
+
+
+def test_consent_from_the_back_end_opens_a_session_that_records_every_decision():
+    d = Driver(_station(["wait"] * 5 + ["speak"], consent="server"))
+    d.run(3)
+    out = d.tick(replies=[Reply("presence", True, {"action": "decide"})])
+    assert BackendCall("start_session", {"give_consent": False}) in out
+    d.tick(replies=[Reply("start_session", True, {"session_id": "s-1", "condition": None})])
+    assert d.st.state == "in_session" and d.st.session_id == "s-1"
+    d.run(10)
+    decisions = d.records("timing_decision")
+    assert len(decisions) == 10 and [r.data["frame"] for r in decisions] == list(range(10))
+    assert all(r.session_id == "s-1" for r in d.records() if r.type != "state" or
+               r.data["state"] != "waiting_consent")  # fmt: skip
+    # the commit rule starts from wait: speak from frame 5 on, 3 frames to win -> frame 7
+    commit = d.records("commit")
+    assert [(c.data["action"], c.data["frame"]) for c in commit] == [("greet", 7)]
+    assert d.robot("say")[0][1].args == ("Hallo!", "de")
+    assert d.records("greeting")[0].data["opener"] == "robot"
+
+
+def test_a_409_from_the_back_end_keeps_the_station_waiting():
+    d = Driver(_station(["wait"], consent="server"))
+    d.run(3)
+    d.tick(replies=[Reply("presence", True, {"action": "decide"})])
+    d.tick(replies=[Reply("start_session", False, {"status": 409})])
+    assert d.st.state == "waiting_consent" and d.st.session_id is None
+    out = d.run(12)
+    assert BackendCall("presence", {"present": True}) in out  # asks again
+
+
+def _in_session(actions, **opts):
+    d = Driver(_station(actions, consent="always", **opts))
+    out = d.run(3)
+    assert BackendCall("start_session", {"give_consent": True}) in out
+    d.tick(replies=[Reply("start_session", True, {"session_id": "s-1"})])
+    return d
+
+
+def test_listen_commits_at_once_to_listen_led_attend_and_the_visitor_gets_greeted_back():
+    d = _in_session(["listen"])
+    d.run(3)
+    assert [e.method for _, e in d.robot()] == ["listen", "led", "attend"]
+    d.tick(events=[RobotEvent("user_speaking")])
+    d.tick(events=[RobotEvent("heard", "Hallo, wo ist das Café?", "de", 0.9),
+                   RobotEvent("user_silent")])  # fmt: skip
+    utt = d.records("utterance")
+    assert [(u.data["speaker"], u.data["text"]) for u in utt] == [
+        ("user", "Hallo, wo ist das Café?"), ("robot", "Hallo!")]
+    assert d.records("greeting")[0].data["opener"] == "user"
+    ref = utt[0].data["client_ref"]
+    d.tick(replies=[Reply("answer", True, {"text": "Das Café ist im Erdgeschoss.",
+                                           "intent": "cafe", "language": "de",
+                                           "client_ref": ref})])  # fmt: skip
+    d.run(20)  # the greeting ends, then the answer is said
+    d.tick(events=[RobotEvent("speech_done")])
+    d.run(1)
+    says = [e.args[0] for _, e in d.robot("say")]
+    assert says == ["Hallo!", "Das Café ist im Erdgeschoss."]
+
+
+def test_the_robot_never_starts_talking_while_the_visitor_talks():
+    d = _in_session(["wait"] * 3 + ["speak"])
+    d.tick(events=[RobotEvent("user_speaking")])  # the visitor starts before the robot commits
+    d.run(20)
+    assert d.robot("say") == []
+    assert [e.method for _, e in d.robot()][:1] == ["listen"]  # it listens instead
+    d.tick(events=[RobotEvent("heard", "Hi there", "en", 0.8), RobotEvent("user_silent")])
+    assert d.robot("say")[0][1].args == ("Hallo!", "de")  # the constant greeter: the locale
+
+
+def test_a_visitor_who_leaves_mid_greeting_stops_the_robot_and_ends_the_session():
+    d = _in_session(["speak"], lost_after_s=1.0)
+    d.run(4)
+    assert len(d.robot("say")) == 1
+    d.run(11, present=False)
+    methods = [e.method for _, e in d.robot()]
+    assert methods[-2:] == ["stop_speaking", "led"]
+    assert d.records("session_end")[0].data["reason"] == "user_left"
+    assert d.st.state == "idle" and d.st.session_id is None
+
+
+def test_a_person_lost_before_anyone_spoke_is_person_lost():
+    d = _in_session(["wait"], lost_after_s=1.0)
+    d.run(11, present=False)
+    assert d.records("session_end")[0].data["reason"] == "person_lost"
+    assert d.records("presence")[0].data["present"] is False
+
+
+def test_a_goodbye_intent_ends_the_session_after_the_answer_and_greetings_are_not_repeated():
+    d = _in_session(["listen"])
+    d.run(3)
+    d.tick(events=[RobotEvent("heard", "Hallo!", "de", 0.9)])
+    ref = d.records("utterance")[0].data["client_ref"]
+    d.tick(replies=[Reply("answer", True, {"text": "Hallo! Wie kann ich helfen?",
+                                           "intent": "greeting", "client_ref": ref})])  # fmt: skip
+    d.tick(events=[RobotEvent("speech_done")])
+    d.tick(events=[RobotEvent("heard", "Tschüss", "de", 0.9)])
+    ref2 = d.records("utterance")[-1].data["client_ref"]
+    d.tick(replies=[Reply("answer", True, {"text": "Auf Wiedersehen!", "intent": "farewell",
+                                           "language": "de", "client_ref": ref2})])  # fmt: skip
+    d.tick(events=[RobotEvent("speech_done")])
+    assert [e.args[0] for _, e in d.robot("say")] == ["Hallo!", "Auf Wiedersehen!"]
+    assert d.records("session_end")[0].data["reason"] == "finished"
+    assert d.st.state == "departing"  # a new session only after the person has gone
+
+
+def test_no_answer_in_time_gives_the_fallback_and_a_late_answer_is_ignored():
+    d = _in_session(["listen"], answer_timeout_s=2.0)
+    d.run(3)
+    d.tick(events=[RobotEvent("heard", "Where is the exit?", "en", 0.9)])
+    ref = d.records("utterance")[0].data["client_ref"]
+    d.tick(events=[RobotEvent("speech_done")])
+    d.run(21)
+    assert d.robot("say")[-1][1].args[0] == "Sorry, I cannot answer that right now."
+    d.tick(replies=[Reply("answer", True, {"text": "late", "client_ref": ref})])
+    d.tick(events=[RobotEvent("speech_done")])
+    assert all(e.args[0] != "late" for _, e in d.robot("say"))
+
+
+def test_a_robot_that_drops_gets_no_calls_until_it_is_back_then_listens():
+    d = _in_session(["wait"] * 2 + ["listen"])
+    d.run(1)
+    d.tick(events=[RobotEvent("disconnected", "socket closed")])
+    d.run(10)
+    assert d.robot() == []  # the commit to listen happened while it was down
+    assert d.records("commit")[0].data["action"] == "listen"
+    d.tick(events=[RobotEvent("connected")])
+    assert [e.method for _, e in d.robot()] == ["listen"]
+    assert [r.data["connected"] for r in d.records("robot")] == [False, True]
+
+
+def test_the_experiment_condition_overrides_the_policy_once_someone_is_close():
+    d = Driver(_station(["wait"] * 4 + ["listen"], consent="server"))
+    d.run(3)
+    d.tick(replies=[Reply("presence", True, {"action": "greet"})])
+    d.tick(replies=[Reply("start_session", True, {"session_id": "s", "condition": "greet"})])
+    d.run(10)
+    assert d.records("commit")[0].data["action"] == "greet"
+
+
+def test_options_are_checked():
+    with pytest.raises(ConfigError, match="consent must be 'server' or 'always'"):
+        StationOptions(consent="maybe")
+    with pytest.raises(ConfigError, match="lost_after_s must be positive"):
+        StationOptions(lost_after_s=0)
