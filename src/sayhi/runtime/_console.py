@@ -180,9 +180,12 @@ class ConsoleRobot:
             self._events.append((now, RobotEvent("user_silent")))
 
     def _read_stdin(self) -> None:
-        for raw in self.stdin:
-            if raw.strip():
-                self._typed.put(raw.strip())
+        try:
+            for raw in self.stdin:
+                if raw.strip():
+                    self._typed.put(raw.strip())
+        except (OSError, ValueError):  # no terminal (closed or captured stdin): nobody types
+            return
 
 
 def open_url(url: str, **options) -> ConsoleRobot:

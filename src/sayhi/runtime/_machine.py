@@ -531,9 +531,9 @@ class Station:
         if self._listening:
             self._robot("stop_listening")
         self._robot("led", (0, 0, 0))
-        self._record("session_end", reason=reason, t=self._rel())
-        self.ended.append((self.session_id, reason))
         self._set_state("departing")
+        self._record("session_end", reason=reason, t=self._rel())  # the session's last record
+        self.ended.append((self.session_id, reason))
         self.session_id = None
         self._speech.clear()
         self._awaiting = None

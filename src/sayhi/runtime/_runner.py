@@ -211,7 +211,7 @@ class LiveLoop:
         if sid is not None:
             if record.type == "timing_decision":
                 self.log.frame(sid, features, frame.rgb)
-            ended = record.type == "state" and record.data["state"] == "departing"
+            ended = record.type == "session_end"
             if ended:
                 self.log.close_session(sid)
                 self.summary.sessions.append(self.station.ended[-1])

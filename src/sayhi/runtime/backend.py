@@ -272,7 +272,9 @@ class HttpBackend:
                 return False
             if r.status_code >= 500 or r.status_code == 429:
                 raise httpx.HTTPStatusError("server error", request=r.request, response=r)
-            if r.status_code >= 400 and not (path.endswith("/end") and r.status_code == 409):
+            if r.status_code == 409:
+                pass  # the session has ended there already (a resend after a crash): done
+            elif r.status_code >= 400:
                 self.notice(f"back-end refused a {line['type']} record of session {sid} "
                             f"({r.status_code}: {r.text[:120]}); kept in the local log only")
             elif path.endswith("/utterances") and live and body["speaker"] == "user":

@@ -38,6 +38,9 @@ LOG_FILE, FEATURES_FILE, META_FILE, VIDEO_FILE = "session.jsonl", "features.f32"
     "video.mp4"  # fmt: skip
 
 
+_DURABLE = ("session_start", "utterance", "greeting", "latency", "session_end")
+
+
 def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat()
 
@@ -46,8 +49,9 @@ class SessionLog:
     """The local JSON-lines log (a sink): writes records of open sessions only.
 
     Records without a session id (the station's state before consent) are
-    never written. Each line is flushed and fsynced: the back-end sender
-    reads the log, and a crash must not lose what was acknowledged to nobody.
+    never written. Each line is flushed (the back-end sender reads the file),
+    and the file is fsynced at the records in ``_DURABLE`` (at least once a
+    second, with the ``latency`` record): a power cut loses at most a second.
 
     Parameters
     ----------
@@ -88,8 +92,9 @@ class SessionLog:
         s["n"] += 1
         line = {"n": s["n"], "type": record.type, "at": _now(), "data": record.data}
         s["log"].write(json.dumps(line, ensure_ascii=False, allow_nan=False) + "\n")
-        s["log"].flush()
-        os.fsync(s["log"].fileno())
+        s["log"].flush()  # the sender reads the file; a crash of the process loses nothing
+        if record.type in _DURABLE:
+            os.fsync(s["log"].fileno())
 
     def frame(self, session_id: str, row: np.ndarray, rgb: np.ndarray | None) -> None:
         """Keep one frame's features (and, with ``record_video``, its image)."""
