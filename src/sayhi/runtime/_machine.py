@@ -220,11 +220,18 @@ class Station:
         self._last_reminder = -np.inf
         self._last_poll = -np.inf
         self._starting = False
+        self._polls = 0  # presence questions not answered yet
         self._robot_up = True
         self._user_talking = False
         self._out: list = []
 
     # ---------------------------------------------------------------- public
+    @property
+    def waiting_on_backend(self) -> bool:
+        """Whether a back-end answer is outstanding (a file run as fast as possible waits for it)."""
+        answer = self.state == "in_session" and self._awaiting is not None
+        return self._starting or self._polls > 0 or answer
+
     @property
     def needs_features(self) -> bool:
         """Whether the next tick should carry the frame's features (only in a session)."""
@@ -309,12 +316,15 @@ class Station:
         elif o.consent == "always":
             self._starting = True
             self._emit(BackendCall("start_session", {"give_consent": True}))
-        elif self._t - self._last_poll >= o.consent_poll_s:
+        elif self._seen and self._t - self._last_poll >= o.consent_poll_s:
             self._last_poll = self._t
+            self._polls += 1
             self._emit(BackendCall("presence", {"present": True}))
 
     # -------------------------------------------------------------- replies
     def _on_reply(self, reply: Reply) -> None:
+        if reply.op == "presence":
+            self._polls = max(0, self._polls - 1)
         if reply.op == "presence" and reply.ok and self.state == "waiting_consent":
             action = reply.data.get("action")
             if action == "remind_consent":
@@ -427,27 +437,30 @@ class Station:
         self._queue_say(g.text, g.language, front=True)
 
     # ------------------------------------------------------------ dialogue
-    def _queue_say(self, text: str, language: str | None, *, front: bool = False) -> None:
-        item = (text, language)
+    def _queue_say(self, text: str, language: str | None, *, front: bool = False,
+                   answer: bool = False) -> None:  # fmt: skip
+        item = (text, language, answer)
         self._speech.appendleft(item) if front else self._speech.append(item)
 
     def _speak_next(self) -> None:
         if self._robot_speaking or self._user_talking or not self._speech or not self._robot_up:
             return
-        text, language = self._speech.popleft()
+        text, language, answer = self._speech.popleft()
         if self._listening:
             self._listening = False
             self._robot("stop_listening")
         self._robot_speaking = True
         self._robot("say", text, language)
-        self._utterance("robot", text, language)
+        self._utterance("robot", text, language, answer=answer)
 
-    def _utterance(self, speaker: str, text: str, language: str | None, confidence=None) -> str:
+    def _utterance(self, speaker: str, text: str, language: str | None, confidence=None,
+                   answer: bool = False) -> str:  # fmt: skip
         self._n_utt += 1
         ref = f"{self.session_id}:u{self._n_utt}"
+        # answer: the back-end's own answer, which it stored itself (not sent again)
         self._record("utterance", speaker=speaker, text=text, language=language,
                      asr_confidence=confidence, t=self._rel(), client_ref=ref,
-                     at=self._wall.isoformat())  # fmt: skip
+                     at=self._wall.isoformat(), answer=answer)  # fmt: skip
         self._last_activity = self._t
         return ref
 
@@ -468,7 +481,7 @@ class Station:
                 self._end("finished")
             return  # already greeted back
         self._first_answer = False
-        self._queue_say(reply.data.get("text", ""), reply.data.get("language"))
+        self._queue_say(reply.data.get("text", ""), reply.data.get("language"), answer=True)
 
     # ---------------------------------------------------------- robot events
     def _on_robot(self, event: RobotEvent) -> None:

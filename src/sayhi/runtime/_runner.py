@@ -59,12 +59,17 @@ class RunOptions:
         Seconds between ``latency`` records in a session.
     max_frames : int, optional
         Stop after this many frames (benchmarks, tests).
+    sync_timeout_s : float
+        A file run as fast as possible waits up to this long (wall clock) for
+        an outstanding back-end answer before the next frame, as if the
+        back-end answered within a frame, as it does in real time.
     """
 
     fps: float = FPS
     robot_retry_s: float = 2.0
     latency_every_s: float = 1.0
     max_frames: int | None = None
+    sync_timeout_s: float = 15.0
 
 
 @dataclass
@@ -176,6 +181,8 @@ class LiveLoop:
         self._robot_s = 0.0
         self._carry_out(effects, features, frame)
         t5 = time.perf_counter()
+        if not self.source.realtime and self.station.waiting_on_backend:
+            self.backend.wait(self.options.sync_timeout_s)
         self.summary.frames += 1
         robot = self._robot_s + self._poll_s
         for stage, ms in (("capture", t1 - t0), ("extract", t2 - t1), ("policy", t4 - t3),

@@ -54,6 +54,9 @@ class LocalBackend:
         out, self._replies = self._replies, []
         return out
 
+    def wait(self, timeout_s: float) -> None:
+        pass
+
     def notify(self, session_id: str, live: bool = True) -> None:
         pass
 
@@ -64,11 +67,14 @@ class LocalBackend:
 def record_request(session_id: str, line: dict, *, ref_in_body: bool = True) -> list[tuple]:
     """The requests ``(path, json)`` that send one log line of a session.
 
-    A ``session_end`` line is an event and the end of the session.
+    A ``session_end`` line is an event and the end of the session; the
+    back-end's own answers, said by the robot, are not sent back to it.
     """
     base = f"/sessions/{session_id}"
     kind, data = line["type"], dict(line["data"])
     if kind == "utterance":
+        if data.get("answer"):
+            return []  # the back-end's answer: stored there with the question
         body = {k: data[k] for k in ("speaker", "text", "language", "asr_confidence",
                                      "client_ref", "at") if data.get(k) is not None}  # fmt: skip
         return [(base + "/utterances", body)]
@@ -138,6 +144,15 @@ class HttpBackend:
             except queue.Empty:
                 return out
 
+    def wait(self, timeout_s: float) -> None:
+        """Block until a reply is there (or ``timeout_s``): a file run as fast as possible
+        sees the back-end answer within a frame, as it would in real time."""
+        try:
+            reply = self._replies.get(timeout=timeout_s)
+        except queue.Empty:
+            return
+        self._replies.put(reply)  # order among replies does not matter to the station
+
     def notify(self, session_id: str, live: bool = True) -> None:
         """A session has new lines in its log; ``live=False`` once it has ended."""
         with self._wake:
@@ -187,11 +202,17 @@ class HttpBackend:
             call = self._calls.get()
             if call is None:
                 return
+            answer = not (call.op == "presence" and not call.data.get("present"))
             try:
-                self._replies.put(self._do(call))
+                reply = self._do(call)
+                if self._down:
+                    self._down = False
+                    self.notice(f"back-end {self.url} reachable again")
             except httpx.HTTPError as exc:
                 self._say_down(exc)
-                self._replies.put(Reply(call.op, False, {"detail": str(exc)}))
+                reply = Reply(call.op, False, {"detail": str(exc)})
+            if answer:  # nobody waits for "the person has gone"
+                self._replies.put(reply)
 
     def _do(self, call: BackendCall) -> Reply:
         station = {"station_id": self.station_id}

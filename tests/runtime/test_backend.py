@@ -1,0 +1,190 @@
+"""The loop against a real ``sayhi serve`` on 127.0.0.1: consent, what reached it, outages, erasure."""
+
+from __future__ import annotations
+
+import io
+import json
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from runtime_helpers import ADMIN_KEY, ROBOT_KEY, Serve, free_port, visitor_script
+
+from sayhi.cli import main
+from sayhi.runtime import StationOptions, constant_greeter
+from sayhi.runtime._launch import LaunchOptions, build_loop
+from sayhi.runtime.sources import ReplaySource
+
+STATION = "bonn-1"
+
+
+@pytest.fixture(scope="module")
+def serve(tmp_path_factory):
+    server = Serve(tmp_path_factory.mktemp("serve")).start()
+    yield server
+    server.stop()
+
+
+def _spans(dataset, ids):
+    src = ReplaySource(dataset, ids)
+    for _ in iter(src.read, None):
+        pass
+    return src.spans
+
+
+def _loop(dataset, model, log, script, server_url, ids, *, source_wrap=None, **station):
+    o = LaunchOptions(model=model, replay=dataset, interactions=tuple(ids),
+                      robot=f"console:{script}", log=log, server=server_url, robot_key=ROBOT_KEY,
+                      station=StationOptions(station_id=STATION, consent="server", **station))
+    notices: list[str] = []
+    out = io.StringIO()
+    loop = build_loop(o, constant_greeter("Hallo!"), notice=notices.append,
+                      robot_options={"out": out})  # fmt: skip
+    if source_wrap:
+        loop.source = source_wrap(loop.source)
+    return loop, notices, out
+
+
+def _local(log: Path):
+    (folder,) = [p for p in log.iterdir() if (p / "session.jsonl").is_file()]
+    return folder, [json.loads(x) for x in (folder / "session.jsonl").read_text().splitlines()]
+
+
+def _user_opened(dataset):
+    from sayhi.data import open_dataset
+
+    ds = open_dataset(dataset)
+    return [r["interaction_id"] for _, r in ds.manifest.iterrows() if r["opener"] == "user"][:1]
+
+
+def test_without_consent_the_visitor_hears_the_reminder_and_nothing_is_stored(
+    serve, sim_dataset, tiny_model, tmp_path
+):
+    ids = _user_opened(sim_dataset)
+    script = visitor_script(_spans(sim_dataset, ids), tmp_path / "v.txt")
+    before = serve.client(ADMIN_KEY).get("/admin/stats").json()
+    loop, _, out = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids,
+                         reminder_interval_s=5.0)  # fmt: skip
+    summary = loop.run()
+    assert summary.sessions == []
+    printed = out.getvalue()
+    assert printed.count("Datenschutz") >= 2 and "] listen" not in printed
+    assert not any((tmp_path / "log").iterdir())  # no session folder, no frame, no feature
+    after = serve.client(ADMIN_KEY).get("/admin/stats").json()
+    assert after["sessions"] == before["sessions"] and after["events"] == before["events"]
+
+
+def test_with_consent_every_record_reaches_the_back_end_once(serve, sim_dataset, tiny_model,
+                                                             tmp_path):  # fmt: skip
+    ids = _user_opened(sim_dataset)
+    script = visitor_script(_spans(sim_dataset, ids), tmp_path / "v.txt",
+                            text="Hallo! Wann habt ihr geöffnet?")  # fmt: skip
+    robot = serve.client()
+    assert robot.post("/consent", json={"station_id": STATION}).status_code == 201  # buzzer
+    loop, notices, out = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
+    summary = loop.run()
+    assert len(summary.sessions) == 1
+    folder, local = _local(tmp_path / "log")
+    sid = folder.name
+    assert summary.sessions[0][0] == sid
+    session = robot.get(f"/sessions/{sid}").json()
+    assert session["end_reason"] == summary.sessions[0][1]
+    events = robot.get(f"/sessions/{sid}/events").json()
+    utterances = robot.get(f"/sessions/{sid}/utterances").json()
+    local_events = [x for x in local if x["type"] != "utterance"]
+    assert Counter(e["type"] for e in events) == Counter(x["type"] for x in local_events)
+    refs = [e["data"].get("client_ref") or e.get("client_ref") for e in events]
+    assert len(set(refs)) == len(refs) == len(local_events)  # none lost, none twice
+    said = [(u["speaker"], u["text"]) for u in utterances if u["source"] in (None, "robot")]
+    assert said == [(x["data"]["speaker"], x["data"]["text"])
+                    for x in local if x["type"] == "utterance" and not x["data"]["answer"]]
+    answered = [x["data"]["text"] for x in local if x["type"] == "utterance" and x["data"]["answer"]]
+    answers = [u for u in utterances if u["source"] not in (None, "robot")]
+    assert answered == [u["text"] for u in answers][: len(answered)]
+    if any(s == "user" for s, _ in said):  # the robot was listening in time
+        assert answers and answers[0]["intent"] == "opening_hours"
+        assert f"say {answers[0]['text']!r}" in out.getvalue()  # the answer was said
+    assert (folder / "sent").read_text().strip() == str(len(local))
+
+
+class _Outage:
+    """Stops the server at one clock time of the replay and starts it again at another."""
+
+    def __init__(self, inner, serve, stop_at, start_at):
+        self.inner, self.serve = inner, serve
+        self.stop_at, self.start_at = stop_at, start_at
+        self.realtime = False
+
+    def start(self):
+        self.inner.start()
+
+    def read(self):
+        frame = self.inner.read()
+        if frame is not None and self.stop_at is not None and frame.t >= self.stop_at:
+            self.stop_at = None
+            self.serve.stop()
+        if frame is not None and self.start_at is not None and frame.t >= self.start_at:
+            self.start_at = None
+            self.serve.start()
+        return frame
+
+    def close(self):
+        self.inner.close()
+
+
+def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
+    sim_dataset, tiny_model, tmp_path
+):
+    serve = Serve(tmp_path / "serve").start()
+    try:
+        ids = _user_opened(sim_dataset)
+        spans = _spans(sim_dataset, ids)
+        script = visitor_script(spans, tmp_path / "v.txt")
+        serve.client().post("/consent", json={"station_id": STATION})
+        t0 = spans[0][1]
+        loop, notices, _ = _loop(
+            sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids,
+            source_wrap=lambda s: _Outage(s, serve, t0 + 3.0, t0 + 6.0),
+        )  # fmt: skip
+        loop.run()  # closing the loop waits for the sender to catch up
+        assert any("unreachable" in n for n in notices)
+        folder, local = _local(tmp_path / "log")
+        robot = serve.client()
+        events = robot.get(f"/sessions/{folder.name}/events").json()
+        local_events = [x for x in local if x["type"] != "utterance"]
+        refs = [e["data"].get("client_ref") or e.get("client_ref") for e in events]
+        assert len(refs) == len(set(refs)) == len(local_events)
+        assert [e["type"] for e in events] == [x["type"] for x in local_events]  # in order
+        assert robot.get(f"/sessions/{folder.name}").json()["ended_at"] is not None
+    finally:
+        serve.stop()
+
+
+def test_a_back_end_that_is_down_from_the_start_means_no_session_and_a_quiet_robot(
+    sim_dataset, tiny_model, tmp_path
+):
+    ids = _user_opened(sim_dataset)
+    script = visitor_script(_spans(sim_dataset, ids), tmp_path / "v.txt")
+    loop, notices, out = _loop(sim_dataset, tiny_model, tmp_path / "log", script,
+                               f"http://127.0.0.1:{free_port()}", ids)  # fmt: skip
+    summary = loop.run()
+    assert summary.sessions == [] and "] say " not in out.getvalue()
+    assert any("unreachable" in n for n in notices)
+    assert not any((tmp_path / "log").iterdir())
+
+
+def test_an_erased_session_is_removed_from_the_local_log_too(serve, sim_dataset, tiny_model,
+                                                             tmp_path, capsys):  # fmt: skip
+    ids = _user_opened(sim_dataset)
+    script = visitor_script(_spans(sim_dataset, ids), tmp_path / "v.txt")
+    serve.client().post("/consent", json={"station_id": STATION})
+    loop, _, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
+    loop.run()
+    folder, _ = _local(tmp_path / "log")
+    r = serve.client(ADMIN_KEY).post("/admin/erase", json={"session_id": folder.name})
+    assert r.status_code == 200, r.text
+    code = main(["prune-sessions", str(tmp_path / "log"), "--server", serve.url,
+                 "--robot-key", ROBOT_KEY])  # fmt: skip
+    assert code == 0 and "1 session folder(s) deleted" in capsys.readouterr().out
+    assert not folder.exists()
+    assert serve.client().get(f"/sessions/{folder.name}").status_code == 404
