@@ -133,9 +133,8 @@ class _Outage:
 
 
 def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
-    sim_dataset, tiny_model, tmp_path
+    serve, sim_dataset, tiny_model, tmp_path
 ):
-    serve = Serve(tmp_path / "serve").start()
     try:
         ids = _user_opened(sim_dataset)
         spans = _spans(sim_dataset, ids)
@@ -157,7 +156,8 @@ def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
         assert [e["type"] for e in events] == [x["type"] for x in local_events]  # in order
         assert robot.get(f"/sessions/{folder.name}").json()["ended_at"] is not None
     finally:
-        serve.stop()
+        if serve.proc is None:
+            serve.start()  # for the tests after this one
 
 
 def test_a_back_end_that_is_down_from_the_start_means_no_session_and_a_quiet_robot(

@@ -251,7 +251,7 @@ class HttpBackend:
                 except httpx.HTTPError as exc:
                     self._say_down(exc)
                     time.sleep(backoff)
-                    backoff = min(backoff * 2, 10.0)
+                    backoff = min(backoff * 2, 2.0)
                     break
 
     def _send_session(self, sid: str, live: bool, offsets: dict) -> None:

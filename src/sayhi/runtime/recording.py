@@ -214,10 +214,11 @@ def session_interaction(folder: str | os.PathLike, rule: LabelRule = LabelRule()
     if not (folder / LOG_FILE).is_file() or not (folder / FEATURES_FILE).is_file():
         raise DatasetError(f"'{folder}' is not a recorded session (no {LOG_FILE} / {FEATURES_FILE})")
     lines = _read_log(folder)
+    size = (folder / FEATURES_FILE).stat().st_size
+    if size % (4 * N_FEATURES):
+        raise DatasetError(f"'{folder / FEATURES_FILE}' holds {size} bytes, not a multiple of "
+                           f"{N_FEATURES} float32 rows (a truncated recording?)")  # fmt: skip
     raw = np.fromfile(folder / FEATURES_FILE, dtype=np.float32)
-    if raw.size % N_FEATURES:
-        raise DatasetError(f"'{folder / FEATURES_FILE}' holds {raw.size} values, not a multiple "
-                           f"of {N_FEATURES} (a truncated recording?)")  # fmt: skip
     features = raw.reshape(-1, N_FEATURES)
     times = np.array([x["data"]["t"] for x in lines if x["type"] == "timing_decision"])
     n = min(len(times), len(features))
