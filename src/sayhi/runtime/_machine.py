@@ -366,7 +366,8 @@ class Station:
         self._commit.current = LABELS.index("wait")  # the robot starts out waiting
         self._set_state("in_session")
         self._record("session_start", t=0.0, station_id=self.options.station_id,
-                      condition=condition, at=self._wall.isoformat())  # fmt: skip
+                      condition=condition, at=self._wall.isoformat(),
+                      clock_t=round(self._t, 3))  # fmt: skip
 
     def _in_session(self, tick: Tick) -> None:
         if tick.features is not None:
@@ -404,14 +405,14 @@ class Station:
         if self.condition in ("greet", "listen") and action != "wait":
             action = "speak" if self.condition == "greet" else "listen"  # the experiment's condition
         if self._phase == "timing" and action == "listen":
-            self._start_listening()
+            self._start_listening("policy")
         elif self._phase in ("timing", "listening") and action == "speak":
             self._greet_first("policy")
 
-    def _start_listening(self) -> None:
+    def _start_listening(self, why: str) -> None:
         self._phase = "listening"
         self._committed_at = self._t
-        self._record("commit", action="listen", frame=self._frame - 1, t=self._rel())
+        self._record("commit", action="listen", frame=self._frame - 1, t=self._rel(), why=why)
         self._listen()
         self._robot("led", self.options.listen_led)
         self._robot("attend", None)
@@ -503,7 +504,7 @@ class Station:
         if event.kind == "user_speaking":
             self._record("user_speech", speaking=True, t=self._rel())
             if self._phase == "timing":
-                self._start_listening()  # the visitor is opening: catch the rest
+                self._start_listening("user_speaking")  # the visitor is opening: catch the rest
         elif event.kind == "user_silent":
             self._record("user_speech", speaking=False, t=self._rel())
         elif event.kind == "heard":
