@@ -188,3 +188,32 @@ def test_an_erased_session_is_removed_from_the_local_log_too(serve, sim_dataset,
     assert code == 0 and "1 session folder(s) deleted" in capsys.readouterr().out
     assert not folder.exists()
     assert serve.client().get(f"/sessions/{folder.name}").status_code == 404
+
+
+def test_a_session_left_open_by_a_crash_is_ended_and_sent_on_the_next_start(
+    serve, sim_dataset, tiny_model, tmp_path
+):
+    import uuid
+
+    from sayhi.runtime import Record
+    from sayhi.runtime.recording import SessionLog
+
+    robot = serve.client()
+    robot.post("/consent", json={"station_id": STATION})
+    sid = robot.post("/sessions", json={"station_id": STATION}).json()["session_id"]
+    log = SessionLog(tmp_path / "log")
+    for k in range(3):
+        log(Record("timing_decision", {"frame": k, "t": 0.1 * k, "action": "wait"}, sid))
+    gone = str(uuid.uuid4())  # a session the back-end does not know (erased meanwhile)
+    log(Record("session_start", {"t": 0.0}, gone))
+    log.close()  # the run "crashed": no session_end in either
+    ids = _user_opened(sim_dataset)
+    script = tmp_path / "v.txt"
+    script.write_text("")
+    loop, notices, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
+    loop.run()
+    assert robot.get(f"/sessions/{sid}").json()["end_reason"] == "person_lost"
+    types = [e["type"] for e in robot.get(f"/sessions/{sid}/events").json()]
+    assert types == ["timing_decision"] * 3 + ["session_end"]
+    assert not (tmp_path / "log" / gone).exists()  # 404: erased there, so deleted here
+    assert any("left open by an earlier run" in n for n in notices)

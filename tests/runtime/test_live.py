@@ -243,3 +243,47 @@ def test_the_console_robot_hears_only_while_listening():
         kinds += [(e.kind, e.text) for e in robot.poll()]
     assert kinds == [("user_speaking", ""), ("user_silent", ""), ("user_speaking", ""),
                      ("heard", "Wo ist das Café"), ("user_silent", "")]  # fmt: skip
+
+
+class _SlowOnce:
+    """A policy that takes ``seconds`` once, at frame ``at`` of its session (a slow frame)."""
+
+    def __init__(self, inner, at, seconds):
+        self.inner, self.at, self.seconds, self.k = inner, at, seconds, 0
+
+    def reset(self):
+        self.inner.reset()
+
+    def step(self, row):
+        import time
+
+        self.k += 1
+        if self.k == self.at:
+            time.sleep(self.seconds)
+        return self.inner.step(row)
+
+
+def test_the_real_time_loop_keeps_its_deadlines_and_drops_a_slow_frame_s_successors(
+    sim_dataset, tiny_model, tmp_path
+):
+    import time
+
+    script = tmp_path / "empty.txt"
+    script.write_text("")
+    loop, notices = _replay(sim_dataset, tiny_model, tmp_path / "log", script,
+                            interactions=("sim-0002",), realtime=True)  # fmt: skip
+    loop.station.policy = _SlowOnce(loop.station.policy, at=5, seconds=0.45)
+    loop.options = type(loop.options)(max_frames=80, latency_every_s=0.5)
+    start = time.monotonic()
+    summary = loop.run()
+    wall = time.monotonic() - start
+    assert summary.frames == 80
+    assert summary.overruns >= 1 and summary.dropped >= 3  # 0.45 s late: 3-4 deadlines missed
+    # 80 frames processed plus the dropped ones make the 10 fps of wall time, no drift
+    assert abs((summary.frames + summary.dropped) / 10 - wall) < 0.6
+    (folder,) = _sessions(tmp_path / "log")
+    latency = [x["data"] for x in _log(folder) if x["type"] == "latency"]
+    assert latency and max(x["overruns"] for x in latency) >= 1
+    ts = [x["data"]["t"] for x in _log(folder) if x["type"] == "timing_decision"]
+    assert all(b > a for a, b in zip(ts, ts[1:], strict=False))  # strictly increasing
+    assert any("overrun" in n for n in notices)

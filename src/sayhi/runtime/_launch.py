@@ -113,7 +113,7 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
         unknown robot, a back-end URL without a key.
     """
     from sayhi.runtime.backend import HttpBackend, LocalBackend
-    from sayhi.runtime.recording import SessionLog, prune_sessions
+    from sayhi.runtime.recording import SessionLog, finish_orphans, prune_sessions
     from sayhi.runtime.sources import Features, open_presence
     from sayhi.timing import load_policy
 
@@ -127,6 +127,8 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
         robot = open_robot(o.robot, **options)
     log_root = Path(o.log)
     log_root.mkdir(parents=True, exist_ok=True)
+    for sid in finish_orphans(log_root):
+        notice(f"session {sid} was left open by an earlier run; ended (person_lost)")
     if o.server:
         backend = HttpBackend(o.server, o.robot_key or os.environ.get("SAYHI_ROBOT_KEY", ""),
                               o.station.station_id, log_root, notice=notice)  # fmt: skip

@@ -31,8 +31,8 @@ from sayhi.errors import DatasetError
 from sayhi.runtime._machine import Record
 from sayhi.schema import FPS, N_FEATURES, DistanceOptions, distance_m
 
-__all__ = ["LabelRule", "SessionLog", "blur_faces", "prune_sessions", "session_interaction",
-           "sessions_to_dataset"]  # fmt: skip
+__all__ = ["LabelRule", "SessionLog", "blur_faces", "finish_orphans", "prune_sessions",
+           "session_interaction", "sessions_to_dataset"]  # fmt: skip
 
 LOG_FILE, FEATURES_FILE, META_FILE, VIDEO_FILE = "session.jsonl", "features.f32", "meta.json", \
     "video.mp4"  # fmt: skip
@@ -121,6 +121,27 @@ class SessionLog:
     def close(self) -> None:
         for sid in list(self._open):
             self.close_session(sid)
+
+
+def finish_orphans(root: str | os.PathLike) -> list[str]:
+    """End the logs of sessions a crash left open (no ``session_end``); return their ids.
+
+    Each gets a last ``session_end`` record (``person_lost``, ``after_restart``),
+    which the back-end sender then sends with the rest.
+    """
+    ended = []
+    for folder in sorted(p for p in Path(root).glob("*") if (p / LOG_FILE).is_file()):
+        lines = _read_log(folder)
+        if lines and lines[-1]["type"] != "session_end":
+            t = max((x["data"].get("t", 0.0) for x in lines), default=0.0)
+            line = {"n": lines[-1]["n"] + 1, "type": "session_end", "at": _now(),
+                    "data": {"reason": "person_lost", "t": t, "after_restart": True}}  # fmt: skip
+            with (folder / LOG_FILE).open("a", encoding="utf-8") as f:
+                f.write(json.dumps(line) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            ended.append(folder.name)
+    return ended
 
 
 def blur_faces(rgb: np.ndarray, row: np.ndarray, margin: float = 0.25) -> np.ndarray:
