@@ -141,8 +141,10 @@ def footage(model: Path, repeat: int) -> None:
                          ("total", t3 - t0)):  # fmt: skip
                 ext[k].append(v * 1000)
     bare = {k: summarize(v) for k, v in ext.items()}
-    print(f"\n1. real footage: {CARPHONE.name} x {repeat} = {summary.frames} frames at 10 fps "
-          f"(176x144), {len(summary.sessions)} session(s), {summary.overruns} overruns")
+    print(
+        f"\n1. real footage: {CARPHONE.name} x {repeat} = {summary.frames} frames at 10 fps "
+        f"(176x144), {len(summary.sessions)} session(s), {summary.overruns} overruns"
+    )
     _table(summary.stages, bare)
 
 
@@ -154,8 +156,10 @@ def _table(loop: dict, bare: dict) -> None:
         right = _fmt(b) if b else "       -        -"
         print(f"   {s:<10} {_fmt(a):>20}   {right:>22}")
     ratio = loop["total"]["median_ms"] / max(bare["total"]["median_ms"], 1e-9)
-    print(f"   whole frame, loop / direct at the median: {ratio:.2f}x; "
-          f"p99 {loop['total']['p99_ms']:.1f} ms of the 100 ms budget")
+    print(
+        f"   whole frame, loop / direct at the median: {ratio:.2f}x; "
+        f"p99 {loop['total']['p99_ms']:.1f} ms of the 100 ms budget"
+    )
 
 
 def replay(model: Path, dataset: Path, split: str) -> None:
@@ -168,9 +172,11 @@ def replay(model: Path, dataset: Path, split: str) -> None:
     spans_src = ReplaySource(dataset, ids)
     for _ in iter(spans_src.read, None):
         pass
-    script = "\n".join(f"{t0 + float(m['utterance_s']):.2f} [de] Hallo!"
-                       for _, t0, m in spans_src.spans
-                       if m.get("opener") == "user" and m.get("utterance_s") == m.get("utterance_s"))
+    script = "\n".join(
+        f"{t0 + float(m['utterance_s']):.2f} [de] Hallo!"
+        for _, t0, m in spans_src.spans
+        if m.get("opener") == "user" and m.get("utterance_s") == m.get("utterance_s")
+    )
     with tempfile.TemporaryDirectory() as tmp:
         source = ReplaySource(dataset, ids)
         loop = _loop(source, model, Path(tmp), script)
@@ -184,8 +190,10 @@ def replay(model: Path, dataset: Path, split: str) -> None:
             t = time.perf_counter()
             policy.step(row)
             times.append((time.perf_counter() - t) * 1000)
-    print(f"\n2. replay: {len(ids)} {split} interactions of '{dataset}' = {summary.frames} frames "
-          f"with the gaps, {len(summary.sessions)} sessions, {summary.overruns} overruns")
+    print(
+        f"\n2. replay: {len(ids)} {split} interactions of '{dataset}' = {summary.frames} frames "
+        f"with the gaps, {len(summary.sessions)} sessions, {summary.overruns} overruns"
+    )
     _table(summary.stages, {"policy": summarize(times), "total": summarize(times)})
     _leads(spans_src.spans, logs)
 
@@ -216,14 +224,18 @@ def _leads(spans, logs) -> None:
             if greet:
                 delays.append(greet[0] - at)
     med = f"{np.median(leads):.2f} s" if leads else "-"
-    print(f"\n3. over the {n_user} replayed interactions the visitor opened: listening in time in "
-          f"{ready} ({100 * ready / max(n_user, 1):.0f} %), median {med} before the first "
-          f"utterance (range {min(leads, default=0):.2f}-{max(leads, default=0):.2f} s); greeted "
-          f"first (collision) in {collide} ({100 * collide / max(n_user, 1):.0f} %)")
+    print(
+        f"\n3. over the {n_user} replayed interactions the visitor opened: listening in time in "
+        f"{ready} ({100 * ready / max(n_user, 1):.0f} %), median {med} before the first "
+        f"utterance (range {min(leads, default=0):.2f}-{max(leads, default=0):.2f} s); greeted "
+        f"first (collision) in {collide} ({100 * collide / max(n_user, 1):.0f} %)"
+    )
     if n_robot:
         d = f"{np.median(delays):+.2f} s" if delays else "-"
-        print(f"   {n_robot} robot-opened: greeted in {len(delays)}, median delay against the "
-              f"annotated greeting {d}")
+        print(
+            f"   {n_robot} robot-opened: greeted in {len(delays)}, median delay against the "
+            f"annotated greeting {d}"
+        )
 
 
 def _defaults(tmp: Path) -> tuple[Path, Path]:
@@ -251,8 +263,10 @@ def main() -> None:
     _one_core()
     with tempfile.TemporaryDirectory() as tmp:
         model, dataset = (a.model, a.dataset) if a.model and a.dataset else _defaults(Path(tmp))
-        print(f"model '{model}', dataset '{dataset}'; one core "
-              f"(affinity {sorted(os.sched_getaffinity(0))}), milliseconds")
+        print(
+            f"model '{model}', dataset '{dataset}'; one core "
+            f"(affinity {sorted(os.sched_getaffinity(0))}), milliseconds"
+        )
         footage(model, a.repeat)
         replay(model, dataset, a.split)
 

@@ -33,9 +33,16 @@ def _spans(dataset, ids):
 
 
 def _loop(dataset, model, log, script, server_url, ids, *, source_wrap=None, **station):
-    o = LaunchOptions(model=model, replay=dataset, interactions=tuple(ids),
-                      robot=f"console:{script}", log=log, server=server_url, robot_key=ROBOT_KEY,
-                      station=StationOptions(station_id=STATION, consent="server", **station))
+    o = LaunchOptions(
+        model=model,
+        replay=dataset,
+        interactions=tuple(ids),
+        robot=f"console:{script}",
+        log=log,
+        server=server_url,
+        robot_key=ROBOT_KEY,
+        station=StationOptions(station_id=STATION, consent="server", **station),
+    )
     notices: list[str] = []
     out = io.StringIO()
     loop = build_loop(o, constant_greeter("Hallo!"), notice=notices.append,
@@ -96,9 +103,14 @@ def test_with_consent_every_record_reaches_the_back_end_once(serve, sim_dataset,
     refs = [e["data"].get("client_ref") or e.get("client_ref") for e in events]
     assert len(set(refs)) == len(refs) == len(local_events)  # none lost, none twice
     said = [(u["speaker"], u["text"]) for u in utterances if u["source"] in (None, "robot")]
-    assert said == [(x["data"]["speaker"], x["data"]["text"])
-                    for x in local if x["type"] == "utterance" and not x["data"]["answer"]]
-    answered = [x["data"]["text"] for x in local if x["type"] == "utterance" and x["data"]["answer"]]
+    assert said == [
+        (x["data"]["speaker"], x["data"]["text"])
+        for x in local
+        if x["type"] == "utterance" and not x["data"]["answer"]
+    ]
+    answered = [
+        x["data"]["text"] for x in local if x["type"] == "utterance" and x["data"]["answer"]
+    ]
     answers = [u for u in utterances if u["source"] not in (None, "robot")]
     assert answered == [u["text"] for u in answers][: len(answered)]
     if any(s == "user" for s, _ in said):  # the robot was listening in time

@@ -54,7 +54,7 @@ def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, tin
     sessions = _sessions(tmp_path / "log")
     assert len(sessions) == len(spans) == 10 == len(summary.sessions)
     assert {r for _, r in summary.sessions} <= {"user_left", "person_lost"}
-    for folder, (iid, t0, meta) in zip(sessions, spans, strict=True):
+    for folder, (iid, _t0, meta) in zip(sessions, spans, strict=True):
         log = _log(folder)
         types = [x["type"] for x in log]
         assert types[:2] == ["state", "session_start"] and types[-1] == "session_end"
@@ -83,7 +83,9 @@ def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, tin
         if first:
             assert first[0]["type"] == "greeting" or first[1]["type"] == "greeting"
             greeting = first[0] if first[0]["type"] == "greeting" else first[1]
-            assert greeting["data"]["opener"] == ("user" if first[0]["type"] == "heard" else "robot")
+            assert greeting["data"]["opener"] == (
+                "user" if first[0]["type"] == "heard" else "robot"
+            )
             openers.append(greeting["data"]["opener"])
     assert "user" in openers and "robot" in openers
 

@@ -57,16 +57,18 @@ def test_the_label_rule_waits_while_far_then_labels_by_who_spoke_first(tmp_path)
     assert inter.meta["utterance_s"] == pytest.approx(2.05 - 0.1)
     # frames up to the speech onset only (t <= 2.05: 20 frames), wait while far
     assert list(inter.labels) == ["wait"] * 8 + ["listen"] * 12
-    robot = _write_session(tmp_path, "b", widths,
-                           [("greeting", {"opener": "robot", "t": 1.5, "text": "Hi"})])
+    robot = _write_session(
+        tmp_path, "b", widths, [("greeting", {"opener": "robot", "t": 1.5, "text": "Hi"})]
+    )
     assert list(session_interaction(robot).labels) == ["wait"] * 8 + ["speak"] * 7
     assert session_interaction(robot, LabelRule(close_m=1.0)).labels.tolist() == ["wait"] * 15
 
 
 def test_a_session_without_an_opening_is_left_out_and_a_broken_one_is_named(tmp_path):
     assert session_interaction(_write_session(tmp_path, "c", [0.2] * 30, [])) is None
-    broken = _write_session(tmp_path, "d", [0.2] * 30,
-                            [("greeting", {"opener": "robot", "t": 2.0})])
+    broken = _write_session(
+        tmp_path, "d", [0.2] * 30, [("greeting", {"opener": "robot", "t": 2.0})]
+    )
     with (broken / "features.f32").open("ab") as f:
         f.write(b"\0\0")
     with pytest.raises(DatasetError, match="not a multiple of 1714 float32 rows"):
@@ -79,8 +81,13 @@ def test_recorded_replays_become_a_dataset_that_sayhi_train_accepts(sim_dataset,
     for _ in iter(src.read, None):
         pass
     script = visitor_script(src.spans, tmp_path / "v.txt")
-    o = LaunchOptions(model=tiny_model, replay=sim_dataset, robot=f"console:{script}",
-                      log=tmp_path / "log", station=StationOptions(consent="always"))
+    o = LaunchOptions(
+        model=tiny_model,
+        replay=sim_dataset,
+        robot=f"console:{script}",
+        log=tmp_path / "log",
+        station=StationOptions(consent="always"),
+    )
     build_loop(o, constant_greeter("Hallo!"), notice=lambda _: None,
                robot_options={"out": io.StringIO()}).run()  # fmt: skip
     code = main(["dataset", "from-sessions", str(tmp_path / "log"), "--out", str(tmp_path / "ds"),
@@ -110,7 +117,10 @@ def test_retention_and_erasure_remove_session_folders(tmp_path):
     m = json.loads(meta.read_text())
     m["started_at"] = (dt.datetime.now(dt.UTC) - dt.timedelta(days=40)).isoformat()
     meta.write_text(json.dumps(m))
-    removed = prune_sessions(tmp_path, retention_days=30,
-                             exists=lambda sid: {"erased": False, "new": None}.get(sid, True))
+    removed = prune_sessions(
+        tmp_path,
+        retention_days=30,
+        exists=lambda sid: {"erased": False, "new": None}.get(sid, True),
+    )
     assert sorted(removed) == ["erased", "old"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["new"]

@@ -66,12 +66,18 @@ class Driver:
         return [e for _ in range(n) for e in self.tick(**kw)]
 
     def robot(self, method=None):
-        return [(t, e) for t, e in self.effects
-                if isinstance(e, RobotCall) and (method is None or e.method == method)]
+        return [
+            (t, e)
+            for t, e in self.effects
+            if isinstance(e, RobotCall) and (method is None or e.method == method)
+        ]
 
     def records(self, type_=None):
-        return [e for _, e in self.effects
-                if isinstance(e, Record) and (type_ is None or e.type == type_)]
+        return [
+            e
+            for _, e in self.effects
+            if isinstance(e, Record) and (type_ is None or e.type == type_)
+        ]
 
 
 def _station(actions, **opts):
@@ -141,7 +147,9 @@ def test_listen_commits_at_once_to_listen_led_attend_and_the_visitor_gets_greete
                    RobotEvent("user_silent")])  # fmt: skip
     utt = d.records("utterance")
     assert [(u.data["speaker"], u.data["text"]) for u in utt] == [
-        ("user", "Hallo, wo ist das Café?"), ("robot", "Hallo!")]
+        ("user", "Hallo, wo ist das Café?"),
+        ("robot", "Hallo!"),
+    ]
     assert d.records("greeting")[0].data["opener"] == "user"
     ref = utt[0].data["client_ref"]
     d.tick(replies=[Reply("answer", True, {"text": "Das Café ist im Erdgeschoss.",

@@ -30,40 +30,59 @@ def run(
     camera: str = typer.Option(None, help="Camera index (0) or stream URL."),
     video: Path = typer.Option(None, help="A video file."),
     replay: Path = typer.Option(None, help="A dataset: its feature rows past the extractor."),
-    interaction: list[str] = typer.Option(None, help="With --replay: only this interaction "
-                                          "(repeatable)."),  # fmt: skip
-    robot: str = typer.Option(_default("robot"), help="console, console:SCRIPT, "
-                              "furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT]."),
-    server: str = typer.Option(None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."),
+    interaction: list[str] = typer.Option(
+        None, help="With --replay: only this interaction (repeatable)."
+    ),  # fmt: skip
+    robot: str = typer.Option(
+        _default("robot"),
+        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT].",
+    ),
+    server: str = typer.Option(
+        None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."
+    ),
     robot_key: str = typer.Option(None, envvar="SAYHI_ROBOT_KEY", help="The back-end's robot key."),
     station: str = typer.Option(_S.station_id, help="Station id at the back-end."),
-    consent: str = typer.Option(None, help="server (buzzer, via the back-end) or always (a lab); "
-                                "default: server with --server, else always."),
-    realtime: bool = typer.Option(False, "--realtime/--as-fast-as-possible",
-                                  help="Files: play at their own rate, or as fast as possible."),
+    consent: str = typer.Option(
+        None,
+        help="server (buzzer, via the back-end) or always (a lab); "
+        "default: server with --server, else always.",
+    ),
+    realtime: bool = typer.Option(
+        False,
+        "--realtime/--as-fast-as-possible",
+        help="Files: play at their own rate, or as fast as possible.",
+    ),
     log: Path = typer.Option(_default("log"), help="Local log folder (one folder per session)."),
-    greeting: str = typer.Option(None, help="Always say this greeting (default: the type "
-                                 "classifier's choice)."),  # fmt: skip
+    greeting: str = typer.Option(
+        None, help="Always say this greeting (default: the type classifier's choice)."
+    ),  # fmt: skip
     locale: str = typer.Option(_S.locale, help="Language the robot opens in (de, en)."),
-    min_dwell: int = typer.Option(LIVE_SMOOTHING.min_dwell,
-                                  help="Commit rule: frames a new action must win in a row."),
-    hysteresis: float = typer.Option(LIVE_SMOOTHING.hysteresis,
-                                     help="Commit rule: score margin to switch action."),
-    presence: str = typer.Option(_default("presence"), help="auto (HOG, then MediaPipe pose), "
-                                 "hog, mediapipe, yolo."),  # fmt: skip
+    min_dwell: int = typer.Option(
+        LIVE_SMOOTHING.min_dwell, help="Commit rule: frames a new action must win in a row."
+    ),
+    hysteresis: float = typer.Option(
+        LIVE_SMOOTHING.hysteresis, help="Commit rule: score margin to switch action."
+    ),
+    presence: str = typer.Option(
+        _default("presence"), help="auto (HOG, then MediaPipe pose), hog, mediapipe, yolo."
+    ),  # fmt: skip
     yolo_weights: Path = typer.Option(None, help="With --presence yolo: a local .pt file."),
     record_video: bool = typer.Option(False, help="Also keep the sessions' frames (video.mp4)."),
     blur_faces: bool = typer.Option(False, help="With --record-video: blur faces."),
     reminder: str = typer.Option(_S.reminder_text, help="Said to a person without consent."),
-    reminder_interval: float = typer.Option(_S.reminder_interval_s, help="Seconds between "
-                                            "reminders."),  # fmt: skip
-    lost_after: float = typer.Option(_S.lost_after_s, help="Seconds without a person that end "
-                                     "a session."),  # fmt: skip
-    listen_timeout: float = typer.Option(_S.listen_timeout_s, help="Greet after listening this "
-                                         "long in silence."),  # fmt: skip
+    reminder_interval: float = typer.Option(
+        _S.reminder_interval_s, help="Seconds between reminders."
+    ),  # fmt: skip
+    lost_after: float = typer.Option(
+        _S.lost_after_s, help="Seconds without a person that end a session."
+    ),  # fmt: skip
+    listen_timeout: float = typer.Option(
+        _S.listen_timeout_s, help="Greet after listening this long in silence."
+    ),  # fmt: skip
     session_timeout: float = typer.Option(_S.session_timeout_s, help="Longest session, seconds."),
-    retention_days: float = typer.Option(_default("retention_days"), help="Delete local "
-                                         "session folders older than this at start."),
+    retention_days: float = typer.Option(
+        _default("retention_days"), help="Delete local session folders older than this at start."
+    ),
 ) -> None:
     """Run the robot: camera or file -> presence -> consent -> timing -> greeting -> dialogue."""
     from sayhi.runtime import constant_greeter, default_greeter
@@ -100,8 +119,10 @@ def from_sessions(
     logdir: Path = typer.Argument(..., help="The log folder of sayhi run."),
     out: Path = typer.Option(..., "--out", "-o", help="Dataset folder to write (new)."),
     n_test: int = typer.Option(0, help="Hold out this many sessions as the test split."),
-    close_m: float = typer.Option(LabelRule.close_m, help="Distance proxy (m) under which a "
-                                  "visitor counts as close (farther: wait)."),  # fmt: skip
+    close_m: float = typer.Option(
+        LabelRule.close_m,
+        help="Distance proxy (m) under which a visitor counts as close (farther: wait).",
+    ),  # fmt: skip
     server: str = typer.Option(None, help="Back-end: leave out (and delete) erased sessions."),
     robot_key: str = typer.Option(None, envvar="SAYHI_ROBOT_KEY"),
     seed: int = typer.Option(0),

@@ -81,7 +81,9 @@ class LaunchOptions:
     def __post_init__(self):
         given = [x is not None for x in (self.camera, self.video, self.replay)]
         if sum(given) != 1:
-            raise ConfigError("give exactly one input: --camera N, --video FILE or --replay DATASET")
+            raise ConfigError(
+                "give exactly one input: --camera N, --video FILE or --replay DATASET"
+            )
         if self.interactions and self.replay is None:
             raise ConfigError("--interaction only goes with --replay")
         if self.station.consent == "server" and not self.server:

@@ -403,7 +403,9 @@ class Station:
                      forecasted=bool(d.forecasted))  # fmt: skip
         self._frame += 1
         if self.condition in ("greet", "listen") and action != "wait":
-            action = "speak" if self.condition == "greet" else "listen"  # the experiment's condition
+            action = (
+                "speak" if self.condition == "greet" else "listen"
+            )  # the experiment's condition
         if self._phase == "timing" and action == "listen":
             self._start_listening("policy")
         elif self._phase in ("timing", "listening") and action == "speak":

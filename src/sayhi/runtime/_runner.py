@@ -173,8 +173,15 @@ class LiveLoop:
         features, present, detector, t2 = self._observe(frame)
         events = self._robot_events(now)
         self._poll_s = time.perf_counter() - t2
-        tick = Tick(now, dt.datetime.now(dt.UTC), present, features, tuple(events),
-                    tuple(self.backend.replies()), detector)
+        tick = Tick(
+            now,
+            dt.datetime.now(dt.UTC),
+            present,
+            features,
+            tuple(events),
+            tuple(self.backend.replies()),
+            detector,
+        )
         t3 = time.perf_counter()
         effects = self.station.step(tick)
         t4 = time.perf_counter()
@@ -300,8 +307,13 @@ class LiveLoop:
             self._carry_out(effects, None, None)
         finally:
             self.summary.stages = self.times.totals()
-            closers = [self.source.close, self.log.close, self.robot.close, self.features.close,
-                       self.backend.close]
+            closers = [
+                self.source.close,
+                self.log.close,
+                self.robot.close,
+                self.features.close,
+                self.backend.close,
+            ]
             if self.presence is not None:
                 closers.append(self.presence.close)
             for closer in closers:

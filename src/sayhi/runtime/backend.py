@@ -296,8 +296,10 @@ class HttpBackend:
             if r.status_code == 409:
                 pass  # the session has ended there already (a resend after a crash): done
             elif r.status_code >= 400:
-                self.notice(f"back-end refused a {line['type']} record of session {sid} "
-                            f"({r.status_code}: {r.text[:120]}); kept in the local log only")
+                self.notice(
+                    f"back-end refused a {line['type']} record of session {sid} "
+                    f"({r.status_code}: {r.text[:120]}); kept in the local log only"
+                )
             elif path.endswith("/utterances") and live and body["speaker"] == "user":
                 self._deliver_answer(r, body["client_ref"])
             self.sent += 1

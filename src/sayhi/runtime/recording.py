@@ -165,9 +165,9 @@ def blur_faces(rgb: np.ndarray, row: np.ndarray, margin: float = 0.25) -> np.nda
     b = int(np.clip((x1 + mx) * w, 0, w)), int(np.clip((y1 + my) * h, 0, h))
     out = rgb.copy()
     if b[0] - a[0] > 1 and b[1] - a[1] > 1:
-        roi = out[a[1]:b[1], a[0]:b[0]]
+        roi = out[a[1] : b[1], a[0] : b[0]]
         k = max(3, (min(roi.shape[:2]) // 2) | 1)
-        out[a[1]:b[1], a[0]:b[0]] = cv2.GaussianBlur(roi, (k, k), 0)
+        out[a[1] : b[1], a[0] : b[0]] = cv2.GaussianBlur(roi, (k, k), 0)
     return out
 
 
@@ -206,8 +206,11 @@ def _read_log(folder: Path) -> list[dict]:
 
 def _first_utterance(lines: list[dict]) -> tuple[str, float] | None:
     """(opener, seconds since session start) of the first utterance, or None."""
-    user = [x["data"]["t"] for x in lines
-            if (x["type"] == "user_speech" and x["data"].get("speaking")) or x["type"] == "heard"]
+    user = [
+        x["data"]["t"]
+        for x in lines
+        if (x["type"] == "user_speech" and x["data"].get("speaking")) or x["type"] == "heard"
+    ]
     robot = [x["data"]["t"] for x in lines
              if x["type"] == "greeting" and x["data"].get("opener") == "robot"]  # fmt: skip
     candidates = []
@@ -233,7 +236,9 @@ def session_interaction(folder: str | os.PathLike, rule: LabelRule = LabelRule()
 
     folder = Path(folder)
     if not (folder / LOG_FILE).is_file() or not (folder / FEATURES_FILE).is_file():
-        raise DatasetError(f"'{folder}' is not a recorded session (no {LOG_FILE} / {FEATURES_FILE})")
+        raise DatasetError(
+            f"'{folder}' is not a recorded session (no {LOG_FILE} / {FEATURES_FILE})"
+        )
     lines = _read_log(folder)
     size = (folder / FEATURES_FILE).stat().st_size
     if size % (4 * N_FEATURES):

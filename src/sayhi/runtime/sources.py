@@ -316,12 +316,10 @@ class MediaPipePresence:
     name = "mediapipe"
 
     def __init__(self):
+        import mediapipe as mp
         from mediapipe.tasks.python import BaseOptions, vision
 
         from sayhi.features import find_model
-
-        import mediapipe as mp
-
         from sayhi.features._extractor import _native_logs_silenced
 
         self._mp, self._quiet = mp, _native_logs_silenced
