@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
 import pytest
-from runtime_helpers import train_tiny_model
+from runtime_helpers import train_tiny_model, visitor_script
 
 from sayhi.data import DatasetInfo, write_dataset
 from sayhi.simulate import SimulationOptions, simulate
@@ -22,3 +26,35 @@ def sim_dataset(tmp_path_factory):
 def tiny_model(sim_dataset, tmp_path_factory):
     """ZeroVelocityForecaster + a 10-tree random forest trained on the train split."""
     return train_tiny_model(sim_dataset, tmp_path_factory.mktemp("runtime") / "model")
+
+
+@dataclass
+class Replayed:
+    log: Path
+    spans: list
+    summary: object
+    printed: str
+
+
+@pytest.fixture(scope="session")
+def replayed(sim_dataset, tiny_model, tmp_path_factory) -> Replayed:
+    """All 10 simulated interactions through the loop once (console robot, consent always).
+
+    Read-only for the tests that use it (they copy the log before changing anything).
+    """
+    from sayhi.runtime import StationOptions, constant_greeter
+    from sayhi.runtime._launch import LaunchOptions, build_loop
+    from sayhi.runtime.sources import ReplaySource
+
+    tmp = tmp_path_factory.mktemp("replayed")
+    src = ReplaySource(sim_dataset)
+    for _ in iter(src.read, None):
+        pass
+    script = visitor_script(src.spans, tmp / "visitor.txt")
+    o = LaunchOptions(model=tiny_model, replay=sim_dataset, robot=f"console:{script}",
+                      log=tmp / "log", station=StationOptions(consent="always"))  # fmt: skip
+    out = io.StringIO()
+    loop = build_loop(o, constant_greeter("Hallo!"), notice=lambda _: None,
+                      robot_options={"out": out})  # fmt: skip
+    summary = loop.run()
+    return Replayed(tmp / "log", src.spans, summary, out.getvalue())

@@ -45,13 +45,9 @@ def _replay(dataset, model, log, script, *, robot=None, out=None, **kw):
     return loop, notices
 
 
-def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, tiny_model, tmp_path):
-    spans = _spans(sim_dataset)
-    script = visitor_script(spans, tmp_path / "visitor.txt")
-    out = io.StringIO()
-    loop, _ = _replay(sim_dataset, tiny_model, tmp_path / "log", script, out=out)
-    summary = loop.run()
-    sessions = _sessions(tmp_path / "log")
+def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, replayed):
+    spans, summary = replayed.spans, replayed.summary
+    sessions = _sessions(replayed.log)
     assert len(sessions) == len(spans) == 10 == len(summary.sessions)
     assert {r for _, r in summary.sessions} <= {"user_left", "person_lost"}
     for folder, (iid, _t0, meta) in zip(sessions, spans, strict=True):
@@ -74,7 +70,7 @@ def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, tin
         greetings = [x["data"] for x in log if x["type"] == "greeting"]
         if greetings:
             assert commits and commits[0]["t"] <= greetings[0]["t"] + 1e-9
-    printed = out.getvalue()
+    printed = replayed.printed
     assert "[robot" in printed and "say 'Hallo!'" in printed
     # a visitor heard before any greeting was greeted back (opener user), else the robot opened
     openers = []

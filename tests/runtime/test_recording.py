@@ -3,20 +3,16 @@
 from __future__ import annotations
 
 import datetime as dt
-import io
 import json
 
 import numpy as np
 import pytest
-from runtime_helpers import visitor_script
 
 from sayhi.cli import main
 from sayhi.data import open_dataset
 from sayhi.errors import DatasetError
-from sayhi.runtime import Record, StationOptions, constant_greeter
-from sayhi.runtime._launch import LaunchOptions, build_loop
+from sayhi.runtime import Record
 from sayhi.runtime.recording import LabelRule, SessionLog, prune_sessions, session_interaction
-from sayhi.runtime.sources import ReplaySource
 from sayhi.schema import N_FEATURES, POSE_SLICE
 
 
@@ -75,21 +71,10 @@ def test_a_session_without_an_opening_is_left_out_and_a_broken_one_is_named(tmp_
         session_interaction(broken)
 
 
-def test_recorded_replays_become_a_dataset_that_sayhi_train_accepts(sim_dataset, tiny_model,
-                                                                    tmp_path, capsys):  # fmt: skip
-    src = ReplaySource(sim_dataset)
-    for _ in iter(src.read, None):
-        pass
-    script = visitor_script(src.spans, tmp_path / "v.txt")
-    o = LaunchOptions(
-        model=tiny_model,
-        replay=sim_dataset,
-        robot=f"console:{script}",
-        log=tmp_path / "log",
-        station=StationOptions(consent="always"),
-    )
-    build_loop(o, constant_greeter("Hallo!"), notice=lambda _: None,
-               robot_options={"out": io.StringIO()}).run()  # fmt: skip
+def test_recorded_replays_become_a_dataset_that_sayhi_train_accepts(replayed, tmp_path, capsys):
+    import shutil
+
+    shutil.copytree(replayed.log, tmp_path / "log")
     code = main(["dataset", "from-sessions", str(tmp_path / "log"), "--out", str(tmp_path / "ds"),
                  "--n-test", "2"])  # fmt: skip
     out = capsys.readouterr().out
