@@ -285,3 +285,15 @@ def test_the_real_time_loop_keeps_its_deadlines_and_drops_a_slow_frame_s_success
     ts = [x["data"]["t"] for x in _log(folder) if x["type"] == "timing_decision"]
     assert all(b > a for a, b in zip(ts, ts[1:], strict=False))  # strictly increasing
     assert any("overrun" in n for n in notices)
+
+
+def test_without_greeting_the_type_classifier_is_used_or_its_absence_named(tiny_model, tmp_path,
+                                                                          capsys):  # fmt: skip
+    import importlib.util
+
+    args = ["run", "--model", str(tiny_model), "--video", str(CARPHONE), "--log", str(tmp_path)]
+    if importlib.util.find_spec("sayhi.models.greeting") is None:
+        assert main(args) == 2
+        assert "give a fixed greeting with --greeting TEXT" in capsys.readouterr().err
+    else:
+        assert main(args) == 0, capsys.readouterr().err

@@ -122,6 +122,7 @@ class HttpBackend:
         self._pending: dict[str, bool] = {}  # session id -> live (answers go to the loop)
         self._wake = threading.Condition()
         self._stop = False
+        self._dirty = False
         self._ref_in_body = True
         self._down = False
         self.sent = 0
@@ -157,6 +158,7 @@ class HttpBackend:
         """A session has new lines in its log; ``live=False`` once it has ended."""
         with self._wake:
             self._pending[session_id] = live
+            self._dirty = True
             self._wake.notify_all()
 
     def resume(self) -> int:
@@ -166,6 +168,7 @@ class HttpBackend:
             if _count_lines(folder / LOG_FILE) > _sent(folder):
                 with self._wake:
                     self._pending.setdefault(folder.name, False)
+                    self._dirty = True
                     self._wake.notify_all()
                 n += 1
         return n
@@ -183,6 +186,11 @@ class HttpBackend:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and (self._pending or not self._calls.empty()):
             time.sleep(0.05)
+        if self._pending:
+            self.notice(
+                f"{len(self._pending)} session(s) with records the back-end has not "
+                f"acknowledged stay in '{self.log_root}'; they are sent at the next start"
+            )
         self._stop = True
         with self._wake:
             self._wake.notify_all()
@@ -240,9 +248,9 @@ class HttpBackend:
         backoff = 0.5
         while not self._stop:
             with self._wake:
-                if not self._pending:
+                if not self._dirty:  # new lines, or every 0.5 s for what is left
                     self._wake.wait(0.5)
-                    continue
+                self._dirty = False
                 sessions = list(self._pending.items())
             for sid, live in sessions:
                 try:
@@ -252,6 +260,7 @@ class HttpBackend:
                     self._say_down(exc)
                     time.sleep(backoff)
                     backoff = min(backoff * 2, 2.0)
+                    self._dirty = True
                     break
 
     def _send_session(self, sid: str, live: bool, offsets: dict) -> None:
@@ -276,7 +285,7 @@ class HttpBackend:
             self._down = False
             self.notice(f"back-end {self.url} reachable again")
         with self._wake:
-            if _count_lines(path) <= done and not self._pending.get(sid, False):
+            if pos >= path.stat().st_size and not self._pending.get(sid, False):
                 self._pending.pop(sid, None)
 
     def _send_line(self, sid: str, line: dict, live: bool) -> bool:
