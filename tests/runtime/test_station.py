@@ -247,3 +247,18 @@ def test_options_are_checked():
         StationOptions(consent="maybe")
     with pytest.raises(ConfigError, match="lost_after_s must be positive"):
         StationOptions(lost_after_s=0)
+
+
+def test_a_session_that_opens_after_the_person_left_is_ended_at_once():
+    d = Driver(_station(["wait"], consent="always", lost_after_s=0.5))
+    d.run(3)
+    d.run(6, present=False)  # gone before the back-end answered
+    assert d.st.state == "idle"
+    d.tick(present=False, replies=[Reply("start_session", True, {"session_id": "s-9"})])
+    assert [r.type for r in d.records() if r.session_id == "s-9"] == [
+        "state",
+        "session_start",
+        "state",
+        "session_end",
+    ]
+    assert d.st.session_id is None and d.st.ended == [("s-9", "person_lost")]

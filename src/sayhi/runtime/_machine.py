@@ -334,8 +334,10 @@ class Station:
                 self._emit(BackendCall("start_session", {"give_consent": False}))
         elif reply.op == "start_session":
             self._starting = False
-            if reply.ok and self.state == "waiting_consent":
+            if reply.ok and self.state in ("waiting_consent", "idle"):
                 self._begin(reply.data["session_id"], reply.data.get("condition"))
+                if self.state == "in_session" and self._seen == 0:
+                    self._end("person_lost")  # gone while the session was being opened
         elif reply.op == "answer" and self.state == "in_session":
             self._on_answer(reply)
 
