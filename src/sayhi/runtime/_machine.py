@@ -232,6 +232,10 @@ class Station:
         answer = self.state == "in_session" and self._awaiting is not None
         return self._starting or self._polls > 0 or answer
 
+    def session_time(self, t: float) -> float:
+        """Seconds since the open session started (the ``t`` of its records)."""
+        return round(t - self._t0, 3)
+
     @property
     def needs_features(self) -> bool:
         """Whether the next tick should carry the frame's features (only in a session)."""

@@ -239,7 +239,7 @@ class LiveLoop:
             return
         self._last_latency = now
         window = self.times.take_window()
-        rec = Record("latency", {"t": round(now - self.station._t0, 3),
+        rec = Record("latency", {"t": self.station.session_time(now),
                                  "n_frames": window.get("total", {}).get("n", 0),
                                  "overruns": self.summary.overruns,
                                  "stages": {k: {"median_ms": v["median_ms"], "p99_ms": v["p99_ms"]}
