@@ -86,13 +86,20 @@ def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, rep
     assert "user" in openers and "robot" in openers
 
 
-def test_the_carphone_clip_runs_end_to_end_from_the_command_line(tiny_model, tmp_path, capsys):
+def test_the_carphone_clip_runs_end_to_end_from_the_command_line(tiny_model, tmp_path):
+    # A process of its own, as a user runs it. (In one pytest process, MediaPipe used
+    # again after another test trained darts' BlockRNN was seen to be killed by SIGPROF.)
+    import subprocess
+    import sys
+
     log = tmp_path / "log"
-    code = main(["run", "--video", str(CARPHONE), "--model", str(tiny_model), "--greeting",
-                 "Hallo!", "--log", str(log), "--record-video", "--blur-faces"])  # fmt: skip
-    err = capsys.readouterr().err
-    assert code == 0, err
-    assert "40 frames, 1 session(s)" in err
+    args = ["run", "--video", str(CARPHONE), "--model", str(tiny_model), "--greeting", "Hallo!",
+            "--log", str(log), "--record-video", "--blur-faces"]  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "sayhi.cli", *args], capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "40 frames, 1 session(s)" in proc.stderr
+    assert "[robot" in proc.stdout
     (folder,) = _sessions(log)
     entries = _log(folder)
     decisions = [x for x in entries if x["type"] == "timing_decision"]
@@ -295,5 +302,10 @@ def test_without_greeting_the_type_classifier_is_used_or_its_absence_named(tiny_
     if importlib.util.find_spec("sayhi.models.greeting") is None:
         assert main(args) == 2
         assert "give a fixed greeting with --greeting TEXT" in capsys.readouterr().err
-    else:
-        assert main(args) == 0, capsys.readouterr().err
+    else:  # in a process of its own (see the carphone test)
+        import subprocess
+        import sys
+
+        proc = subprocess.run([sys.executable, "-m", "sayhi.cli", *args], capture_output=True,
+                              text=True, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-3000:]
