@@ -33,6 +33,7 @@ def run(
     interaction: list[str] = typer.Option(
         None, help="With --replay: only this interaction (repeatable)."
     ),  # fmt: skip
+    split: str = typer.Option(None, help="With --replay: only this split (e.g. test)."),
     robot: str = typer.Option(
         _default("robot"),
         help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT].",
@@ -98,7 +99,8 @@ def run(
                         session_timeout_s=session_timeout,
                         commit=Smoothing(min_dwell, hysteresis))  # fmt: skip
     opts = LaunchOptions(model=model, camera=camera, video=video, replay=replay,
-                         interactions=tuple(interaction or ()), robot=robot, server=server,
+                         interactions=tuple(interaction or ()),
+        split=split, robot=robot, server=server,
                          robot_key=robot_key, realtime=realtime, log=log,
                          presence=presence,
                          yolo_weights=yolo_weights, record_video=record_video,

@@ -37,6 +37,8 @@ class LaunchOptions:
         ``camera``: index or stream URL; ``video``: a file; ``replay``: a dataset folder.
     interactions : tuple of str
         With ``replay``: only these interactions (default: all).
+    split : str, optional
+        With ``replay``: only the interactions of this split (``test``).
     model : Path
         A model folder (``load_policy``).
     policy_smoothing : Smoothing, optional
@@ -64,6 +66,7 @@ class LaunchOptions:
     video: Path | None = None
     replay: Path | None = None
     interactions: tuple[str, ...] = ()
+    split: str | None = None
     policy_smoothing: Smoothing | None = None
     robot: str = "console"
     server: str | None = None
@@ -84,8 +87,10 @@ class LaunchOptions:
             raise ConfigError(
                 "give exactly one input: --camera N, --video FILE or --replay DATASET"
             )
-        if self.interactions and self.replay is None:
-            raise ConfigError("--interaction only goes with --replay")
+        if (self.interactions or self.split) and self.replay is None:
+            raise ConfigError("--interaction and --split only go with --replay")
+        if self.interactions and self.split:
+            raise ConfigError("give --interaction or --split, not both")
         if self.station.consent == "server" and not self.server:
             raise ConfigError("--consent server needs --server URL (or use --consent always "
                               "in a lab)")  # fmt: skip
@@ -101,7 +106,8 @@ def _source(o: LaunchOptions):
         return sources.CameraSource(index)
     if o.video is not None:
         return sources.VideoSource(o.video, realtime=bool(o.realtime))
-    return sources.ReplaySource(o.replay, list(o.interactions) or None, realtime=bool(o.realtime))
+    return sources.ReplaySource(o.replay, list(o.interactions) or None, split=o.split,
+                                realtime=bool(o.realtime))  # fmt: skip
 
 
 def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,

@@ -185,7 +185,7 @@ class VideoSource:
 
 
 class ReplaySource:
-    """A dataset's feature rows at 10 fps (``--replay DATASET [--interaction ID]``).
+    """A dataset's feature rows at 10 fps (``--replay DATASET [--interaction ID | --split S]``).
 
     Interactions follow one another, each preceded by ``gap_s`` of nobody, so
     each becomes its own session. :attr:`spans` holds, per interaction, its id,
@@ -198,11 +198,16 @@ class ReplaySource:
     """
 
     def __init__(self, dataset: str | os.PathLike, interaction_ids: list[str] | None = None,
-                 *, realtime: bool = False, gap_s: float = 4.0):  # fmt: skip
+                 *, split: str | None = None, realtime: bool = False,
+                 gap_s: float = 4.0):  # fmt: skip
         from sayhi.data import open_dataset
 
         self.ds = open_dataset(dataset, require_labels=False)
-        self.ids = list(interaction_ids) if interaction_ids else self.ds.ids
+        self.ids = list(interaction_ids) if interaction_ids else self.ds.split_ids(split)
+        if not self.ids:
+            from sayhi.errors import DatasetError
+
+            raise DatasetError(f"dataset '{dataset}' has no interactions in split {split!r}")
         for i in self.ids:
             if i not in self.ds.ids:
                 from sayhi.errors import DatasetError
