@@ -41,14 +41,17 @@ from sayhi.evaluate._metrics import (
 )
 from sayhi.evaluate._policy_training import (
     PolicyOptions,
+    RuleFigures,
     grouped_folds,
+    rule_figures,
     train_policy,
     tune_commit_rule,
 )
 
 __all__ = [
     "HEADLINE", "compare", "comparison_rows", "kfold_comparison", "policy_runs", "standard_rules",
-    "PolicyOptions", "ShortcutBaseline", "grouped_folds", "train_policy", "tune_commit_rule",
+    "PolicyOptions", "RuleFigures", "ShortcutBaseline", "grouped_folds", "rule_figures",
+    "train_policy", "tune_commit_rule",
     "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
     "paired_difference", "score_rule",
     "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",

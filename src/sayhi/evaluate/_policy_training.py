@@ -6,11 +6,22 @@ that did not see it; every rule of the grid is scored on them by the event
 metrics a visitor would feel, and the best is kept. Then the classifier is
 fitted on all training interactions. The test interactions are never used.
 
-Objective (smaller is better), over the out-of-fold interactions:
-collisions + missed greetings + premature greetings + 0.1 x the mean
-absolute greeting delay in seconds (capped at 10 s), among rules that keep
-the robot ready (listening when the user speaks) in at least ``min_ready``
-of the user-opened interactions.
+Objective, over the out-of-fold interactions, following issue 8's targets
+and the principle that listening costs a visitor nothing while greeting over
+one does:
+
+1. among the rules that meet every target (collisions, i.e. greeting before
+   a user who opens, at most ``max_collision``; ready, i.e. listening when
+   the user speaks, for at least ``min_ready`` of the user openers;
+   robot-opened median greeting delay at most ``max_delay_s``; at most
+   ``max_missed`` of the robot openers never greeted): the fewest collisions
+   plus premature greetings (before a waiting visitor came close), ties
+   broken by the cost below;
+2. if none does: among the rules *safe for openers* (collision and ready
+   targets met), the least robot-side cost = missed + premature + 0.1 x the
+   mean absolute greeting delay in seconds (missed counted as 10 s);
+3. if none is safe: the least cost = collisions + missed + premature + 0.1 x
+   that delay (the objective of earlier versions, without the ready filter).
 """
 
 from __future__ import annotations
@@ -18,7 +29,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -28,7 +39,8 @@ from sayhi.models import WindowOptions, fit_window_classifier
 from sayhi.schema import LABELS
 from sayhi.timing import CommitRule, WindowPolicy, commit_actions
 
-__all__ = ["PolicyOptions", "grouped_folds", "train_policy", "tune_commit_rule"]
+__all__ = ["PolicyOptions", "RuleFigures", "grouped_folds", "rule_figures", "train_policy",
+           "tune_commit_rule"]
 
 _NAMES = np.asarray(LABELS, dtype=object)
 
@@ -43,43 +55,88 @@ class PolicyOptions:
         The classifier.
     folds : int
         Grouped folds over the training interactions for tuning the commit rule.
+    max_collision : float
+        A safe rule greets before at most this share of the user openers
     min_ready : float
-        Keep only rules that are ready for at least this share of user openers.
-    min_close_s, evidence_frames, threshold, max_wait_s : tuple
-        The grid of the commit rule.
+        and is ready for at least this share of them; an acceptable one also
+    max_delay_s : float
+        has a robot-opened median greeting delay of at most this,
+    max_missed : float
+        and never greets at most this share of the robot openers.
+    min_close_s, evidence_frames, threshold, max_wait_s, speak_lead_s, listen_delay_s : tuple
+        The grid of the commit rule (without ``max_wait_s`` the two shifts
+        of its deadline do not apply and are only tried at 0).
     """
 
     window: WindowOptions = field(default_factory=WindowOptions)
     folds: int = 3
+    max_collision: float = 0.2
     min_ready: float = 0.8
-    min_close_s: tuple[float, ...] = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
-    evidence_frames: tuple[int, ...] = (5, 10, 20)
-    threshold: tuple[float, ...] = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)
-    max_wait_s: tuple[float | None, ...] = (None, 3.0, 4.0, 6.0)
+    max_delay_s: float = 2.0
+    max_missed: float = 0.1
+    min_close_s: tuple[float, ...] = (0.0, 1.0)
+    evidence_frames: tuple[int, ...] = (10, 20, 30)
+    threshold: tuple[float, ...] = (0.85, 0.9, 1.0)
+    max_wait_s: tuple[float | None, ...] = (None, 2.0, 4.0, 6.0, 8.0, 10.0)
+    speak_lead_s: tuple[float, ...] = (0.0, 2.0, 4.0)
+    listen_delay_s: tuple[float, ...] = (0.0, 2.0, 4.0, 8.0)
 
     def check(self) -> None:
         """Raise ConfigError for settings that cannot train (before any training)."""
         self.window.check()
         if self.folds < 2:
             raise ConfigError(f"policy: folds must be at least 2, got {self.folds}")
-        if not 0.0 <= self.min_ready <= 1.0:
-            raise ConfigError(f"policy: min_ready must be in [0, 1], got {self.min_ready}")
+        for name in ("max_collision", "min_ready", "max_missed"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"policy: {name} must be in [0, 1], got {getattr(self, name)}")
+        if self.max_delay_s < 0:
+            raise ConfigError(f"policy: max_delay_s must be 0 or more, got {self.max_delay_s}")
         self.rules()
 
     def rules(self) -> list[CommitRule]:
         out = []
-        for m, e, t, w in itertools.product(self.min_close_s, self.evidence_frames,
-                                            self.threshold, self.max_wait_s):  # fmt: skip
-            if w is None or w >= m:
-                out.append(CommitRule(m, e, t, w))
+        for m, e, t, w, a, b in itertools.product(
+            self.min_close_s, self.evidence_frames, self.threshold, self.max_wait_s,
+            self.speak_lead_s, self.listen_delay_s,
+        ):  # fmt: skip
+            if w is None and (a, b) == (self.speak_lead_s[0], self.listen_delay_s[0]):
+                out.append(CommitRule(m, e, t, None))
+            elif w is not None and w >= m:
+                out.append(CommitRule(m, e, t, w, a, b))
         if not out:
             raise ConfigError("policy: the commit-rule grid is empty")
         return out
 
 
-def _cost(interactions, scores, rule: CommitRule) -> tuple[float, float]:
-    """(cost, ready rate) of one rule over interactions with out-of-fold scores."""
-    collisions, ready, bad_robot, delays = [], [], [], []
+@dataclass(frozen=True)
+class RuleFigures:
+    """Out-of-fold event figures of one commit rule (rates 0..1, seconds)."""
+
+    collision: float
+    ready: float
+    missed: float
+    premature: float
+    median_delay_s: float
+    cost: float
+
+    def safe(self, options: PolicyOptions) -> bool:
+        """Whether the rule meets the collision and ready targets of ``options``."""
+        return self.collision <= options.max_collision and self.ready >= options.min_ready
+
+    def acceptable(self, options: PolicyOptions) -> bool:
+        """Whether it also meets the delay and missed targets."""
+        return (self.safe(options) and self.missed <= options.max_missed
+                and self.median_delay_s <= options.max_delay_s)  # fmt: skip
+
+    @property
+    def robot_cost(self) -> float:
+        """Missed + premature + 0.1 x mean absolute delay: the cost less collisions."""
+        return self.cost - self.collision
+
+
+def rule_figures(interactions, scores, rule: CommitRule) -> RuleFigures:
+    """Event figures of one rule over interactions with out-of-fold scores."""
+    collisions, ready, missed, premature, delays = [], [], [], [], []
     for inter, sc in zip(interactions, scores, strict=True):
         acts = _NAMES[commit_actions(sc, rule)]
         ev = interaction_events(inter.interaction_id, inter.opener, acts, inter.labels,
@@ -88,25 +145,39 @@ def _cost(interactions, scores, rule: CommitRule) -> tuple[float, float]:
             collisions.append(ev.collision)
             ready.append(ev.ready)
         elif inter.opener == "robot":
-            bad_robot.append(ev.missed or ev.delay_s < 0)
-            delays.append(10.0 if ev.missed else min(abs(ev.delay_s), 10.0))
+            missed.append(ev.missed)
+            premature.append(not ev.missed and ev.delay_s < 0)
+            if not ev.missed:
+                delays.append(ev.delay_s)
     mean = lambda xs: float(np.mean(xs)) if xs else 0.0  # noqa: E731
-    cost = mean(collisions) + mean(bad_robot) + 0.1 * mean(delays)
-    return cost, mean(ready) if ready else 1.0
+    abs_delay = mean([min(abs(d), 10.0) for d in delays] + [10.0] * int(sum(missed)))
+    cost = mean(collisions) + mean(missed) + mean(premature) + 0.1 * abs_delay
+    median = float(np.median(delays)) if delays else float("inf")
+    return RuleFigures(mean(collisions), mean(ready) if ready else 1.0, mean(missed),
+                       mean(premature), median, cost)  # fmt: skip
 
 
 def tune_commit_rule(interactions: Sequence, scores: Sequence[np.ndarray],
                      options: PolicyOptions = PolicyOptions()) -> tuple[CommitRule, dict]:  # fmt: skip
-    """The rule of the grid with the least cost among those ready often enough.
+    """The best rule of the grid by the module's objective.
 
     ``scores[k]`` are classifier scores (N_k, 3) for ``interactions[k]`` from a
-    model that was not trained on it. Returns the rule and its figures.
+    model that was not trained on it. Returns the rule and a JSON-ready
+    record of its out-of-fold figures and of the grid.
     """
-    results = [(rule, *_cost(interactions, scores, rule)) for rule in options.rules()]
-    ok = [r for r in results if r[2] >= options.min_ready] or results
-    rule, cost, ready = min(ok, key=lambda r: (r[1], -r[2]))
-    return rule, {"cost": cost, "ready_rate": ready, "n_rules": len(results),
-                  "n_ready_enough": len([r for r in results if r[2] >= options.min_ready])}
+    results = [(rule, rule_figures(interactions, scores, rule)) for rule in options.rules()]
+    ok = [r for r in results if r[1].acceptable(options)]
+    safe = [r for r in results if r[1].safe(options)]
+    if ok:
+        rule, fig = min(ok, key=lambda r: (r[1].collision + r[1].premature, r[1].cost))
+    elif safe:
+        rule, fig = min(safe, key=lambda r: (r[1].robot_cost, r[1].collision))
+    else:
+        rule, fig = min(results, key=lambda r: (r[1].cost, -r[1].ready))
+    record = {k: (None if v == float("inf") else round(v, 4)) for k, v in asdict(fig).items()}
+    return rule, {**record, "chosen_by": "targets met" if ok else "safe" if safe else "cost",
+                  "n_rules": len(results), "n_acceptable": len(ok), "n_safe": len(safe),
+                  "ready_rate": record["ready"]}  # fmt: skip
 
 
 def grouped_folds(interactions: Sequence, k: int, seed: int = 0) -> list[np.ndarray]:

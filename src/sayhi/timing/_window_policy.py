@@ -13,6 +13,16 @@ only; the :class:`CommitRule` turns the scores into what a robot can do:
   visitor has been close for ``max_wait_s`` without opening. A greeting is
   not taken back: ``speak`` stays until :meth:`reset`.
 
+The ``max_wait_s`` deadline moves with the evidence: with the *lean*
+``2 x share - 1`` (-1 all listen, +1 all speak, averaged like the evidence),
+the robot greets once the visitor has been close
+``max_wait_s - speak_lead_s x max(lean, 0) + listen_delay_s x max(-lean, 0)``
+seconds (never before ``min_close_s``). Listening costs a visitor nothing,
+greeting over one does: the robot listens as soon as the visitor is close
+and greets those who wait after a timeout that speak evidence brings
+forward and listen evidence pushes back. With both at 0 (the default, and
+what older model folders hold) the deadline is fixed.
+
 The rule's knobs are cheap: they are tuned on scores the classifier gave to
 interactions it was not trained on (``sayhi.evaluate.train_policy``), never
 on the test interactions. :func:`commit_actions` computes the same actions
@@ -50,12 +60,18 @@ class CommitRule:
         Mean speak share (0..1) at which the robot greets.
     max_wait_s : float or None
         Greet anyway after the visitor has been close this long (None: never).
+    speak_lead_s : float
+        Seconds the ``max_wait_s`` deadline comes forward at full speak lean.
+    listen_delay_s : float
+        Seconds it is pushed back at full listen lean.
     """
 
     min_close_s: float = 1.0
     evidence_frames: int = 10
     threshold: float = 0.6
     max_wait_s: float | None = None
+    speak_lead_s: float = 0.0
+    listen_delay_s: float = 0.0
 
     def __post_init__(self):
         if self.min_close_s < 0:
@@ -67,6 +83,16 @@ class CommitRule:
         if self.max_wait_s is not None and self.max_wait_s < self.min_close_s:
             raise ConfigError(f"max_wait_s ({self.max_wait_s}) must be at least min_close_s "
                               f"({self.min_close_s})")  # fmt: skip
+        if self.speak_lead_s < 0 or self.listen_delay_s < 0:
+            raise ConfigError(f"speak_lead_s and listen_delay_s must be 0 or more seconds, got "
+                              f"{self.speak_lead_s} and {self.listen_delay_s}")  # fmt: skip
+
+    def deadline_frames(self, evidence):
+        """Frames since close after which the robot greets, given the mean speak share."""
+        lean = 2.0 * np.asarray(evidence, dtype=float) - 1.0
+        s = (self.max_wait_s - self.speak_lead_s * np.maximum(lean, 0.0)
+             + self.listen_delay_s * np.maximum(-lean, 0.0))  # fmt: skip
+        return np.round(np.maximum(s, self.min_close_s) * FPS)
 
 
 def _share(scores: np.ndarray) -> np.ndarray:
@@ -95,7 +121,7 @@ def commit_actions(scores: np.ndarray, rule: CommitRule) -> np.ndarray:
     evidence = _causal_mean(_share(scores), int(rule.evidence_frames))
     ok = (since >= round(rule.min_close_s * FPS)) & (evidence >= rule.threshold)
     if rule.max_wait_s is not None:
-        ok |= since >= round(rule.max_wait_s * FPS)
+        ok |= since >= rule.deadline_frames(evidence)
     ok &= since >= 0
     if ok.any():
         actions[int(np.argmax(ok)) :] = _SPEAK
@@ -134,8 +160,9 @@ class WindowPolicy:
         if not self._greeted and self._close_at is not None:
             since = self._frame - self._close_at
             ready = since >= round(self.rule.min_close_s * FPS)
-            self._greeted = (ready and float(np.mean(self._evidence)) >= self.rule.threshold) or (
-                self.rule.max_wait_s is not None and since >= round(self.rule.max_wait_s * FPS)
+            evidence = float(np.mean(self._evidence))
+            self._greeted = (ready and evidence >= self.rule.threshold) or (
+                self.rule.max_wait_s is not None and since >= self.rule.deadline_frames(evidence)
             )
         if self._greeted:
             return _SPEAK
