@@ -114,3 +114,57 @@ def test_commit_rule_is_tuned_on_training_folds_only(sim):
 def test_bad_policy_options_fail_before_training(opts, message):
     with pytest.raises(ConfigError, match=message):
         train_policy([], opts, progress=lambda m: None)
+
+
+def _close_then(lean_scores, n_far=10, n=120):
+    """Scores: far for n_far frames, then close with the given (listen, speak, wait) row."""
+    scores = np.tile([0.1, 0.1, 0.8], (n, 1))
+    scores[n_far:] = lean_scores
+    return scores
+
+
+@pytest.mark.parametrize("row, expected_s", [
+    ([0.45, 0.45, 0.1], 4.0),  # no lean: the fixed deadline
+    ([0.9, 0.0, 0.1], 4.0 + 3.0),  # full listen lean: pushed back by listen_delay_s
+    ([0.6, 0.2, 0.2], 4.0 + 1.5),  # listen lean 1/2
+    ([0.2, 0.6, 0.2], 4.0 - 1.0),  # speak lean 1/2: brought forward by speak_lead_s
+])  # fmt: skip
+def test_deadline_moves_with_the_evidence_frame_by_frame(row, expected_s):
+    rule = CommitRule(min_close_s=0.0, evidence_frames=5, threshold=1.0, max_wait_s=4.0,
+                      speak_lead_s=2.0, listen_delay_s=3.0)  # fmt: skip
+    acts = np.asarray(LABELS)[commit_actions(_close_then(row), rule)]
+    close = 11  # the 3-frame wait mean falls below 0.5 at frame 11
+    first = list(acts).index("speak")
+    assert first == close + round(expected_s * 10)
+    assert set(acts[close:first]) == {"listen"} and set(acts[first:]) == {"speak"}
+
+
+def test_deadline_never_comes_before_min_close_s():
+    rule = CommitRule(min_close_s=3.0, evidence_frames=5, threshold=1.0, max_wait_s=4.0,
+                      speak_lead_s=4.0)  # fmt: skip
+    acts = np.asarray(LABELS)[commit_actions(_close_then([0.2, 0.6, 0.2]), rule)]
+    assert list(acts).index("speak") == 11 + 30  # 4 - 4 x 0.5 = 2 s, but not before 3 s
+
+
+def test_streaming_deadline_rule_equals_the_batch_run(sim, model):
+    policy = WindowPolicy(model, CommitRule(0.0, 10, 0.9, 2.0, speak_lead_s=1.0,
+                                            listen_delay_s=4.0))  # fmt: skip
+    for inter in sim[:4]:
+        run = policy.run(inter.features)
+        policy.reset()
+        assert [policy.step(row).action for row in inter.features] == list(run.labels)
+
+
+def test_folders_without_the_deadline_shifts_still_load(tmp_path, model):
+    folder = save_window_policy(WindowPolicy(model, CommitRule(3.0, 20, 0.8, None)), tmp_path / "p")
+    m = json.loads((folder / "manifest.json").read_text())
+    for key in ("speak_lead_s", "listen_delay_s"):
+        del m["commit_rule"][key]  # as written before these existed
+    (folder / "manifest.json").write_text(json.dumps(m))
+    rule = load_policy(folder).rule
+    assert (rule.speak_lead_s, rule.listen_delay_s, rule.min_close_s) == (0.0, 0.0, 3.0)
+
+
+def test_negative_deadline_shifts_are_refused():
+    with pytest.raises(ConfigError, match="listen_delay_s"):
+        CommitRule(0.0, 5, 0.9, 2.0, listen_delay_s=-1.0)
