@@ -43,6 +43,7 @@ from sayhi.evaluate._policy_training import (
     PolicyOptions,
     RuleFigures,
     grouped_folds,
+    out_of_fold_scores,
     rule_figures,
     train_policy,
     tune_commit_rule,
@@ -50,8 +51,8 @@ from sayhi.evaluate._policy_training import (
 
 __all__ = [
     "HEADLINE", "compare", "comparison_rows", "kfold_comparison", "policy_runs", "standard_rules",
-    "PolicyOptions", "RuleFigures", "ShortcutBaseline", "grouped_folds", "rule_figures",
-    "train_policy", "tune_commit_rule",
+    "PolicyOptions", "RuleFigures", "ShortcutBaseline", "grouped_folds", "out_of_fold_scores",
+    "rule_figures", "train_policy", "tune_commit_rule",
     "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
     "paired_difference", "score_rule",
     "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",

@@ -39,8 +39,8 @@ from sayhi.models import WindowOptions, fit_window_classifier
 from sayhi.schema import LABELS
 from sayhi.timing import CommitRule, WindowPolicy, commit_actions
 
-__all__ = ["PolicyOptions", "RuleFigures", "grouped_folds", "rule_figures", "train_policy",
-           "tune_commit_rule"]
+__all__ = ["PolicyOptions", "RuleFigures", "grouped_folds", "out_of_fold_scores", "rule_figures",
+           "train_policy", "tune_commit_rule"]
 
 _NAMES = np.asarray(LABELS, dtype=object)
 
@@ -189,6 +189,21 @@ def grouped_folds(interactions: Sequence, k: int, seed: int = 0) -> list[np.ndar
     return [order[i::k] for i in range(k)]
 
 
+def out_of_fold_scores(interactions: Sequence, options: PolicyOptions = PolicyOptions(),
+                       progress: Callable[[str], None] = print) -> list[np.ndarray]:  # fmt: skip
+    """Scores (N_k, 3) of every interaction from a classifier fitted on the other folds."""
+    interactions = list(interactions)
+    oof: list = [None] * len(interactions)
+    for k, held in enumerate(grouped_folds(interactions, options.folds, options.window.seed)):
+        progress(f"window classifier, fold {k + 1} of {options.folds} (for the commit rule)")
+        held_set = set(held.tolist())
+        fit_on = [i for j, i in enumerate(interactions) if j not in held_set]
+        model = fit_window_classifier(fit_on, options.window)
+        for j in held:
+            oof[j] = model.scores(interactions[j].features)
+    return oof
+
+
 def train_policy(interactions: Sequence, options: PolicyOptions = PolicyOptions(),
                  progress: Callable[[str], None] = print) -> tuple[WindowPolicy, dict]:  # fmt: skip
     """Train the window policy on training interactions only.
@@ -212,14 +227,7 @@ def train_policy(interactions: Sequence, options: PolicyOptions = PolicyOptions(
         raise ConfigError(f"policy: {len(interactions)} training interactions for "
                           f"{options.folds} folds")  # fmt: skip
     t0 = time.perf_counter()
-    oof: list = [None] * len(interactions)
-    for k, held in enumerate(grouped_folds(interactions, options.folds, options.window.seed)):
-        progress(f"window classifier, fold {k + 1} of {options.folds} (for the commit rule)")
-        held_set = set(held.tolist())
-        fit_on = [i for j, i in enumerate(interactions) if j not in held_set]
-        model = fit_window_classifier(fit_on, options.window)
-        for j in held:
-            oof[j] = model.scores(interactions[j].features)
+    oof = out_of_fold_scores(interactions, options, progress)
     rule, tuned = tune_commit_rule(interactions, oof, options)
     t_tune = time.perf_counter() - t0
     progress(f"window classifier on all {len(interactions)} training interactions")
