@@ -87,7 +87,7 @@ def test_policy_folder_round_trips_through_load_policy(tmp_path, sim, model):
 def test_damaged_policy_folders_are_refused(tmp_path, model):
     folder = save_window_policy(WindowPolicy(model), tmp_path / "pol")
     (folder / "window.safetensors").write_bytes(b"not safetensors")
-    with pytest.raises(ModelError, match="could not be read"):
+    with pytest.raises(ModelError, match="damaged or was altered"):
         load_policy(folder)
     folder = save_window_policy(WindowPolicy(model), tmp_path / "pol2")
     m = json.loads((folder / "manifest.json").read_text())
