@@ -86,8 +86,8 @@ def simulate(
     console.print(f"dataset written to [bold]{path}[/bold]")
 
 
-from sayhi.evaluate._policy_training import PolicyOptions  # noqa: E402
-from sayhi.models._bundle import TrainOptions  # noqa: E402
+from sayhi.evaluate._options import PolicyOptions  # noqa: E402
+from sayhi.models._options import TrainOptions  # noqa: E402
 from sayhi.timing import Smoothing  # noqa: E402
 
 _T, _S, _P = TrainOptions(), Smoothing(), PolicyOptions()

@@ -1,62 +1,64 @@
-"""Evaluation: the paper's tables, event metrics, baselines, plots and reports."""
+"""Evaluation: the paper's tables, event metrics, baselines, plots and reports.
 
-from sayhi.evaluate._baselines import (
-    ShortcutBaseline,
-    furhat_rule,
-    median_wait_s,
-    wait_then_speak,
-)
-from sayhi.evaluate._bootstrap import (
-    FIGURES,
-    Interval,
-    RuleRecords,
-    bootstrap_figures,
-    concat_records,
-    paired_difference,
-    score_rule,
-)
-from sayhi.evaluate._compare import (
-    HEADLINE,
-    compare,
-    comparison_rows,
-    kfold_comparison,
-    policy_runs,
-    standard_rules,
-)
-from sayhi.evaluate._events import (
-    EventSummary,
-    InteractionEvents,
-    interaction_events,
-    summarise_events,
-)
-from sayhi.evaluate._metrics import (
-    PAPER_FORECAST_RMSE,
-    PAPER_TABLE_II,
-    PAPER_TABLE_III,
-    PAPER_TABLE_IV,
-    PAPER_TABLE_V,
-    ClassificationReport,
-    confusion,
-    report_from_confusion,
-)
-from sayhi.evaluate._policy_training import (
-    PolicyOptions,
-    RuleFigures,
-    grouped_folds,
-    out_of_fold_scores,
-    rule_figures,
-    train_policy,
-    tune_commit_rule,
-)
+The names below are imported on first use, so ``sayhi --help`` and the
+CLI's option defaults (read from :class:`PolicyOptions`) do not load
+scikit-learn, torch and darts.
+"""
 
-__all__ = [
-    "HEADLINE", "compare", "comparison_rows", "kfold_comparison", "policy_runs", "standard_rules",
-    "PolicyOptions", "RuleFigures", "ShortcutBaseline", "grouped_folds", "out_of_fold_scores",
-    "rule_figures", "train_policy", "tune_commit_rule",
-    "FIGURES", "Interval", "RuleRecords", "bootstrap_figures", "concat_records",
-    "paired_difference", "score_rule",
-    "ClassificationReport", "EventSummary", "InteractionEvents", "PAPER_FORECAST_RMSE",
-    "PAPER_TABLE_II", "PAPER_TABLE_III", "PAPER_TABLE_IV", "PAPER_TABLE_V", "confusion",
-    "furhat_rule", "interaction_events", "median_wait_s", "report_from_confusion",
-    "summarise_events", "wait_then_speak",
-]  # fmt: skip
+from __future__ import annotations
+
+import importlib
+
+_HOMES = {
+    "ShortcutBaseline": "_baselines",
+    "furhat_rule": "_baselines",
+    "median_wait_s": "_baselines",
+    "wait_then_speak": "_baselines",
+    "FIGURES": "_bootstrap",
+    "Interval": "_bootstrap",
+    "RuleRecords": "_bootstrap",
+    "bootstrap_figures": "_bootstrap",
+    "concat_records": "_bootstrap",
+    "paired_difference": "_bootstrap",
+    "score_rule": "_bootstrap",
+    "HEADLINE": "_compare",
+    "compare": "_compare",
+    "comparison_rows": "_compare",
+    "kfold_comparison": "_compare",
+    "policy_runs": "_compare",
+    "standard_rules": "_compare",
+    "EventSummary": "_events",
+    "InteractionEvents": "_events",
+    "interaction_events": "_events",
+    "summarise_events": "_events",
+    "ClassificationReport": "_metrics",
+    "PAPER_FORECAST_RMSE": "_metrics",
+    "PAPER_TABLE_II": "_metrics",
+    "PAPER_TABLE_III": "_metrics",
+    "PAPER_TABLE_IV": "_metrics",
+    "PAPER_TABLE_V": "_metrics",
+    "confusion": "_metrics",
+    "report_from_confusion": "_metrics",
+    "PolicyOptions": "_options",
+    "RuleFigures": "_policy_training",
+    "grouped_folds": "_policy_training",
+    "out_of_fold_scores": "_policy_training",
+    "rule_figures": "_policy_training",
+    "train_policy": "_policy_training",
+    "tune_commit_rule": "_policy_training",
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

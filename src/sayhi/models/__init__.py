@@ -1,85 +1,87 @@
-"""Models: pose forecaster, action classifier, and their storage on disk."""
+"""Models: pose forecaster, action classifier, and their storage on disk.
 
-from sayhi.models._bundle import (
-    ModelBundle,
-    TrainingData,
-    TrainOptions,
-    load_bundle,
-    make_forecaster,
-    save_bundle,
-    train_action,
-    train_bundle,
-    train_forecaster,
-    training_record,
-)
-from sayhi.models._context import ContextOptions
-from sayhi.models._skops import load_skops
-from sayhi.models._store import (
-    file_hashes,
-    listed_file,
-    read_manifest,
-    staged_folder,
-    verify_files,
-    versions,
-    write_manifest,
-)
-from sayhi.models._trees import TreeEnsemble
-from sayhi.models._trusted import register_content_check, register_trusted_types, trusted_types
-from sayhi.models._verify import FolderReport, verify_model_folder
-from sayhi.models._window_model import (
-    WindowClassifier,
-    WindowOptions,
-    fit_window_classifier,
-    load_window_arrays,
-    save_window_arrays,
-)
-from sayhi.models.action import (
-    ActionScorer,
-    SearchOptions,
-    load_action_classifier,
-    make_action_classifier,
-    save_action_classifier,
-    search_action_classifier,
-)
-from sayhi.models.forecast import (
-    BlockRNNForecaster,
-    ConstantVelocityForecaster,
-    ForecastScores,
-    ZeroVelocityForecaster,
-    forecast_errors,
-    load_forecaster,
-    save_forecaster,
-)
-from sayhi.models.greeting import (
-    GREETING_TYPES,
-    Greeting,
-    GreetingClassifier,
-    GreetingEvaluation,
-    choose_greeting,
-    evaluate_greeting_classifier,
-    load_greeting_classifier,
-    save_greeting_classifier,
-    train_greeting_classifier,
-)
+Parts: ``_options`` (training options, light), ``_bundle`` (the paper's
+timing model: forecaster + action classifier), ``action`` (the action
+classifier, scikit-learn), ``forecast`` (BlockRNN via darts/torch and the
+baselines), ``greeting`` (the type classifier), ``_window_model``,
+``_context``, ``_trees`` (sayhi's window classifier), ``_store``,
+``_skops``, ``_trusted``, ``_verify`` (model folders safe to share).
 
-__all__ = [
-    "read_manifest", "staged_folder", "versions", "write_manifest",
-    # model folders that are safe to share
-    "file_hashes", "listed_file", "verify_files", "register_content_check",
-    "register_trusted_types", "trusted_types", "FolderReport", "verify_model_folder", "load_skops",
-    # window classifier (sayhi's policy)
-    "ContextOptions", "TreeEnsemble", "WindowClassifier", "WindowOptions",
-    "fit_window_classifier", "load_window_arrays", "save_window_arrays",
-    # bundle and action classifier
-    "ModelBundle", "TrainingData", "TrainOptions", "train_action", "train_forecaster",
-    "training_record", "load_bundle", "make_forecaster", "save_bundle",
-    "train_bundle", "ActionScorer", "SearchOptions", "load_action_classifier",
-    "make_action_classifier", "save_action_classifier", "search_action_classifier",
-    # type classifier (greetings)
-    "GREETING_TYPES", "Greeting", "GreetingClassifier", "GreetingEvaluation", "choose_greeting",
-    "evaluate_greeting_classifier", "load_greeting_classifier", "save_greeting_classifier",
-    "train_greeting_classifier",
-    # forecast
-    "BlockRNNForecaster", "ConstantVelocityForecaster", "ForecastScores",
-    "ZeroVelocityForecaster", "forecast_errors", "load_forecaster", "save_forecaster",
-]  # fmt: skip
+The names below are imported on first use, so ``sayhi --help`` and the
+CLI's option defaults (read from :class:`TrainOptions`) do not load
+scikit-learn, torch and darts.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_HOMES = {
+    "ModelBundle": "_bundle",
+    "TrainingData": "_bundle",
+    "load_bundle": "_bundle",
+    "make_forecaster": "_bundle",
+    "save_bundle": "_bundle",
+    "train_action": "_bundle",
+    "train_bundle": "_bundle",
+    "train_forecaster": "_bundle",
+    "training_record": "_bundle",
+    "ContextOptions": "_context",
+    "SearchOptions": "_options",
+    "TrainOptions": "_options",
+    "load_skops": "_skops",
+    "file_hashes": "_store",
+    "listed_file": "_store",
+    "read_manifest": "_store",
+    "staged_folder": "_store",
+    "verify_files": "_store",
+    "versions": "_store",
+    "write_manifest": "_store",
+    "TreeEnsemble": "_trees",
+    "register_content_check": "_trusted",
+    "register_trusted_types": "_trusted",
+    "trusted_types": "_trusted",
+    "FolderReport": "_verify",
+    "verify_model_folder": "_verify",
+    "WindowClassifier": "_window_model",
+    "WindowOptions": "_window_model",
+    "fit_window_classifier": "_window_model",
+    "load_window_arrays": "_window_model",
+    "save_window_arrays": "_window_model",
+    "ActionScorer": "action",
+    "load_action_classifier": "action",
+    "make_action_classifier": "action",
+    "save_action_classifier": "action",
+    "search_action_classifier": "action",
+    "BlockRNNForecaster": "forecast",
+    "ConstantVelocityForecaster": "forecast",
+    "ForecastScores": "forecast",
+    "ZeroVelocityForecaster": "forecast",
+    "forecast_errors": "forecast",
+    "load_forecaster": "forecast",
+    "save_forecaster": "forecast",
+    "GREETING_TYPES": "greeting",
+    "Greeting": "greeting",
+    "GreetingClassifier": "greeting",
+    "GreetingEvaluation": "greeting",
+    "choose_greeting": "greeting",
+    "evaluate_greeting_classifier": "greeting",
+    "load_greeting_classifier": "greeting",
+    "save_greeting_classifier": "greeting",
+    "train_greeting_classifier": "greeting",
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

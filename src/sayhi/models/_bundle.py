@@ -27,9 +27,9 @@ from sayhi.models._forecast_models import (
     ConstantVelocityForecaster,
     ZeroVelocityForecaster,
 )
+from sayhi.models._options import TrainOptions
 from sayhi.models._store import listed_file, read_manifest, staged_folder, write_manifest
 from sayhi.models.action import (
-    SearchOptions,
     load_action_classifier,
     save_action_classifier,
     search_action_classifier,
@@ -52,52 +52,6 @@ class ModelBundle:
     groups: str
     training: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class TrainOptions:
-    """How to train a timing model.
-
-    Parameters
-    ----------
-    forecaster : {"blockrnn", "zero", "constant"}
-    epochs, hidden_dim, batch_size, max_samples_per_ts
-        BlockRNN settings (paper: 200 epochs).
-    action : {"svc", "rf"}
-    groups : str
-        Feature groups of the action classifier.
-    search : SearchOptions
-        Grid search (``grid=None``: the paper's best point, no search).
-    frame_step : int
-        Train the action classifier on every ``frame_step``-th frame (1 = all).
-    """
-
-    forecaster: str = "blockrnn"
-    epochs: int = 200
-    hidden_dim: int = 25
-    batch_size: int = 32
-    max_samples_per_ts: int | None = None
-    action: str = "svc"
-    groups: str = "all"
-    search: SearchOptions = SearchOptions()
-    frame_step: int = 1
-    seed: int = 0
-
-    def check(self) -> None:
-        """Raise ConfigError for options that cannot train (before anything trains)."""
-        from sayhi.schema import parse_groups
-
-        if self.forecaster not in ("blockrnn", "zero", "constant"):
-            raise ConfigError(f"unknown forecaster {self.forecaster!r}; use blockrnn, zero or "
-                              "constant")  # fmt: skip
-        for name in ("epochs", "hidden_dim", "batch_size", "frame_step"):
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.action not in ("svc", "rf"):
-            raise ConfigError(f"unknown action classifier {self.action!r}; use svc or rf")
-        if self.search.grid is not None and self.search.folds < 2:
-            raise ConfigError(f"folds must be at least 2, got {self.search.folds}")
-        parse_groups(self.groups)
 
 
 def make_forecaster(opts: TrainOptions):

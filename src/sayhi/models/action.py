@@ -24,6 +24,7 @@ from sklearn.svm import SVC
 
 from sayhi.errors import ConfigError, ModelError, NotFittedError
 from sayhi.models._fast_svc import CompiledSVC
+from sayhi.models._options import SearchOptions
 from sayhi.schema import LABELS, N_FEATURES, parse_groups
 
 __all__ = [
@@ -147,23 +148,6 @@ class ActionScorer:
 def class_scores(model: Pipeline, X: np.ndarray) -> np.ndarray:
     """Per-class scores (N, 3) in ``LABELS`` order (see :class:`ActionScorer`)."""
     return ActionScorer(model)(X)
-
-
-@dataclass(frozen=True)
-class SearchOptions:
-    """Grid search settings.
-
-    ``grid=None`` fits the paper's best point without a search. ``backend``
-    is a joblib backend name (``"loky"``, ``"threading"``, or ``"dask"`` with a
-    ``dask.distributed.Client`` connected), so the same search runs on a
-    cluster unchanged.
-    """
-
-    grid: dict | None = None
-    folds: int = 10
-    n_jobs: int | None = None
-    backend: str = "loky"
-    verbose: int = 0
 
 
 @dataclass

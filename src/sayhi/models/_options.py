@@ -1,0 +1,78 @@
+"""Options of model training, light to import (no scikit-learn, torch or darts).
+
+The CLI reads its defaults from these dataclasses at import, so ``sayhi
+--help`` stays fast; :mod:`sayhi.models._bundle` and
+:mod:`sayhi.models.action` re-export them where they were.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sayhi.errors import ConfigError
+
+__all__ = ["SearchOptions", "TrainOptions"]
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """Grid search settings.
+
+    ``grid=None`` fits the paper's best point without a search. ``backend``
+    is a joblib backend name (``"loky"``, ``"threading"``, or ``"dask"`` with a
+    ``dask.distributed.Client`` connected), so the same search runs on a
+    cluster unchanged.
+    """
+
+    grid: dict | None = None
+    folds: int = 10
+    n_jobs: int | None = None
+    backend: str = "loky"
+    verbose: int = 0
+
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """How to train a timing model.
+
+    Parameters
+    ----------
+    forecaster : {"blockrnn", "zero", "constant"}
+    epochs, hidden_dim, batch_size, max_samples_per_ts
+        BlockRNN settings (paper: 200 epochs).
+    action : {"svc", "rf"}
+    groups : str
+        Feature groups of the action classifier.
+    search : SearchOptions
+        Grid search (``grid=None``: the paper's best point, no search).
+    frame_step : int
+        Train the action classifier on every ``frame_step``-th frame (1 = all).
+    """
+
+    forecaster: str = "blockrnn"
+    epochs: int = 200
+    hidden_dim: int = 25
+    batch_size: int = 32
+    max_samples_per_ts: int | None = None
+    action: str = "svc"
+    groups: str = "all"
+    search: SearchOptions = SearchOptions()
+    frame_step: int = 1
+    seed: int = 0
+
+    def check(self) -> None:
+        """Raise ConfigError for options that cannot train (before anything trains)."""
+        from sayhi.schema import parse_groups
+
+        if self.forecaster not in ("blockrnn", "zero", "constant"):
+            raise ConfigError(f"unknown forecaster {self.forecaster!r}; use blockrnn, zero or "
+                              "constant")  # fmt: skip
+        for name in ("epochs", "hidden_dim", "batch_size", "frame_step"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.action not in ("svc", "rf"):
+            raise ConfigError(f"unknown action classifier {self.action!r}; use svc or rf")
+        if self.search.grid is not None and self.search.folds < 2:
+            raise ConfigError(f"folds must be at least 2, got {self.search.folds}")
+        parse_groups(self.groups)
