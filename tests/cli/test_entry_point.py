@@ -125,6 +125,20 @@ def test_version_does_not_import_heavy_libraries():
     assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
+#: What ``sayhi --help`` must not pay for: each costs 0.1 s to seconds to import.
+HEAVY = ("torch", "darts", "sklearn", "mediapipe", "fastapi")
+
+
+@pytest.mark.parametrize("argv", [None, ["--help"], ["train", "--help"]], ids=str)
+def test_cli_import_and_help_load_no_heavy_library(argv):
+    """The option defaults are read at import from light options modules (issue: 1.6 s --help)."""
+    run = "" if argv is None else f"main({argv!r}); "
+    code = (f"import sys; from sayhi.cli import main; {run}"
+            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout[-500:]
+
+
 def test_packaging_metadata_builds_without_warnings(tmp_path):
     """What ``pip install -e .`` runs first, with every warning an error (setuptools' own)."""
     root = Path(__file__).resolve().parents[2]
