@@ -65,7 +65,11 @@ def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, rep
         (k,) = [k for k in range(12) if np.array_equal(original[k], rows[0])]
         n = len(original) - k
         assert np.array_equal(rows[:n], original[k:]) and not rows[n:].any()
-        assert 25 <= len(rows) - n <= 35  # lost after 3 s
+        # lost 3 s after the visitor was last detected (the simulator's visitors may
+        # walk out of view in the last frames of their interaction)
+        detected = np.asarray(ReplaySource(sim_dataset).ds.interaction(iid).detected).any(axis=1)
+        last_seen = int(np.flatnonzero(detected[k:])[-1])
+        assert 25 <= len(rows) - last_seen <= 35
         commits = [x["data"] for x in log if x["type"] == "commit"]
         greetings = [x["data"] for x in log if x["type"] == "greeting"]
         if greetings:
