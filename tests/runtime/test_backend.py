@@ -229,3 +229,120 @@ def test_a_session_left_open_by_a_crash_is_ended_and_sent_on_the_next_start(
     assert types == ["timing_decision"] * 3 + ["session_end"]
     assert not (tmp_path / "log" / gone).exists()  # 404: erased there, so deleted here
     assert any("left open by an earlier run" in n for n in notices)
+
+
+class _Dropout:
+    """Blanks the detector for frames in [start, end) and runs ``at(t)`` hooks once."""
+
+    def __init__(self, inner, start, end, hooks=()):
+        self.inner, self.start_t, self.end_t = inner, start, end
+        self.hooks = list(hooks)  # (t, callable)
+        self.realtime = False
+
+    def start(self):
+        self.inner.start()
+
+    def read(self):
+        import dataclasses
+
+        import numpy as np
+
+        frame = self.inner.read()
+        if frame is None:
+            return None
+        for hook in [h for h in self.hooks if frame.t >= h[0]]:
+            self.hooks.remove(hook)
+            hook[1]()
+        if self.start_t <= frame.t < self.end_t:
+            frame = dataclasses.replace(frame, detected=np.zeros(4, dtype=bool))
+        return frame
+
+    def close(self):
+        self.inner.close()
+
+
+def _presence_calls(loop) -> list[tuple[float, bool]]:
+    """Wrap the loop's back-end: every ``/presence`` the station sends, with the replay time."""
+    sent: list[tuple[float, bool]] = []
+    inner = loop.backend.call
+
+    def call(c):
+        if c.op == "presence":
+            sent.append((loop.station._t, c.data["present"]))
+        inner(c)
+
+    loop.backend.call = call
+    return sent
+
+
+def test_presence_is_reported_debounced_and_never_false_before_anyone_appeared(
+    serve, sim_dataset, tiny_model, tmp_path
+):
+    # the buzzer is pressed before the camera sees anyone; a false detection of two
+    # frames in the empty room before the visitor (under confirm_frames) says nothing
+    ids = _user_opened(sim_dataset)
+    spans = _spans(sim_dataset, ids)
+    t0 = spans[0][1]
+    script = visitor_script(spans, tmp_path / "v.txt")
+    serve.client().post("/consent", json={"station_id": STATION})
+
+    class _Ghost(_Dropout):
+        def read(self):
+            import dataclasses
+
+            import numpy as np
+
+            frame = self.inner.read()
+            if frame is not None and 1.0 <= frame.t < 1.2:
+                frame = dataclasses.replace(frame, detected=np.ones(4, dtype=bool))
+            return frame
+
+    loop, _, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids,
+                       source_wrap=lambda s: _Ghost(s, 0, 0))  # fmt: skip
+    sent = _presence_calls(loop)
+    summary = loop.run()
+    assert len(summary.sessions) == 1  # the buzzer's consent was still there for the visitor
+    assert sent and sent[0][1] is True and sent[0][0] >= t0  # nothing before the visitor
+    assert [p for _, p in sent] == [True]  # the session used the consent: nothing to end
+
+
+def test_a_visitor_lost_for_a_moment_keeps_the_consent_given_meanwhile(
+    serve, sim_dataset, tiny_model, tmp_path
+):
+    # no consent when the visitor arrives (reminded); the buzzer is pressed, then the
+    # detector loses them for 1.2 s (under lost_after_s): no present:false, so the
+    # server keeps the consent and the next presence report starts the session
+    ids = _user_opened(sim_dataset)
+    spans = _spans(sim_dataset, ids)
+    t0 = spans[0][1]
+    script = visitor_script(spans, tmp_path / "v.txt")
+    client = serve.client()
+    press = (t0 + 0.5, lambda: client.post("/consent", json={"station_id": STATION}))
+    loop, _, out = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids,
+                         source_wrap=lambda s: _Dropout(s, t0 + 0.6, t0 + 1.8, [press]))  # fmt: skip
+    sent = _presence_calls(loop)
+    summary = loop.run()
+    assert [p for _, p in sent][:1] == [True] and sent[0][0] < t0 + 0.5  # reminded first
+    assert all(p for _, p in sent)  # never false: the dropout was debounced
+    assert len(summary.sessions) == 1
+    assert "Datenschutz" in out.getvalue()
+    (folder, local) = _local(tmp_path / "log")
+    start = next(x for x in local if x["type"] == "session_start")["data"]["clock_t"]
+    assert start >= t0 + 1.8  # the session began after the dropout, on the kept consent
+
+
+def test_a_visitor_who_leaves_without_consent_is_reported_gone_once(
+    serve, sim_dataset, tiny_model, tmp_path
+):
+    # reminded, never consented while there, gone: exactly one present:false, and
+    # only lost_after_s after they were last seen (not at the first missed frame)
+    ids = _user_opened(sim_dataset)
+    spans = _spans(sim_dataset, ids)
+    script = visitor_script(spans, tmp_path / "v.txt")
+    loop, _, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
+    sent = _presence_calls(loop)
+    summary = loop.run()
+    assert summary.sessions == []
+    assert [p for _, p in sent].count(False) == 1 and sent[-1][1] is False
+    end = spans[0][1] + spans[0][2]["n_frames"] / 10
+    assert sent[-1][0] >= end  # only once the visitor had left (debounced)

@@ -254,6 +254,11 @@ class ReplaySource:
 class Features:
     """Frame -> (feature row (N_FEATURES,), anybody detected): the adapter onto ``sayhi.features``.
 
+    The extractor runs with ``ExtractorOptions(people="nearest")`` unless
+    ``options`` says otherwise: only the row's person gets face and hands
+    landmarked. The row follows the person of the previous frame while they
+    are tracked (``process(..., follow=person_id)``), else the nearest one,
+    so a second person walking past does not take the session's row over.
     The MediaPipe landmarkers (video mode: one extractor per stream) are
     created at once with ``open_now`` (so the first frame of a session does
     not wait for them), else on first use; :meth:`close` closes them.
@@ -262,26 +267,29 @@ class Features:
     def __init__(self, options=None, *, open_now: bool = False):
         self.options = options
         self._extractor = None
+        self._follow = None
         if open_now:
             self._open()
 
     def _open(self) -> None:
         from sayhi.features import ExtractorOptions, FeatureExtractor
 
-        self._extractor = FeatureExtractor(self.options or ExtractorOptions())
+        self._extractor = FeatureExtractor(self.options or ExtractorOptions(people="nearest"))
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, bool]:
         if frame.row is not None:
             return frame.row, bool(np.asarray(frame.detected).any())
         if self._extractor is None:
             self._open()
-        result = self._extractor.process(frame.rgb, frame.t)
+        result = self._extractor.process(frame.rgb, frame.t, follow=self._follow)
+        self._follow = result.person_id
         return result.features, result.any_detected
 
     def close(self) -> None:
         if self._extractor is not None:
             self._extractor.close()
             self._extractor = None
+        self._follow = None
 
 
 # ------------------------------------------------------------------ presence
