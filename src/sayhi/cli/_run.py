@@ -10,9 +10,11 @@ import typer
 from sayhi.cli._app import app, dataset_app
 from sayhi.runtime._launch import LIVE_SMOOTHING, LaunchOptions
 from sayhi.runtime._machine import StationOptions
+from sayhi.runtime._view import ViewOptions
 from sayhi.runtime.recording import LabelRule
 
 _S = StationOptions()
+_V = ViewOptions()
 _L = LaunchOptions.__dataclass_fields__
 
 
@@ -84,6 +86,14 @@ def run(
     retention_days: float = typer.Option(
         _default("retention_days"), help="Delete local session folders older than this at start."
     ),
+    view: bool = typer.Option(
+        False, help="Serve the live view (a robot without --server; the back-end has its own)."
+    ),  # fmt: skip
+    view_host: str = typer.Option(_V.host, help="With --view: address to listen on."),
+    view_port: int = typer.Option(_V.port, help="With --view: port (0: a free one)."),
+    viewer_key: str = typer.Option(
+        None, envvar="SAYHI_VIEWER_KEY", help="With --view: the page's key (default: generated)."
+    ),  # fmt: skip
 ) -> None:
     """Run the robot: camera or file -> presence -> consent -> timing -> greeting -> dialogue."""
     from sayhi.runtime import constant_greeter, default_greeter
@@ -107,8 +117,24 @@ def run(
                          blur_faces=blur_faces, retention_days=retention_days,
                          station=st)  # fmt: skip
     greeter = constant_greeter(greeting) if greeting else default_greeter()
+    if view and server:
+        from sayhi.errors import ConfigError
+
+        raise ConfigError(f"--view is for a robot without a back-end: with --server the page is "
+                          f"{server.rstrip('/')}/view (sayhi serve)")  # fmt: skip
     loop = build_loop(opts, greeter, notice=_notice)
-    summary = loop.run()
+    view_server = None
+    if view:
+        from sayhi.runtime._view import open_view
+
+        view_server, sink = open_view(st.station_id, ViewOptions(view_host, view_port, viewer_key),
+                                      notice=_notice)  # fmt: skip
+        loop.sinks.append(sink)
+    try:
+        summary = loop.run()
+    finally:
+        if view_server is not None:
+            view_server.stop()
     total = summary.stages.get("total", {})
     _notice(f"{summary.frames} frames, {len(summary.sessions)} session(s) "
             f"{[r for _, r in summary.sessions]}, {summary.overruns} overrun(s), "
