@@ -196,3 +196,14 @@ def test_vendored_uplot_matches_its_record():
     for name, digest in record["files_sha256"].items():
         assert hashlib.sha256(folder.joinpath(name).read_bytes()).hexdigest() == digest, name
     assert "(v1.6.32)" in folder.joinpath("uPlot.iife.min.js").read_text()[:100]
+
+
+def test_the_loop_s_departing_state_is_shown_as_idle_and_an_unknown_one_refused():
+    from sayhi.server import ViewEventError, ViewHub
+
+    hub = ViewHub()
+    hub.publish({"type": "state", "station_id": "s", "data": {"state": "waiting_consent"}})
+    hub.publish({"type": "state", "station_id": "s", "data": {"state": "departing"}})
+    assert hub.stations()["s"]["state"] == "idle"
+    with pytest.raises(ViewEventError):
+        hub.publish({"type": "state", "station_id": "s", "data": {"state": "dancing"}})

@@ -15,11 +15,6 @@ from typing import Callable
 
 from sayhi.runtime._machine import Record
 
-# the station's states -> the view's (departing: the session is over, nobody is asked)
-_STATES = {"idle": "idle", "waiting_consent": "waiting_consent", "in_session": "in_session",
-           "departing": "idle"}  # fmt: skip
-
-
 @dataclass(frozen=True)
 class ViewOptions:
     """Where ``sayhi run --view`` serves the page.
@@ -57,9 +52,7 @@ class ViewSink:
 
         at = record.data.get("at") or dt.datetime.now(dt.UTC).isoformat()
         try:
-            if record.type == "state":
-                self.hub.set_state(self.station_id, _STATES[record.data["state"]], at)
-            elif record.session_id is not None:
+            if record.type == "state" or record.session_id is not None:
                 type_, data = record.type, record.data
                 if type_ == "utterance":
                     type_, data = "utterance", self._utterance(record.session_id, data, at)

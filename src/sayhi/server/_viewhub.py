@@ -35,6 +35,9 @@ __all__ = [
 
 #: The station states the view shows, in the order of an interaction.
 STATION_STATES = ("idle", "waiting_consent", "present", "in_session")
+# the live loop's station states the view shows as one of its own (departing: the
+# session is over and nobody is asked; docs/runtime-events.md)
+LOOP_STATES = {"departing": "idle"}
 
 # Items that describe the person or the dialogue: only inside an open session.
 _SESSION_TYPES = frozenset(
@@ -160,7 +163,7 @@ class ViewHub:
         """
         type_, station_id, session_id, data, at = _fields(event)
         if type_ == "state":
-            self.set_state(station_id, data.get("state", ""), at)
+            self.set_state(station_id, data["state"], at)
             return
         if session_id is None:
             raise ViewEventError(
@@ -321,8 +324,12 @@ def _fields(event) -> tuple[str, str, str | None, dict, str | None]:
         at = at.astimezone(dt.UTC).isoformat()
     elif at is not None and not isinstance(at, str):
         raise ViewEventError(f"the 'at' of a {type_!r} event must be an ISO time")
-    if type_ == "state" and data.get("state") not in STATION_STATES:
-        raise ViewEventError(f"a state event needs data.state in {STATION_STATES}")
+    if type_ == "state":
+        state = LOOP_STATES.get(data.get("state"), data.get("state"))
+        if state not in STATION_STATES:
+            raise ViewEventError(f"a state event needs data.state in {STATION_STATES} "
+                                 f"(or the loop's {tuple(LOOP_STATES)})")  # fmt: skip
+        data = {**data, "state": state}
     return type_, station_id, session_id, data, at
 
 
