@@ -205,6 +205,9 @@ def test_a_camera_that_stops_mid_session_ends_the_session_and_leaves_the_robot_s
     (["--video", str(CARPHONE), "--presence", "yolo", "--yolo-weights", "none.pt"],
      "YOLO weights 'none.pt' do not exist"),
     (["--video", str(CARPHONE), "--blur-faces"], "--blur-faces only goes with --record-video"),
+    (["--video", str(CARPHONE), "--view", "--server", "http://127.0.0.1:9"],
+     "--view is for a robot without a back-end"),
+    (["--video", str(CARPHONE), "--view", "--viewer-key", "short"], "16 characters"),
 ])  # fmt: skip
 def test_bad_input_is_one_line_and_exit_2(args, message, tiny_model, tmp_path, capsys,
                                           monkeypatch):  # fmt: skip

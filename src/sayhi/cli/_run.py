@@ -122,15 +122,16 @@ def run(
 
         raise ConfigError(f"--view is for a robot without a back-end: with --server the page is "
                           f"{server.rstrip('/')}/view (sayhi serve)")  # fmt: skip
-    loop = build_loop(opts, greeter, notice=_notice)
-    view_server = None
-    if view:
+    view_server = sink = None
+    if view:  # first: a bad key or a busy port is said before anything is opened
         from sayhi.runtime._view import open_view
 
         view_server, sink = open_view(st.station_id, ViewOptions(view_host, view_port, viewer_key),
                                       notice=_notice)  # fmt: skip
-        loop.sinks.append(sink)
     try:
+        loop = build_loop(opts, greeter, notice=_notice)
+        if sink is not None:
+            loop.sinks.append(sink)
         summary = loop.run()
     finally:
         if view_server is not None:
