@@ -60,7 +60,9 @@ def test_every_record_of_a_session_reaches_the_hub_and_only_the_state_before(
     decisions = [i["data"] for i in items if i["type"] == "timing_decision"]
     assert decisions == [x["data"] for x in local if x["type"] == "timing_decision"]
     said = [(i["data"]["seq"], i["data"]["speaker"]) for i in items if i["type"] == "utterance"]
-    assert [s for s, _ in said] == list(range(1, len(said) + 1)) and ("robot" in dict(said).values())
+    assert [s for s, _ in said] == list(range(1, len(said) + 1)) and (
+        "robot" in dict(said).values()
+    )
     assert hub.stations()["bonn-1"]["state"] == "idle"  # the session ended
 
 

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import datetime as dt
 import secrets
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from sayhi.runtime._machine import Record
+
 
 @dataclass(frozen=True)
 class ViewOptions:
