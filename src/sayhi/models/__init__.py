@@ -14,7 +14,7 @@ scikit-learn, torch and darts.
 
 from __future__ import annotations
 
-import importlib
+from sayhi._lazy import lazy_face
 
 _HOMES = {
     "ModelBundle": "_bundle",
@@ -73,15 +73,4 @@ _HOMES = {
 
 __all__ = sorted(_HOMES)
 
-
-def __getattr__(name: str):
-    home = _HOMES.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    globals()[name] = value  # looked up once
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_face(__name__, _HOMES)

@@ -16,7 +16,7 @@ FastAPI, SQLAlchemy and scikit-learn.
 
 from __future__ import annotations
 
-import importlib
+from sayhi._lazy import lazy_face
 
 _HOMES = {
     "create_app": "_api",
@@ -61,15 +61,4 @@ _HOMES = {
 
 __all__ = sorted(_HOMES)
 
-
-def __getattr__(name: str):
-    home = _HOMES.get(name)
-    if home is None:
-        raise AttributeError(f"module 'sayhi.server' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"sayhi.server.{home}"), name)
-    globals()[name] = value  # looked up once
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_face(__name__, _HOMES)
