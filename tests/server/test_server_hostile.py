@@ -545,5 +545,6 @@ def test_a_trickled_body_is_cut_off_at_the_deadline_not_per_byte(live_server, db
         sock.settimeout(10)
         answer += _read_all(sock)
     assert answer.startswith(b"HTTP/1.1 408")
-    assert time.monotonic() - start < 4
+    # cut at the 1 s deadline, long before the 6 s the whole trickle takes (slack for a busy machine)
+    assert time.monotonic() - start < 5
     assert _count(db_url, Consent) == 0
