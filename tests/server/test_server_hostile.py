@@ -532,6 +532,7 @@ def test_a_trickled_body_is_cut_off_at_the_deadline_not_per_byte(live_server, db
     with _raw_request(base, b"", declared=len(body)) as sock:
         sock.settimeout(0.25)
         answer = b""
+        reset = False
         for k in range(len(body)):  # one byte every 0.25 s: 6 s for the whole body
             try:
                 sock.sendall(body[k : k + 1])
@@ -539,12 +540,16 @@ def test_a_trickled_body_is_cut_off_at_the_deadline_not_per_byte(live_server, db
             except TimeoutError:
                 continue
             except (BrokenPipeError, ConnectionResetError):
+                # A byte sent after the server's 408 and close makes the kernel reset the
+                # connection, which can discard the 408 before it was read: cut off all the same.
+                reset = True
                 break
             if answer:
                 break
-        sock.settimeout(10)
-        answer += _read_all(sock)
-    assert answer.startswith(b"HTTP/1.1 408")
+        if not reset:
+            sock.settimeout(10)
+            answer += _read_all(sock)
+    assert answer.startswith(b"HTTP/1.1 408") or (reset and not answer)
     # cut at the 1 s deadline, long before the 6 s the whole trickle takes (slack for a busy machine)
     assert time.monotonic() - start < 5
     assert _count(db_url, Consent) == 0
