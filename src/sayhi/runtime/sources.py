@@ -135,7 +135,28 @@ class CameraSource:
         self._reader.close()
 
 
-class VideoSource:
+class _FileSource:
+    """A recorded source: frames as fast as possible (``_it``), or paced at their own rate
+    on a player thread (``_paced``, ``--realtime``)."""
+
+    _paced: _Paced | None
+    _it: object
+
+    def start(self) -> None:
+        if self._paced is not None:
+            self._paced.start()
+
+    def read(self) -> Frame | None:
+        if self._paced is not None:
+            return self._paced.read(timeout_s=5.0)
+        return next(self._it, None)
+
+    def close(self) -> None:
+        if self._paced is not None:
+            self._paced.close()
+
+
+class VideoSource(_FileSource):
     """A video file (``--video FILE``), as fast as possible or in real time.
 
     Raises
@@ -169,22 +190,12 @@ class VideoSource:
         for tick in sampler.flush():
             yield Frame(tick.index / FPS, tick.payload)
 
-    def start(self) -> None:
-        if self._paced is not None:
-            self._paced.start()
-
-    def read(self) -> Frame | None:
-        if self._paced is not None:
-            return self._paced.read(timeout_s=5.0)
-        return next(self._it, None)
-
     def close(self) -> None:
-        if self._paced is not None:
-            self._paced.close()
+        super().close()
         self._reader.close()
 
 
-class ReplaySource:
+class ReplaySource(_FileSource):
     """A dataset's feature rows at 10 fps (``--replay DATASET [--interaction ID | --split S]``).
 
     Interactions follow one another, each preceded by ``gap_s`` of nobody, so
@@ -236,19 +247,6 @@ class ReplaySource:
         for _ in range(int(round(self.gap_s * FPS))):
             yield Frame(k / FPS, None, empty, nobody)
             k += 1
-
-    def start(self) -> None:
-        if self._paced is not None:
-            self._paced.start()
-
-    def read(self) -> Frame | None:
-        if self._paced is not None:
-            return self._paced.read(timeout_s=5.0)
-        return next(self._it, None)
-
-    def close(self) -> None:
-        if self._paced is not None:
-            self._paced.close()
 
 
 class Features:
