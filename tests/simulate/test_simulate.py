@@ -110,3 +110,45 @@ def test_distance_proxy_tracks_the_approach(sim):
 def test_bad_options_are_refused():
     with pytest.raises(ConfigError, match="n_test must be between 1 and 9"):
         list(simulate(SimulationOptions(n_interactions=10, n_test=10)))
+
+
+def _visitors(n: int, opener: str, behaviour: Behaviour = Behaviour()):
+    from sayhi.simulate import simulate_one
+
+    options = SimulationOptions(behaviour=behaviour)
+    return [simulate_one(s, "female", opener, options)[2]
+            for s in np.random.SeedSequence(11).spawn(n)]  # fmt: skip
+
+
+def _mouth_bumps_per_s(sc, before_s: float = 3.0) -> float:
+    """Jaw movements per second while close, leaving out the last seconds before speaking."""
+    close = np.flatnonzero(sc.labels != "wait")
+    end = close[-1] if np.isnan(sc.utterance_s) else int(sc.utterance_s * 10 - before_s * 10)
+    jaw = sc.jaw[close[0] : max(close[0], end)]
+    starts = np.flatnonzero((jaw[1:] > 0.04) & (jaw[:-1] <= 0.04))
+    return len(starts) / max(len(jaw) / 10, 1e-9)
+
+
+def test_visitors_who_will_open_make_small_mouth_movements_well_before_speaking():
+    # the paper: "listen" is distinguished only by minimal mouth movements;
+    # here they come at a rate of the visitor's own from the moment it attends
+    # to the robot, not only right before the utterance
+    users = [sc for sc in _visitors(40, "user") if sc.utterance_s - (sc.labels != "wait").argmax() / 10 > 5]
+    robots = _visitors(40, "robot")
+    tellers = [sc for sc in users if sc.visitor.tells]
+    assert len(tellers) >= 0.7 * len(users) and any(not sc.visitor.tells for sc in users)
+    user_rate = np.mean([_mouth_bumps_per_s(sc) for sc in tellers])
+    robot_rate = np.mean([_mouth_bumps_per_s(sc) for sc in robots])
+    assert user_rate > 0.3 and user_rate > 4 * robot_rate
+    # without separation the cue is gone
+    flat = [sc for sc in _visitors(40, "user", Behaviour(separation=0.0))]
+    assert all(sc.visitor.cue_rate == 0.0 for sc in flat)
+
+
+def test_where_a_visitor_stops_does_not_give_the_opener_away():
+    from sayhi.simulate._scenario import draw_visitor
+
+    rng = np.random.default_rng(3)
+    stops = {o: np.array([draw_visitor(rng, "male", o, Behaviour()).stop_m for _ in range(4000)])
+             for o in ("user", "robot")}  # fmt: skip
+    assert abs(stops["user"].mean() - stops["robot"].mean()) < 0.015

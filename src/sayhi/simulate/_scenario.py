@@ -45,14 +45,20 @@ class Behaviour:
     class, recall 45 % against 72 % for ``speak``).
     """
 
-    separation: float = 0.4
+    separation: float = 0.8
     #: Mean seconds a visitor stands close before opening, or waits before leaving.
     close_s: float = 6.8
     #: Use the paper's mean lengths instead (listen 5.5 s per user-opened,
     #: speak 8.8 s per robot-opened interaction): gives the opener away.
     paper_close_lengths: bool = False
     #: Share of the visitors who will open that show it (gaze, early mouth) early.
-    tell_share: float = 0.55
+    tell_share: float = 0.9
+    #: Brief mouth movements per second of a visitor who will open and shows it,
+    #: once attending to the robot, at separation 1 (uniform range; scaled by separation).
+    cue_rate: tuple[float, float] = (1.0, 2.5)
+    #: Length (s) and jawOpen amplitude of one such movement (uniform ranges).
+    cue_s: tuple[float, float] = (0.2, 0.5)
+    cue_amp: tuple[float, float] = (0.05, 0.22)
     #: Annotator's "close enough" distance, metres (mean, sd across interactions).
     close_m: tuple[float, float] = (2.3, 0.5)
     #: Distance at which a visitor's gaze turns to the robot, drawn independently.
@@ -80,6 +86,7 @@ class Visitor:
     mouth_pre_s: float  # mouth starts moving this long before the utterance
     mouth_amp: float
     fidget_rate: float  # spontaneous mouth movements per second
+    cue_rate: float  # brief pre-speech mouth movements per second once attending (openers)
     wave: bool
     smile: float
     patience_s: float  # a visitor standing close looks around more after this
@@ -130,11 +137,11 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
     # mainly in the mouth: it starts to move well before the utterance, and
     # more small movements overall ("minimal mouth movements", the paper's words).
     if tells:
-        gaze_ab, stop_mean, fidget_hi = (4.0, 3.0), _mix(1.1, 1.0, w), _mix(0.12, 0.25, w)
+        gaze_ab, stop_mean, fidget_hi = (_mix(4.0, 3.0, w), 3.0), 1.1, _mix(0.12, 0.25, w)
         wave_p, arms_p = _mix(0.1, 0.18, w), _mix(0.2, 0.1, w)
     else:  # waiting for the robot: expectant, still, mouth closed
-        gaze_ab = (_mix(4.0, 8.0, w), _mix(3.0, 2.0, w))
-        stop_mean, fidget_hi = _mix(1.1, 1.15, w), _mix(0.12, 0.06, w)
+        gaze_ab = (_mix(4.0, 10.0, w), _mix(3.0, 1.2, w))
+        stop_mean, fidget_hi = 1.1, _mix(0.12, 0.06, w)
         wave_p, arms_p = _mix(0.1, 0.05, w), _mix(0.2, 0.35, w)
     early = w if tells else 0.0
     return Visitor(
@@ -148,6 +155,7 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
         mouth_pre_s=float(rng.uniform(0.3, _mix(0.6, 2.5, early))) if user else 0.0,
         mouth_amp=float(rng.uniform(0.04, _mix(0.08, 0.5, early))) if user else 0.0,
         fidget_rate=float(rng.uniform(0.02, fidget_hi)),
+        cue_rate=float(w * rng.uniform(*b.cue_rate)) if tells else 0.0,
         wave=bool(rng.random() < wave_p),
         smile=float(rng.beta(1.2, 12.0)),
         patience_s=float(rng.uniform(8.0, 20.0)),
@@ -286,6 +294,7 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
             rng.uniform(0.04, 0.25)
             * np.hanning(length + 2)[1:-1][: len(jaw[start : start + length])]
         )
+    jaw += _mouth_cues(rng, v, b, near * (np.arange(n) < end_close))
     if user:
         pre = int(round(v.mouth_pre_s * FPS))
         s0 = max(0, utter_i - pre)
@@ -325,6 +334,24 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
         labels=labels,
         utterance_s=utterance_s,
     )
+
+
+def _mouth_cues(rng, v: Visitor, b: Behaviour, attending: np.ndarray) -> np.ndarray:
+    """Brief "minimal mouth movements" of a visitor preparing to speak.
+
+    A Poisson process at ``v.cue_rate`` per second, weighted by how much the
+    visitor attends to the robot (from the visitor's own attention distance,
+    not the label boundary); each movement a short jawOpen bump.
+    """
+    n = len(attending)
+    jaw = np.zeros(n)
+    if v.cue_rate <= 0:
+        return jaw
+    for start in np.flatnonzero(rng.random(n) < v.cue_rate / FPS * attending):
+        length = max(2, int(round(rng.uniform(*b.cue_s) * FPS)))
+        bump = rng.uniform(*b.cue_amp) * np.hanning(length + 2)[1:-1]
+        jaw[start : start + length] += bump[: n - start]
+    return jaw
 
 
 def _talking(rng, n: int) -> np.ndarray:
