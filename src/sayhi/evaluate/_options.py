@@ -29,6 +29,8 @@ class PolicyOptions:
         Grouped folds over the training interactions for tuning the commit rule.
     max_collision : float
         A safe rule greets before at most this share of the user openers
+        (15 %: issue 8's target of 20 % less a margin, because out-of-fold
+        figures flatter the held-out ones by a few points)
     min_ready : float
         and is ready for at least this share of them; an acceptable one also
     max_delay_s : float
@@ -42,7 +44,7 @@ class PolicyOptions:
 
     window: WindowOptions = field(default_factory=WindowOptions)
     folds: int = 3
-    max_collision: float = 0.2
+    max_collision: float = 0.15
     min_ready: float = 0.8
     max_delay_s: float = 2.0
     max_missed: float = 0.1
@@ -51,7 +53,7 @@ class PolicyOptions:
     threshold: tuple[float, ...] = (0.85, 0.9, 1.0)
     max_wait_s: tuple[float | None, ...] = (None, 2.0, 4.0, 6.0, 8.0, 10.0)
     speak_lead_s: tuple[float, ...] = (0.0, 2.0, 4.0)
-    listen_delay_s: tuple[float, ...] = (0.0, 2.0, 4.0, 8.0)
+    listen_delay_s: tuple[float, ...] = (0.0, 2.0, 4.0, 8.0, 16.0)
 
     def check(self) -> None:
         """Raise ConfigError for settings that cannot train (before any training)."""
