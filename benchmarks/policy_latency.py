@@ -4,8 +4,11 @@ Loads two model folders with ``sayhi.timing.load_policy`` (the demo writes
 both: ``sayhi-demo/policy`` and ``sayhi-demo/model``), streams the frames of
 the test interactions of a dataset through ``step()`` one at a time (a fresh
 ``reset()`` per interaction, as live), and prints median and p99 per
-decision for each, and the ratio. Single-threaded BLAS/OpenMP, torch one
-thread. Measured on simulated data when the dataset is simulated.
+decision for each, and the ratio. The process pins itself to ONE core
+(``--core``, default the last core it may run on) before numpy loads;
+single-threaded BLAS/OpenMP, torch one thread. ``--pace-ms`` sleeps that
+long between frames (a live loop waits for the next frame; 0: back to
+back). Measured on simulated data when the dataset is simulated.
 
     .venv/bin/python benchmarks/policy_latency.py --policy sayhi-demo/policy \\
         --baseline sayhi-demo/model --dataset sayhi-demo/dataset-201-seed0
@@ -14,7 +17,18 @@ thread. Measured on simulated data when the dataset is simulated.
 from __future__ import annotations
 
 import os
+import sys
 
+
+def _pin() -> int:
+    """Pin this process to one core (``--core N`` or the last allowed one) before numpy loads."""
+    allowed = sorted(os.sched_getaffinity(0))
+    core = int(sys.argv[sys.argv.index("--core") + 1]) if "--core" in sys.argv else allowed[-1]
+    os.sched_setaffinity(0, {core})
+    return core
+
+
+CORE = _pin()
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
@@ -24,7 +38,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def _latencies(policy, interactions, frames: int) -> np.ndarray:
+def _latencies(policy, interactions, frames: int, pace_s: float = 0.0) -> np.ndarray:
     out = []
     for inter in interactions:
         policy.reset()
@@ -32,6 +46,8 @@ def _latencies(policy, interactions, frames: int) -> np.ndarray:
             t0 = time.perf_counter()
             policy.step(row)
             out.append(time.perf_counter() - t0)
+            if pace_s:
+                time.sleep(pace_s)
             if len(out) >= frames:
                 return np.array(out) * 1e3
     return np.array(out) * 1e3
@@ -43,6 +59,8 @@ def main() -> None:
     ap.add_argument("--baseline", required=True, help="paper's timing model folder")
     ap.add_argument("--dataset", required=True)
     ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--core", type=int, help="the core to pin to (default: the last allowed)")
+    ap.add_argument("--pace-ms", type=float, default=0.0, help="sleep between frames")
     args = ap.parse_args()
 
     import torch
@@ -52,11 +70,13 @@ def main() -> None:
 
     torch.set_num_threads(1)
     test = list(open_dataset(args.dataset).interactions("test"))
+    print(f"pinned to core {CORE} (affinity {sorted(os.sched_getaffinity(0))}), "
+          f"pace {args.pace_ms:g} ms")
     results = {}
     for name, folder in (("sayhi policy", args.policy), ("paper's pipeline", args.baseline)):
         pol = load_policy(folder)
         _latencies(pol, test[:1], 50)  # warm-up
-        ms = _latencies(pol, test, args.frames)
+        ms = _latencies(pol, test, args.frames, args.pace_ms / 1e3)
         results[name] = ms
         print(f"{name:18s} {len(ms)} frames: median {np.median(ms):.3f} ms, "
               f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms")
