@@ -37,6 +37,10 @@ DISTANCE_COLUMNS: tuple[str, ...] = (
 
 _L_SHOULDER, _R_SHOULDER, _L_HIP, _R_HIP = 11, 12, 23, 24
 _FACE_LEFT, _FACE_RIGHT = 234, 454
+#: Columns of a full row holding the x, y of the parts measured.
+_XY = np.array([POSE_SLICE.start + 4 * i + c for i in (_L_SHOULDER, _R_SHOULDER, _L_HIP, _R_HIP)
+                for c in (0, 1)] + [FACE_SLICE.start + 3 * i + c for i in (_FACE_LEFT, _FACE_RIGHT)
+                                    for c in (0, 1)])  # fmt: skip
 
 
 def focal_lengths(hfov_deg: float, aspect: float) -> tuple[float, float]:
@@ -83,10 +87,41 @@ class DistanceOptions:
         return focal_lengths(self.hfov_deg, self.aspect)[1]
 
 
-def _from_size(size: np.ndarray, true_m: float, focal: float, opts: DistanceOptions):
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.where(size > 1e-4, focal * true_m / size, np.nan)
-    return np.clip(d, opts.min_m, opts.max_m)
+def _part_sizes(rows: np.ndarray) -> np.ndarray:
+    """Shoulder width, face width and torso height (N, 3) in image units; 0 where absent."""
+    p = rows[:, _XY]  # -> (N, 12): x, y of shoulders L R, hips L R, cheeks L R
+    # zero coordinates mean "below visibility threshold or not detected"
+    seen = (p[:, :8] != 0).reshape(-1, 4, 2).any(axis=2)  # -> (N, 4)
+    shoulder = np.where(seen[:, 0] & seen[:, 1], _norm(p[:, 0:2] - p[:, 2:4]), 0.0)
+    face_w = _norm(p[:, 8:10] - p[:, 10:12])
+    mid_sh = (p[:, 1] + p[:, 3]) / 2
+    mid_hip = (p[:, 5] + p[:, 7]) / 2
+    torso = np.where(seen.all(axis=1), np.abs(mid_hip - mid_sh), 0.0)
+    return np.stack([shoulder, face_w, torso], axis=1)
+
+
+def _norm(xy: np.ndarray) -> np.ndarray:
+    """Euclidean length of (N, 2) vectors (as ``np.linalg.norm(xy, axis=1)``)."""
+    return np.sqrt(xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1])
+
+
+def _part_distances(rows: np.ndarray, opts: DistanceOptions) -> np.ndarray:
+    """Distance (N, 3) from each part's size, clipped; NaN where the part is absent."""
+    size = _part_sizes(np.asarray(rows, dtype=np.float32))
+    true = np.array([opts.fx * opts.shoulder_width_m, opts.fx * opts.face_width_m,
+                     opts.fy * opts.torso_height_m], dtype=np.float32)  # fmt: skip
+    ok = size > 1e-4
+    d = np.where(ok, true / np.where(ok, size, 1), np.nan)
+    return np.minimum(np.maximum(d, opts.min_m), opts.max_m)
+
+
+def _median(parts: np.ndarray, opts: DistanceOptions) -> np.ndarray:
+    """The median (N,) over the present parts of (N, 3) distances; ``max_m`` if none is."""
+    s = np.sort(parts, axis=1)  # NaN sort last
+    n = 3 - np.isnan(parts).sum(axis=1)
+    pair = (s[:, 0] + s[:, 1]) / np.float32(2)
+    med = np.where(n == 3, s[:, 1], np.where(n == 2, pair, s[:, 0]))
+    return np.where(n == 0, np.float32(opts.max_m), med)
 
 
 def distance_features(rows: np.ndarray, opts: DistanceOptions = DistanceOptions()) -> np.ndarray:
@@ -101,37 +136,12 @@ def distance_features(rows: np.ndarray, opts: DistanceOptions = DistanceOptions(
     ndarray of shape (N, 4), float32
         shoulder-, face-, torso-based distance and their median, metres.
     """
-    rows = np.asarray(rows, dtype=np.float32)
-    pose = rows[:, POSE_SLICE].reshape(len(rows), 33, 4)  # -> (N, 33, xyzv)
-    face = rows[:, FACE_SLICE].reshape(len(rows), 468, 3)  # -> (N, 468, xyz)
-
-    def present(*idx):
-        # zero coordinates mean "below visibility threshold or not detected"
-        return np.all([np.any(pose[:, i, :2] != 0, axis=1) for i in idx], axis=0)
-
-    shoulder = np.linalg.norm(pose[:, _L_SHOULDER, :2] - pose[:, _R_SHOULDER, :2], axis=1)
-    shoulder = np.where(present(_L_SHOULDER, _R_SHOULDER), shoulder, 0.0)
-    face_w = np.linalg.norm(face[:, _FACE_LEFT, :2] - face[:, _FACE_RIGHT, :2], axis=1)
-    mid_sh = (pose[:, _L_SHOULDER, 1] + pose[:, _R_SHOULDER, 1]) / 2
-    mid_hip = (pose[:, _L_HIP, 1] + pose[:, _R_HIP, 1]) / 2
-    torso = np.abs(mid_hip - mid_sh)
-    torso = np.where(present(_L_SHOULDER, _R_SHOULDER, _L_HIP, _R_HIP), torso, 0.0)
-
-    d_sh = _from_size(shoulder, opts.shoulder_width_m, opts.fx, opts)
-    d_face = _from_size(face_w, opts.face_width_m, opts.fx, opts)
-    d_torso = _from_size(torso, opts.torso_height_m, opts.fy, opts)
-    stack = np.stack([d_sh, d_face, d_torso], axis=1)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(stack, axis=1)
-    med = np.where(np.isnan(med), opts.max_m, med)
-    out = np.concatenate([np.nan_to_num(stack, nan=opts.max_m), med[:, None]], axis=1)
+    parts = _part_distances(rows, opts)
+    out = np.concatenate([np.where(np.isnan(parts), opts.max_m, parts),
+                          _median(parts, opts)[:, None]], axis=1)  # fmt: skip
     return out.astype(np.float32)
 
 
 def distance_m(rows: np.ndarray, opts: DistanceOptions = DistanceOptions()) -> np.ndarray:
-    """The combined distance proxy (metres) of each row, shape (N,)."""
-    return distance_features(rows, opts)[:, -1]
+    """The combined distance proxy (metres) of each row, shape (N,), float32."""
+    return _median(_part_distances(rows, opts), opts)
