@@ -10,6 +10,7 @@ per-call overhead on one row, and a storage format that is only numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -65,22 +66,39 @@ class TreeEnsemble:
     def n_classes(self) -> int:
         return len(self.baseline)
 
+    @cached_property
+    def _flat(self) -> tuple[np.ndarray, ...]:
+        """Nodes as flat arrays over all trees (node ``t * M + i``) for :meth:`raw`.
+
+        ``child[2 * n]`` is the left and ``child[2 * n + 1]`` the right child
+        (flat indices); a leaf is its own child, so a walk of ``depth`` steps
+        ends on every tree's leaf with no test for leaves.
+        """
+        t, m = self.feature.shape
+        base = (np.arange(t) * m)[:, None]
+        me = base + np.arange(m)
+        left = np.where(self.leaf, me, base + self.left)
+        right = np.where(self.leaf, me, base + self.right)
+        child = np.stack([left.ravel(), right.ravel()], axis=1).ravel()
+        return (self.feature.ravel().astype(np.intp), self.threshold.ravel(), child.astype(np.intp),
+                ~self.missing_left.ravel(), self.value.ravel(), base.ravel())  # fmt: skip
+
     def raw(self, X: np.ndarray) -> np.ndarray:
         """Raw scores (N, n_classes) of rows X (N, F)."""
         X = np.asarray(X, dtype=np.float64)
-        n_trees = len(self.feature)
-        trees = np.arange(n_trees)
-        node = np.zeros((len(X), n_trees), dtype=np.int64)  # -> (N, T)
-        rows = np.arange(len(X))[:, None]
+        feature, threshold, child, missing_right, value, roots = self._flat
+        n, f = X.shape
+        offset = (np.arange(n) * f)[:, None]
+        node = roots + np.zeros_like(offset)  # -> (N, T)
+        flat_x = X.ravel()
+        has_nan = bool(np.isnan(flat_x).any())
         for _ in range(self.depth):
-            f = self.feature[trees, node]
-            x = X[rows, f]
-            go_left = np.where(np.isnan(x), self.missing_left[trees, node],
-                               x <= self.threshold[trees, node])  # fmt: skip
-            nxt = np.where(go_left, self.left[trees, node], self.right[trees, node])
-            node = np.where(self.leaf[trees, node], node, nxt)
-        leaf_values = self.value[trees, node]  # -> (N, T)
-        per_class = leaf_values.reshape(len(X), -1, self.n_classes).sum(axis=1)
+            x = flat_x.take(feature.take(node) + offset)
+            go_right = x > threshold.take(node)  # x <= threshold goes left
+            if has_nan:
+                go_right = np.where(np.isnan(x), missing_right[node], go_right)
+            node = child.take(2 * node + go_right)
+        per_class = value.take(node).reshape(n, -1, self.n_classes).sum(axis=1)
         return per_class + self.baseline
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
