@@ -77,9 +77,10 @@ class WindowOptions:
             raise ConfigError(f"window classifier: learning_rate must be in (0, 1], "
                               f"got {self.learning_rate}")  # fmt: skip
         c = self.context
-        if c.window < 1 or c.delta < 1 or c.recent < 1 or c.close_m <= 0:
+        if c.window < 1 or c.delta < 1 or c.recent < 1 or c.close_m <= 0 or c.long_window < 0:
             raise ConfigError(f"window classifier: context window, delta and recent must be at "
-                              f"least 1 frame and close_m positive, got {c}")  # fmt: skip
+                              f"least 1 frame, long_window 0 or more and close_m positive, "
+                              f"got {c}")  # fmt: skip
 
 
 @dataclass
@@ -90,17 +91,22 @@ class WindowClassifier:
     components: np.ndarray  # (K, 1714) float32
     trees: TreeEnsemble
     options: WindowOptions
+    _components64: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # converted once: base rows project in float64 (see sayhi.models._context)
+        self._components64 = self.components.astype(np.float64)
 
     def state(self) -> ContextState:
         """A fresh streaming feature state for one visitor."""
         return ContextState(len(self.components), self.options.context)
 
     def base(self, row: np.ndarray) -> np.ndarray:
-        return base_rows(row, self.mean, self.components)[0]
+        return base_rows(row, self.mean, self._components64)[0]
 
     def features(self, x: np.ndarray) -> np.ndarray:
         """Feature vectors (N, F) of one whole interaction (as the stream computes them)."""
-        return context_features(x, self.mean, self.components, self.options.context)
+        return context_features(x, self.mean, self._components64, self.options.context)
 
     def scores(self, x: np.ndarray) -> np.ndarray:
         """Class probabilities (N, 3) of one whole interaction's rows (N, 1714)."""
@@ -169,7 +175,8 @@ def options_to_json(options: WindowOptions) -> dict:
 
 def options_from_json(raw: dict) -> WindowOptions:
     try:
-        ctx = ContextOptions(**raw.get("context", {}))
+        # folders written before the long-window features have none
+        ctx = ContextOptions(**{"long_window": 0, **raw.get("context", {})})
         return WindowOptions(**{**raw, "context": ctx})
     except TypeError as exc:
         raise ModelError(f"window classifier options are not valid ({exc})") from exc
