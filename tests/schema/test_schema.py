@@ -59,3 +59,23 @@ def test_distance_proxy_falls_with_body_size_and_is_far_when_nobody_is_seen():
     assert d[1, 0] == pytest.approx(1.0, rel=1e-5)
     assert d[0, 3] == pytest.approx(2.0, rel=1e-5)  # median over the one part present
     assert d[2].tolist() == [8.0, 8.0, 8.0, 8.0]
+
+
+def test_distance_proxy_is_the_median_of_the_parts_present_row_by_row():
+    rng = np.random.default_rng(0)
+    rows = np.zeros((400, 1714), dtype=np.float32)
+    pose = rows[:, schema.POSE_SLICE].reshape(400, 33, 4)
+    face = rows[:, schema.FACE_SLICE].reshape(400, 468, 3)
+    spots = {11: (0.35, 0.4), 12: (0.65, 0.4), 23: (0.4, 0.8), 24: (0.6, 0.8)}
+    for i, xy in spots.items():  # shoulders and hips (none clipped), each missing in some rows
+        pose[:, i, :2] = (xy + rng.uniform(-0.05, 0.05, (400, 2))) * (rng.random((400, 1)) > 0.3)
+    face[:, 234, :2], face[:, 454, :2] = (0.45, 0.3), (0.55, 0.3)
+    face[rng.random(400) < 0.3] = 0
+    rows[:, schema.POSE_SLICE], rows[:, schema.FACE_SLICE] = pose.reshape(400, -1), face.reshape(400, -1)
+    opts = schema.DistanceOptions()
+    parts = schema.distance_features(rows, opts)[:, :3]
+    absent = parts == opts.max_m
+    expect = [np.median(p[~a]) if (~a).any() else opts.max_m for p, a in zip(parts, absent)]
+    assert np.allclose(schema.distance_m(rows, opts), expect, atol=1e-6)
+    one_by_one = np.concatenate([schema.distance_m(r[None], opts) for r in rows])
+    assert np.array_equal(one_by_one, schema.distance_m(rows, opts))

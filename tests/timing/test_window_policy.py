@@ -45,6 +45,22 @@ def test_exported_trees_give_sklearns_probabilities():
     assert np.allclose(again.predict_proba(Xt), gb.predict_proba(Xt), atol=1e-9)
 
 
+def test_exported_trees_send_missing_values_where_sklearn_does():
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(600, 5))
+    y = np.array(LABELS)[(X[:, 0] > 0).astype(int) + (X[:, 1] > 0.5)]
+    X[rng.random(X.shape) < 0.15] = np.nan
+    gb = HistGradientBoostingClassifier(max_iter=15, max_depth=4).fit(X, y)
+    Xt = rng.normal(size=(80, 5))
+    Xt[rng.random(Xt.shape) < 0.3] = np.nan
+    trees = TreeEnsemble.from_sklearn(gb)
+    assert np.allclose(trees.predict_proba(Xt), gb.predict_proba(Xt), atol=1e-9)
+    one_by_one = np.concatenate([trees.predict_proba(row[None]) for row in Xt])
+    assert np.array_equal(one_by_one, trees.predict_proba(Xt))
+
+
 def test_streaming_steps_equal_the_batch_run(sim, model):
     policy = WindowPolicy(model, CommitRule(min_close_s=0.5, evidence_frames=5, threshold=0.55,
                                             max_wait_s=3.0))  # fmt: skip
