@@ -8,7 +8,10 @@ decision for each, and the ratio. The process pins itself to ONE core
 (``--core``, default the last core it may run on) before numpy loads;
 single-threaded BLAS/OpenMP, torch one thread. ``--pace-ms`` sleeps that
 long between frames (a live loop waits for the next frame; 0: back to
-back). Measured on simulated data when the dataset is simulated.
+back). Beside the wall-clock times it prints each decision's CPU time
+(``time.thread_time``): on a shared core the wall-clock p99 holds the
+other jobs' turns, the CPU time only this process's work. Measured on
+simulated data when the dataset is simulated.
 
     .venv/bin/python benchmarks/policy_latency.py --policy sayhi-demo/policy \\
         --baseline sayhi-demo/model --dataset sayhi-demo/dataset-201-seed0
@@ -39,18 +42,19 @@ import numpy as np  # noqa: E402
 
 
 def _latencies(policy, interactions, frames: int, pace_s: float = 0.0) -> np.ndarray:
+    """(wall, CPU) milliseconds (2, n) per ``step``; CPU time leaves out other jobs' turns."""
     out = []
     for inter in interactions:
         policy.reset()
         for row in inter.features:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             policy.step(row)
-            out.append(time.perf_counter() - t0)
+            out.append((time.perf_counter() - t0, time.thread_time() - c0))
             if pace_s:
                 time.sleep(pace_s)
             if len(out) >= frames:
-                return np.array(out) * 1e3
-    return np.array(out) * 1e3
+                return np.array(out).T * 1e3
+    return np.array(out).T * 1e3
 
 
 def main() -> None:
@@ -76,10 +80,11 @@ def main() -> None:
     for name, folder in (("sayhi policy", args.policy), ("paper's pipeline", args.baseline)):
         pol = load_policy(folder)
         _latencies(pol, test[:1], 50)  # warm-up
-        ms = _latencies(pol, test, args.frames, args.pace_ms / 1e3)
+        ms, cpu = _latencies(pol, test, args.frames, args.pace_ms / 1e3)
         results[name] = ms
         print(f"{name:18s} {len(ms)} frames: median {np.median(ms):.3f} ms, "
-              f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms")
+              f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms "
+              f"(CPU time: median {np.median(cpu):.3f} ms, p99 {np.percentile(cpu, 99):.3f} ms)")
     a, b = results["sayhi policy"], results["paper's pipeline"]
     print(f"ratio (paper's pipeline / sayhi policy): median {np.median(b) / np.median(a):.1f}x, "
           f"p99 {np.percentile(b, 99) / np.percentile(a, 99):.1f}x")

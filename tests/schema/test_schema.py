@@ -71,11 +71,13 @@ def test_distance_proxy_is_the_median_of_the_parts_present_row_by_row():
         pose[:, i, :2] = (xy + rng.uniform(-0.05, 0.05, (400, 2))) * (rng.random((400, 1)) > 0.3)
     face[:, 234, :2], face[:, 454, :2] = (0.45, 0.3), (0.55, 0.3)
     face[rng.random(400) < 0.3] = 0
-    rows[:, schema.POSE_SLICE], rows[:, schema.FACE_SLICE] = pose.reshape(400, -1), face.reshape(400, -1)
+    rows[:, schema.POSE_SLICE] = pose.reshape(400, -1)
+    rows[:, schema.FACE_SLICE] = face.reshape(400, -1)
     opts = schema.DistanceOptions()
     parts = schema.distance_features(rows, opts)[:, :3]
     absent = parts == opts.max_m
-    expect = [np.median(p[~a]) if (~a).any() else opts.max_m for p, a in zip(parts, absent)]
+    expect = [np.median(p[~a]) if (~a).any() else opts.max_m
+              for p, a in zip(parts, absent, strict=True)]  # fmt: skip
     assert np.allclose(schema.distance_m(rows, opts), expect, atol=1e-6)
     one_by_one = np.concatenate([schema.distance_m(r[None], opts) for r in rows])
     assert np.array_equal(one_by_one, schema.distance_m(rows, opts))

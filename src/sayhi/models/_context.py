@@ -37,7 +37,8 @@ from sayhi.schema import (
 )
 from sayhi.schema._distance import DistanceOptions, distance_m
 
-__all__ = ["LOOKING_TURN", "MOUTH_BLENDSHAPES", "ContextOptions", "ContextState", "base_rows", "context_features"]
+__all__ = ["LOOKING_TURN", "MOUTH_BLENDSHAPES", "ContextOptions", "ContextState", "base_rows",
+           "context_features"]  # fmt: skip
 
 MOUTH_BLENDSHAPES = (
     "jawOpen", "mouthClose", "mouthFunnel", "mouthPucker", "mouthLowerDownLeft",
