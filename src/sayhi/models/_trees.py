@@ -18,6 +18,9 @@ from sayhi.errors import ModelError
 
 __all__ = ["TreeEnsemble"]
 
+_NODE = np.dtype([("threshold", "f8"), ("value", "f8"), ("left", "i4"), ("right", "i4"),
+                  ("feature", "i4"), ("missing_right", "i4")])  # fmt: skip
+
 
 @dataclass(frozen=True)
 class TreeEnsemble:
@@ -67,38 +70,41 @@ class TreeEnsemble:
         return len(self.baseline)
 
     @cached_property
-    def _flat(self) -> tuple[np.ndarray, ...]:
-        """Nodes as flat arrays over all trees (node ``t * M + i``) for :meth:`raw`.
+    def _nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """All trees' nodes as one record array (node ``t * M + i``) and the roots, for :meth:`raw`.
 
-        ``child[2 * n]`` is the left and ``child[2 * n + 1]`` the right child
-        (flat indices); a leaf is its own child, so a walk of ``depth`` steps
-        ends on every tree's leaf with no test for leaves.
+        A record holds what a step needs (32 bytes: one cache line serves a
+        visit); ``left`` and ``right`` are flat indices, and a leaf is its
+        own child, so a walk of ``depth`` steps ends on every tree's leaf with
+        no test for leaves.
         """
         t, m = self.feature.shape
         base = (np.arange(t) * m)[:, None]
         me = base + np.arange(m)
-        left = np.where(self.leaf, me, base + self.left)
-        right = np.where(self.leaf, me, base + self.right)
-        child = np.stack([left.ravel(), right.ravel()], axis=1).ravel()
-        return (self.feature.ravel().astype(np.intp), self.threshold.ravel(), child.astype(np.intp),
-                ~self.missing_left.ravel(), self.value.ravel(), base.ravel())  # fmt: skip
+        nodes = np.empty(t * m, dtype=_NODE)
+        nodes["threshold"], nodes["value"] = self.threshold.ravel(), self.value.ravel()
+        nodes["left"] = np.where(self.leaf, me, base + self.left).ravel()
+        nodes["right"] = np.where(self.leaf, me, base + self.right).ravel()
+        nodes["feature"], nodes["missing_right"] = self.feature.ravel(), ~self.missing_left.ravel()
+        return nodes, base.ravel()
 
     def raw(self, X: np.ndarray) -> np.ndarray:
         """Raw scores (N, n_classes) of rows X (N, F)."""
         X = np.asarray(X, dtype=np.float64)
-        feature, threshold, child, missing_right, value, roots = self._flat
+        nodes, roots = self._nodes
         n, f = X.shape
         offset = (np.arange(n) * f)[:, None]
         node = roots + np.zeros_like(offset)  # -> (N, T)
         flat_x = X.ravel()
         has_nan = bool(np.isnan(flat_x).any())
         for _ in range(self.depth):
-            x = flat_x.take(feature.take(node) + offset)
-            go_right = x > threshold.take(node)  # x <= threshold goes left
+            at = nodes.take(node)
+            x = flat_x.take(at["feature"] + offset)
+            go_right = x > at["threshold"]  # x <= threshold goes left
             if has_nan:
-                go_right = np.where(np.isnan(x), missing_right[node], go_right)
-            node = child.take(2 * node + go_right)
-        per_class = value.take(node).reshape(n, -1, self.n_classes).sum(axis=1)
+                go_right = np.where(np.isnan(x), at["missing_right"].astype(bool), go_right)
+            node = np.where(go_right, at["right"], at["left"])
+        per_class = nodes.take(node)["value"].reshape(n, -1, self.n_classes).sum(axis=1)
         return per_class + self.baseline
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
