@@ -20,15 +20,17 @@ simulated data when the dataset is simulated.
 from __future__ import annotations
 
 import os
-import sys
 
 
 def _pin() -> int:
     """Pin this process to one core (``--core N`` or the last allowed one) before numpy loads."""
-    allowed = sorted(os.sched_getaffinity(0))
-    core = int(sys.argv[sys.argv.index("--core") + 1]) if "--core" in sys.argv else allowed[-1]
-    os.sched_setaffinity(0, {core})
-    return core
+    import argparse
+
+    core = argparse.ArgumentParser(add_help=False)
+    core.add_argument("--core", type=int)
+    chosen = core.parse_known_args()[0].core
+    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1] if chosen is None else chosen})
+    return next(iter(os.sched_getaffinity(0)))
 
 
 CORE = _pin()
