@@ -10,12 +10,16 @@ per-call overhead on one row, and a storage format that is only numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from sayhi.errors import ModelError
 
 __all__ = ["TreeEnsemble"]
+
+_NODE = np.dtype([("threshold", "f8"), ("value", "f8"), ("left", "i4"), ("right", "i4"),
+                  ("feature", "i4"), ("missing_right", "i4")])  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -65,22 +69,42 @@ class TreeEnsemble:
     def n_classes(self) -> int:
         return len(self.baseline)
 
+    @cached_property
+    def _nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """All trees' nodes as one record array (node ``t * M + i``) and the roots, for :meth:`raw`.
+
+        A record holds what a step needs (32 bytes: one cache line serves a
+        visit); ``left`` and ``right`` are flat indices, and a leaf is its
+        own child, so a walk of ``depth`` steps ends on every tree's leaf with
+        no test for leaves.
+        """
+        t, m = self.feature.shape
+        base = (np.arange(t) * m)[:, None]
+        me = base + np.arange(m)
+        nodes = np.empty(t * m, dtype=_NODE)
+        nodes["threshold"], nodes["value"] = self.threshold.ravel(), self.value.ravel()
+        nodes["left"] = np.where(self.leaf, me, base + self.left).ravel()
+        nodes["right"] = np.where(self.leaf, me, base + self.right).ravel()
+        nodes["feature"], nodes["missing_right"] = self.feature.ravel(), ~self.missing_left.ravel()
+        return nodes, base.ravel()
+
     def raw(self, X: np.ndarray) -> np.ndarray:
         """Raw scores (N, n_classes) of rows X (N, F)."""
         X = np.asarray(X, dtype=np.float64)
-        n_trees = len(self.feature)
-        trees = np.arange(n_trees)
-        node = np.zeros((len(X), n_trees), dtype=np.int64)  # -> (N, T)
-        rows = np.arange(len(X))[:, None]
+        nodes, roots = self._nodes
+        n, f = X.shape
+        offset = (np.arange(n) * f)[:, None]
+        node = roots + np.zeros_like(offset)  # -> (N, T)
+        flat_x = X.ravel()
+        has_nan = bool(np.isnan(flat_x).any())
         for _ in range(self.depth):
-            f = self.feature[trees, node]
-            x = X[rows, f]
-            go_left = np.where(np.isnan(x), self.missing_left[trees, node],
-                               x <= self.threshold[trees, node])  # fmt: skip
-            nxt = np.where(go_left, self.left[trees, node], self.right[trees, node])
-            node = np.where(self.leaf[trees, node], node, nxt)
-        leaf_values = self.value[trees, node]  # -> (N, T)
-        per_class = leaf_values.reshape(len(X), -1, self.n_classes).sum(axis=1)
+            at = nodes.take(node)
+            x = flat_x.take(at["feature"] + offset)
+            go_right = x > at["threshold"]  # x <= threshold goes left
+            if has_nan:
+                go_right = np.where(np.isnan(x), at["missing_right"].astype(bool), go_right)
+            node = np.where(go_right, at["right"], at["left"])
+        per_class = nodes.take(node)["value"].reshape(n, -1, self.n_classes).sum(axis=1)
         return per_class + self.baseline
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
