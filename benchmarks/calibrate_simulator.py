@@ -8,7 +8,7 @@ fits the paper's SVC (C=1, gamma='scale', balanced) on every ``--step``-th
 training frame and prints test accuracy and recall per class, for a few
 separations and seeds (all on SIMULATED data).
 
-    python benchmarks/calibrate_simulator.py --separation 0.3 0.4 0.5 --seeds 0 1
+    python benchmarks/calibrate_simulator.py --separation 0.6 0.8 1.0 --seeds 0 1
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from sayhi.simulate import Behaviour, SimulationOptions, simulate
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--separation", type=float, nargs="+", default=[0.4])
+    ap.add_argument("--separation", type=float, nargs="+", default=[Behaviour().separation])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--step", type=int, default=3)
     ap.add_argument("--tell-share", type=float, default=Behaviour().tell_share)
