@@ -27,10 +27,16 @@ ROW = np.zeros(N_FEATURES, dtype=np.float32)
 
 
 class ScriptedPolicy:
-    """Says the actions it is given, one per frame, then the last one forever."""
+    """Says the actions it is given, one per frame, then the last one forever.
 
-    def __init__(self, actions):
+    Its scores favour its action, or (``scores_say``) another one: the
+    station must act on the action, never on the scores.
+    """
+
+    def __init__(self, actions, scores_say=None, decides_greeting=False):
         self.actions = list(actions)
+        self.scores_say = scores_say
+        self.decides_greeting = decides_greeting
         self.k = 0
         self.resets = 0
 
@@ -43,7 +49,7 @@ class ScriptedPolicy:
         a = self.actions[min(self.k, len(self.actions) - 1)]
         self.k += 1
         scores = np.full(3, 0.1)
-        scores[LABELS.index(a)] = 0.8
+        scores[LABELS.index(self.scores_say or a)] = 0.8
         return Decision(a, scores, self.k - 1, self.k > 10)
 
 
@@ -80,9 +86,9 @@ class Driver:
         ]
 
 
-def _station(actions, **opts):
-    opts.setdefault("commit", Smoothing(min_dwell=3))
-    return Station(ScriptedPolicy(actions), constant_greeter("Hallo!"), StationOptions(**opts))
+def _station(actions, policy=None, **opts):
+    policy = policy or ScriptedPolicy(actions)
+    return Station(policy, constant_greeter("Hallo!"), StationOptions(**opts))
 
 
 def test_nothing_is_recorded_before_consent_and_the_reminder_comes_once_per_interval():
@@ -113,9 +119,9 @@ def test_consent_from_the_back_end_opens_a_session_that_records_every_decision()
     assert len(decisions) == 10 and [r.data["frame"] for r in decisions] == list(range(10))
     assert all(r.session_id == "s-1" for r in d.records() if r.type != "state" or
                r.data["state"] != "waiting_consent")  # fmt: skip
-    # the commit rule starts from wait: speak from frame 5 on, 3 frames to win -> frame 7
+    # the station greets on the policy's first speak (its commit rule is the policy's)
     commit = d.records("commit")
-    assert [(c.data["action"], c.data["frame"]) for c in commit] == [("greet", 7)]
+    assert [(c.data["action"], c.data["frame"]) for c in commit] == [("greet", 5)]
     assert d.robot("say")[0][1].args == ("Hallo!", "de")
     assert d.records("greeting")[0].data["opener"] == "robot"
 
@@ -130,8 +136,8 @@ def test_a_409_from_the_back_end_keeps_the_station_waiting():
     assert BackendCall("presence", {"present": True}) in out  # asks again
 
 
-def _in_session(actions, **opts):
-    d = Driver(_station(actions, consent="always", **opts))
+def _in_session(actions, policy=None, **opts):
+    d = Driver(_station(actions, policy, consent="always", **opts))
     out = d.run(3)
     assert BackendCall("start_session", {"give_consent": True}) in out
     d.tick(replies=[Reply("start_session", True, {"session_id": "s-1"})])
@@ -262,3 +268,71 @@ def test_a_session_that_opens_after_the_person_left_is_ended_at_once():
         "session_end",
     ]
     assert d.st.session_id is None and d.st.ended == [("s-9", "person_lost")]
+
+
+def test_the_station_acts_on_the_policy_s_action_not_on_its_scores():
+    policy = ScriptedPolicy(["wait"] * 10 + ["listen"], scores_say="speak")
+    d = _in_session([], policy)
+    d.run(30, events=[])
+    assert d.robot("say") == [] and d.records("greeting") == []
+    assert [(c.data["action"], c.data["frame"]) for c in d.records("commit")] == [("listen", 10)]
+    decided = [r.data for r in d.records("timing_decision")]
+    assert [x["action"] for x in decided] == [x["policy_action"] for x in decided]
+    assert [x["action"] for x in decided] == ["wait"] * 10 + ["listen"] * 20
+    assert all(max(x["scores"], key=x["scores"].get) == "speak" for x in decided)
+
+
+def test_a_policy_that_decides_the_greeting_is_not_greeted_over_by_the_listen_timeout():
+    actions = ["wait"] * 2 + ["listen"] * 60 + ["speak"]  # listens 6 s, then greets
+    d = _in_session([], ScriptedPolicy(actions, decides_greeting=True), listen_timeout_s=2.0)
+    d.run(80)
+    commits = [(c.data["action"], c.data["frame"], c.data["why"]) for c in d.records("commit")]
+    assert commits == [("listen", 2, "policy"), ("greet", 62, "policy")]
+    # a policy that does not decide it (the paper's pipeline) is greeted after 2 s of silence
+    d = _in_session([], ScriptedPolicy(actions), listen_timeout_s=2.0)
+    d.run(80)
+    commits = [(c.data["action"], c.data["frame"], c.data["why"]) for c in d.records("commit")]
+    assert commits == [("listen", 2, "policy"), ("greet", 22, "listen_timeout")]
+
+
+def test_under_the_listen_condition_the_listen_timeout_applies_to_any_policy():
+    policy = ScriptedPolicy(["wait"] * 2 + ["listen"] * 10 + ["speak"], decides_greeting=True)
+    d = Driver(_station([], policy, consent="server", listen_timeout_s=2.0))
+    d.run(3)
+    d.tick(replies=[Reply("presence", True, {"action": "listen"})])
+    d.tick(replies=[Reply("start_session", True, {"session_id": "s", "condition": "listen"})])
+    d.run(40)
+    commits = [(c.data["action"], c.data["why"]) for c in d.records("commit")]
+    assert commits == [("listen", "policy"), ("greet", "listen_timeout")]
+    decided = [r.data for r in d.records("timing_decision")]
+    assert decided[20]["policy_action"] == "speak" and decided[20]["action"] == "listen"
+
+
+class _ScriptedScorer:
+    """The paper's pipeline's action scorer, scripted: one scored row per step (L = T = 1)."""
+
+    def __init__(self, script):
+        self.script, self.k = list(script), 0
+
+    def __call__(self, rows):
+        a = self.script[min(self.k, len(self.script) - 1)]
+        self.k += len(rows)
+        scores = np.full((len(rows), 3), 0.1)
+        scores[:, LABELS.index(a)] = 0.8
+        return scores
+
+
+def test_the_paper_s_pipeline_keeps_its_dwell_inside_the_policy():
+    from sayhi.models import ZeroVelocityForecaster
+    from sayhi.timing import TimingClassifier
+
+    forecaster = ZeroVelocityForecaster(1, 1).fit([np.zeros((4, N_FEATURES), np.float32)])
+    # a flickering speak (2 frames, at the start and later) never wins a dwell of 3
+    script = ["speak"] * 2 + ["wait"] * 5 + ["speak"] * 2 + ["wait"] * 5 + ["speak"] * 3
+    policy = TimingClassifier(forecaster, _ScriptedScorer(script), Smoothing(min_dwell=3))
+    d = _in_session([], policy)
+    d.run(25)
+    assert [(c.data["action"], c.data["frame"]) for c in d.records("commit")] == [("greet", 16)]
+    decided = [r.data for r in d.records("timing_decision")]
+    assert [x["action"] for x in decided[:16]] == ["wait"] * 16
+    assert max(decided[0]["scores"], key=decided[0]["scores"].get) == "speak"

@@ -61,11 +61,13 @@ def run(
     ),  # fmt: skip
     locale: str = typer.Option(_S.locale, help="Language the robot opens in (de, en)."),
     min_dwell: int = typer.Option(
-        LIVE_SMOOTHING.min_dwell, help="Commit rule: frames a new action must win in a row."
-    ),
+        None, help=f"Paper's pipeline only: frames a new action must win in a row (default "
+        f"{LIVE_SMOOTHING.min_dwell}). A window policy's own commit rule decides: ignored there."
+    ),  # fmt: skip
     hysteresis: float = typer.Option(
-        LIVE_SMOOTHING.hysteresis, help="Commit rule: score margin to switch action."
-    ),
+        None, help=f"Paper's pipeline only: score margin to switch action (default "
+        f"{LIVE_SMOOTHING.hysteresis}). Ignored for a window policy."
+    ),  # fmt: skip
     presence: str = typer.Option(
         _default("presence"), help="auto (HOG, then MediaPipe pose), hog, mediapipe, yolo."
     ),  # fmt: skip
@@ -80,7 +82,8 @@ def run(
         _S.lost_after_s, help="Seconds without a person that end a session."
     ),  # fmt: skip
     listen_timeout: float = typer.Option(
-        _S.listen_timeout_s, help="Greet after listening this long in silence."
+        _S.listen_timeout_s, help="Paper's pipeline: greet after listening this long in silence "
+        "(a window policy's commit rule holds its own deadline)."
     ),  # fmt: skip
     session_timeout: float = typer.Option(_S.session_timeout_s, help="Longest session, seconds."),
     retention_days: float = typer.Option(
@@ -106,11 +109,14 @@ def run(
     st = StationOptions(station_id=station, consent=consent, locale=locale,
                         reminder_text=reminder, reminder_interval_s=reminder_interval,
                         lost_after_s=lost_after, listen_timeout_s=listen_timeout,
-                        session_timeout_s=session_timeout,
-                        commit=Smoothing(min_dwell, hysteresis))  # fmt: skip
+                        session_timeout_s=session_timeout)  # fmt: skip
+    smoothing = None
+    if min_dwell is not None or hysteresis is not None:
+        smoothing = Smoothing(LIVE_SMOOTHING.min_dwell if min_dwell is None else min_dwell,
+                              LIVE_SMOOTHING.hysteresis if hysteresis is None else hysteresis)
     opts = LaunchOptions(model=model, camera=camera, video=video, replay=replay,
-                         interactions=tuple(interaction or ()),
-        split=split, robot=robot, server=server,
+                         interactions=tuple(interaction or ()), split=split,
+                         policy_smoothing=smoothing, robot=robot, server=server,
                          robot_key=robot_key, realtime=realtime, log=log,
                          presence=presence,
                          yolo_weights=yolo_weights, record_video=record_video,

@@ -20,11 +20,13 @@ from sayhi.timing import Smoothing
 
 __all__ = ["LIVE_SMOOTHING", "LaunchOptions", "build_loop"]
 
-#: The live commit rule (the station's default): a new action must win 8 frames
-#: in a row (0.8 s). On the demo's simulated test set a dwell of 8 cut collisions
-#: by a quarter and premature greetings by half for 1.3 points of frame
-#: accuracy (README, event metrics).
-LIVE_SMOOTHING = StationOptions().commit
+#: The live smoothing of the paper's pipeline (``sayhi run``'s default): a new
+#: action must win 8 frames in a row (0.8 s). On the demo's simulated test set a
+#: dwell of 8 cut collisions by a quarter and premature greetings by half for 1.3
+#: points of frame accuracy (README, event metrics). It goes into the policy
+#: (``load_policy``), so ``sayhi evaluate --min-dwell 8`` scores what the robot
+#: does; a window policy's own commit rule decides instead.
+LIVE_SMOOTHING = Smoothing(min_dwell=8)
 
 
 @dataclass(frozen=True)
@@ -42,8 +44,9 @@ class LaunchOptions:
     model : Path
         A model folder (``load_policy``).
     policy_smoothing : Smoothing, optional
-        Smoothing inside a timing model (None: none; the station's commit
-        rule, ``station.commit``, is the one that acts).
+        The paper's pipeline's smoothing, which decides its action (None:
+        :data:`LIVE_SMOOTHING`). A window policy's commit rule decides its
+        own: a smoothing given for one is ignored, with a notice.
     robot : str
         ``console``, ``console:SCRIPT``, ``furhat-remote://HOST[:PORT]``, ``furhat-realtime://HOST[:PORT]``.
     server, robot_key : str, optional
@@ -110,6 +113,18 @@ def _source(o: LaunchOptions):
                                 realtime=bool(o.realtime))  # fmt: skip
 
 
+def _policy(o: LaunchOptions, notice):
+    """The model folder's policy; the smoothing goes into the paper's pipeline (only)."""
+    from sayhi.timing import load_policy
+
+    smoothing = LIVE_SMOOTHING if o.policy_smoothing is None else o.policy_smoothing
+    policy = load_policy(o.model, smoothing)
+    if o.policy_smoothing is not None and getattr(policy, "smoothing", None) != smoothing:
+        notice(f"--min-dwell/--hysteresis ignored: {type(policy).__name__}'s own commit rule "
+               "decides (they apply to the paper's pipeline)")  # fmt: skip
+    return policy
+
+
 def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
                robot_options: dict | None = None) -> LiveLoop:  # fmt: skip
     """A :class:`LiveLoop` for ``o`` (robot: an already built one, e.g. in tests).
@@ -123,9 +138,8 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     from sayhi.runtime.backend import HttpBackend, LocalBackend
     from sayhi.runtime.recording import SessionLog, finish_orphans, prune_sessions
     from sayhi.runtime.sources import Features, open_presence
-    from sayhi.timing import load_policy
 
-    policy = load_policy(o.model, o.policy_smoothing)
+    policy = _policy(o, notice)
     source = _source(o)
     clock = Clock(media=not source.realtime)
     if robot is None:

@@ -31,7 +31,6 @@ from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._robot import RobotEvent
 from sayhi.schema import LABELS
-from sayhi.timing import Smoother, Smoothing
 
 __all__ = ["BackendCall", "Record", "Reply", "RobotCall", "Station", "StationOptions", "Tick"]
 
@@ -63,7 +62,10 @@ class StationOptions:
     lost_after_s : float
         Seconds without a person that end a session (or the wait for consent).
     listen_timeout_s : float
-        After committing to listen: greet if the visitor has not spoken by then.
+        After committing to listen: greet if the visitor has not spoken by
+        then; only for a policy that does not decide this itself
+        (``Policy.decides_greeting`` False: the paper's pipeline). A window
+        policy's own deadline decides while it says ``listen``.
     answer_timeout_s : float
         How long to wait for the back-end's answer before the fallback answer.
     dialogue_idle_s : float
@@ -79,10 +81,10 @@ class StationOptions:
         Said, per language, when the back-end gives no answer in time.
     listen_led : tuple of int
         LED colour while listening (idle: off).
-    commit : Smoothing
-        The commit rule on the policy's scores: a new action must win
-        ``min_dwell`` frames in a row (by ``hysteresis``). It starts from
-        ``wait`` at each session, so the first switch needs the dwell too.
+
+    The station acts on the policy's own decision (``Decision.action``): a
+    commit rule or smoothing is the policy's (``sayhi run --min-dwell`` goes
+    into the paper's pipeline via ``load_policy``), never applied twice.
     """
 
     station_id: str = "station-1"
@@ -109,7 +111,6 @@ class StationOptions:
         }
     )
     listen_led: tuple[int, int, int] = (0, 180, 0)
-    commit: Smoothing = Smoothing(min_dwell=8)
 
     def __post_init__(self):
         if self.consent not in ("server", "always"):
@@ -368,8 +369,6 @@ class Station:
         self._n_utt = 0
         self._end_after_speech = False
         self.policy.reset()
-        self._commit = Smoother(self.options.commit)
-        self._commit.current = LABELS.index("wait")  # the robot starts out waiting
         self._set_state("in_session")
         self._record("session_start", t=0.0, station_id=self.options.station_id,
                       condition=condition, at=self._wall.isoformat(),
@@ -379,8 +378,8 @@ class Station:
         if tick.features is not None:
             self._decide(tick.features)
         o = self.options
-        if self._phase == "listening" and not self._user_talking and \
-                self._t - self._committed_at >= o.listen_timeout_s:  # fmt: skip
+        if self._phase == "listening" and not self._user_talking and not self._policy_greets \
+                and self._t - self._committed_at >= o.listen_timeout_s:  # fmt: skip
             self._greet_first("listen_timeout")
         if self._awaiting and self._t - self._awaiting[1] >= o.answer_timeout_s:
             self._awaiting = None
@@ -400,18 +399,25 @@ class Station:
         elif self._opened and not busy and self._t - self._last_activity >= o.dialogue_idle_s:
             self._end("timeout")
 
+    @property
+    def _policy_greets(self) -> bool:
+        """Whether the policy decides when to greet a visitor it listens to (no listen timeout).
+
+        Not under an experiment condition: that overrides the policy's ``speak``.
+        """
+        overridden = self.condition in ("greet", "listen")
+        return bool(getattr(self.policy, "decides_greeting", False)) and not overridden
+
     def _decide(self, features: np.ndarray) -> None:
         d = self.policy.step(features)
-        action = LABELS[self._commit.update(np.asarray(d.scores))]
+        action = d.action
+        if self.condition in ("greet", "listen") and action != "wait":
+            action = "speak" if self.condition == "greet" else "listen"  # the experiment's
         self._record("timing_decision", frame=self._frame, t=self._rel(), action=action,
                      policy_action=d.action,
                      scores={k: round(float(s), 4) for k, s in zip(LABELS, d.scores, strict=True)},
                      forecasted=bool(d.forecasted))  # fmt: skip
         self._frame += 1
-        if self.condition in ("greet", "listen") and action != "wait":
-            action = (
-                "speak" if self.condition == "greet" else "listen"
-            )  # the experiment's condition
         if self._phase == "timing" and action == "listen":
             self._start_listening("policy")
         elif self._phase in ("timing", "listening") and action == "speak":

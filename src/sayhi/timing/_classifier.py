@@ -84,6 +84,9 @@ class TimingClassifier:
         How the T forecast frames' scores make one decision.
     """
 
+    #: it does not decide when to greet a visitor it listens to (the station's listen timeout)
+    decides_greeting = False
+
     def __init__(self, forecaster, scorer, smoothing: Smoothing = Smoothing(),
                  aggregate: str = "mean"):  # fmt: skip
         if aggregate not in ("mean", "last"):

@@ -30,7 +30,24 @@ __all__ = ["Policy", "load_policy", "policy_kinds", "register_policy_loader"]
 
 @runtime_checkable
 class Policy(Protocol):
-    """Frames in, the robot's action out (see the module docstring)."""
+    """Frames in, the robot's action out (see the module docstring).
+
+    The robot acts on ``Decision.action`` as it is: whatever commit rule or
+    smoothing a policy has is inside it, so a live run does what the
+    evaluation (``sayhi.evaluate.policy_runs``) scores.
+
+    Attributes
+    ----------
+    decides_greeting : bool
+        True for a policy that decides itself when to greet a visitor it
+        listens to (its own deadline: :class:`~sayhi.timing.WindowPolicy`):
+        the station then greets only when it says ``speak``. False (the
+        paper's pipeline, and any policy without the attribute): after
+        committing to listen, the station greets on its own after
+        ``StationOptions.listen_timeout_s`` of silence.
+    """
+
+    decides_greeting: bool = False
 
     def reset(self) -> None:
         """Forget the current visitor."""

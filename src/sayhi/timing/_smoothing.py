@@ -7,6 +7,10 @@ the current action until another class has (a) beaten it by at least
 ``Smoothing()`` (dwell 1, hysteresis 0) is the identity: the paper's
 protocol. Smoothing only post-processes scores, so it is tuned without
 retraining any model.
+
+The smoother starts each interaction from ``wait`` (the robot starts out
+waiting), so with a dwell the very first frames cannot switch it to ``speak``
+either; without smoothing this is the same as the plain argmax.
 """
 
 from __future__ import annotations
@@ -16,8 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sayhi.errors import ConfigError
+from sayhi.schema import LABELS
 
 __all__ = ["Smoothing", "Smoother", "smooth"]
+
+_WAIT = LABELS.index("wait")
 
 
 @dataclass(frozen=True)
@@ -54,16 +61,14 @@ class Smoother:
         self.reset()
 
     def reset(self) -> None:
-        self.current: int | None = None
+        """Start a new interaction from ``wait``."""
+        self.current = _WAIT
         self._candidate: int | None = None
         self._count = 0
 
     def update(self, scores: np.ndarray) -> int:
         """Feed one frame's class scores; return the index of the action to take."""
         best = int(np.argmax(scores))
-        if self.current is None:
-            self.current = best
-            return best
         if best == self.current:
             self._candidate, self._count = None, 0
             return self.current

@@ -137,6 +137,9 @@ class WindowPolicy:
     rule : CommitRule
     """
 
+    #: its commit rule holds the greeting deadline: the station greets only on its ``speak``
+    decides_greeting = True
+
     def __init__(self, classifier, rule: CommitRule = CommitRule()):
         self.classifier = classifier
         self.rule = rule
