@@ -84,9 +84,12 @@ def base_rows(x: np.ndarray, mean: np.ndarray, components: np.ndarray,
               distance: DistanceOptions = DistanceOptions()) -> np.ndarray:  # fmt: skip
     """Base rows (N, K + 16 + 6) of feature rows (N, 1714); PCA ``components`` (K, 1714)."""
     x = np.asarray(x, dtype=np.float32).reshape(-1, N_FEATURES)
-    # float64: a row alone and the same row in a batch must project to the
-    # same value (a tree threshold can fall between two float32 roundings)
-    pca = (x.astype(np.float64) - mean) @ components.T.astype(np.float64)  # -> (N, K)
+    # a row alone and the same row in a batch must project to the same bits (a
+    # tree threshold can fall between the two; a batched matrix product sums in
+    # another order): one matrix-vector product per row, in float64
+    comps = components.astype(np.float64)
+    centered = x.astype(np.float64) - mean
+    pca = np.array([comps @ row for row in centered]).reshape(len(x), len(comps))  # -> (N, K)
     face = (x[:, FACE_SLICE] != 0).any(axis=1)
     pose = (x[:, POSE_SLICE] != 0).any(axis=1)
     hands = (x[:, LEFT_HAND_SLICE] != 0).any(axis=1) | (x[:, RIGHT_HAND_SLICE] != 0).any(axis=1)
