@@ -79,7 +79,8 @@ def load_policy(folder: str | os.PathLike, smoothing: Smoothing | None = None) -
         A model folder written by ``sayhi train``.
     smoothing
         Overrides the smoothing of a timing model (None: the folder's own, or
-        none for the paper's protocol).
+        none for the paper's protocol); it decides that policy's action. A
+        window policy decides with its folder's commit rule: ignored.
 
     Raises
     ------
