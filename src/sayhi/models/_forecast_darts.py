@@ -8,6 +8,7 @@ prediction nor loading a saved model needs it.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import tempfile
 import time
@@ -54,17 +55,25 @@ def fit_block_rnn(
     max_samples_per_ts: int | None,
     n_threads: int | None,
     show_progress: bool,
+    masked_loss: bool = False,
+    deltas: bool = False,
 ) -> DartsFit:
     """Train darts' ``BlockRNNModel`` on float32 arrays of shape (N_i, C).
 
     No scaling: the features are already in about [0, 1], and the paper did
     none. Checkpoints, loggers and the work folder are switched off or sent to
     a temporary folder, so training leaves nothing in the working directory.
+    ``masked_loss`` trains with :class:`MaskedMSELoss` (darts' ``loss_fn``);
+    ``deltas`` with :func:`delta_module` as darts' ``model`` (a custom
+    block-RNN module whose output is added to the last input frame).
     """
     with _quiet(), _torch_threads(n_threads):
         from darts import TimeSeries
         from darts.models import BlockRNNModel
         from pytorch_lightning.callbacks import Callback
+        from torch import nn
+
+        from sayhi.models._forecast_net import MaskedMSELoss
 
         class _History(Callback):
             def __init__(self) -> None:
@@ -96,7 +105,8 @@ def fit_block_rnn(
             darts_model = BlockRNNModel(
                 input_chunk_length=input_chunk_length,
                 output_chunk_length=output_chunk_length,
-                model=model,
+                model=delta_module(model) if deltas else model,
+                loss_fn=MaskedMSELoss() if masked_loss else nn.MSELoss(),  # darts' default
                 hidden_dim=hidden_dim,
                 n_rnn_layers=n_rnn_layers,
                 hidden_fc_sizes=list(hidden_fc_sizes) or None,
@@ -135,6 +145,36 @@ def fit_block_rnn(
         if k.startswith(("rnn.", "up_sampler.", "fc."))
     }
     return DartsFit(darts_model, state, history.train, history.val, history.seconds)
+
+
+@functools.cache
+def delta_module(rnn: str) -> type:
+    """darts' block-RNN module for ``rnn`` whose network forecasts changes.
+
+    Its forward is darts' own, followed by
+    :func:`sayhi.models._forecast_net.from_deltas` with the last input
+    frame, the same step :class:`BlockRNNNet` takes with ``deltas=True``; its
+    parameters are darts' own, so the trained state dict still loads into
+    :class:`BlockRNNNet`. darts takes a custom module as a subclass of
+    ``CustomBlockRNNModule`` (the class, not an instance) that it builds with
+    no ``name``; one class per RNN kind carries it.
+    """
+    from darts.models.forecasting.block_rnn_model import _BlockRNNModule
+
+    from sayhi.models._forecast_net import from_deltas
+
+    class DeltaBlockRNNModule(_BlockRNNModule):
+        def __init__(self, **kwargs) -> None:
+            super().__init__(name=rnn, **kwargs)
+
+        def forward(self, x_in):
+            out = super().forward(x_in)
+            # (B, 1, C, 1): the last input frame, against (B, T, C, 1) predictions
+            last = x_in.past_target[:, -1:, :, None]
+            return out.replace(prediction=from_deltas(last, out.prediction))
+
+    DeltaBlockRNNModule.__qualname__ = DeltaBlockRNNModule.__name__ = f"Delta{rnn}Module"
+    return DeltaBlockRNNModule
 
 
 @contextlib.contextmanager

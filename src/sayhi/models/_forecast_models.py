@@ -232,6 +232,17 @@ class BlockRNNForecaster(Forecaster):
         made epochs up to ten times slower (see docs/forecast.md).
     show_progress : bool
         Show Lightning's progress bar while training.
+    masked_loss : bool
+        Train on the MSE over the detected target entries only
+        (:class:`~sayhi.models._forecast_net.MaskedMSELoss`): an exact 0 in a
+        target row (a part not detected, a landmark below visibility 0.5) is
+        not a position to forecast. False: darts' plain MSE (the paper's).
+    deltas : bool
+        The network forecasts the change from the last input frame; the
+        forecast is that frame plus the change, except that an entry that is
+        0 in the last input frame is forecast as 0 (the part stays
+        undetected; :func:`~sayhi.models._forecast_net.from_deltas`).
+        False: the network forecasts the rows (the paper's).
 
     Attributes
     ----------
@@ -241,7 +252,8 @@ class BlockRNNForecaster(Forecaster):
         The darts model it was copied from (``None`` after loading a folder).
     n_features_in_ : int
     train_loss_, val_loss_ : list of float
-        Mean training (validation) MSE after each epoch.
+        Mean training (validation) loss after each epoch (the masked MSE
+        with ``masked_loss``).
     epoch_seconds_ : list of float
         Wall time of each epoch (``fit_seconds_`` adds darts' set-up).
     n_train_windows_ : int
@@ -267,6 +279,8 @@ class BlockRNNForecaster(Forecaster):
         max_samples_per_ts: int | None = None,
         n_threads: int | None = 1,
         show_progress: bool = False,
+        masked_loss: bool = False,
+        deltas: bool = False,
     ):
         self.input_chunk_length = input_chunk_length
         self.output_chunk_length = output_chunk_length
@@ -282,6 +296,8 @@ class BlockRNNForecaster(Forecaster):
         self.max_samples_per_ts = max_samples_per_ts
         self.n_threads = n_threads
         self.show_progress = show_progress
+        self.masked_loss = masked_loss
+        self.deltas = deltas
 
     def network_config(self, n_features: int) -> dict:
         """Arguments of :class:`BlockRNNNet` for this forecaster and C features."""
@@ -294,6 +310,7 @@ class BlockRNNForecaster(Forecaster):
             "n_rnn_layers": int(self.n_rnn_layers),
             "hidden_fc_sizes": tuple(int(s) for s in self.hidden_fc_sizes),
             "dropout": float(self.dropout),
+            "deltas": bool(self.deltas),
         }
 
     def _check_params(self) -> None:
@@ -350,6 +367,8 @@ class BlockRNNForecaster(Forecaster):
             max_samples_per_ts=self.max_samples_per_ts,
             n_threads=self.n_threads,
             show_progress=self.show_progress,
+            masked_loss=bool(self.masked_loss),
+            deltas=bool(self.deltas),
         )
         network = BlockRNNNet(**self.network_config(train[0].shape[1]))
         network.load_state_dict(fitted.state_dict, strict=True)

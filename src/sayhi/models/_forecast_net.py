@@ -9,6 +9,11 @@ sayhi uses: target only (no covariates), no likelihood, no reversible
 instance norm. Its parameter names are darts' own, so darts' state dict loads
 into it unchanged, and loading a saved model never needs darts.
 
+Two training options live here too, torch-only, so that training (darts) and
+prediction (this module) share one definition: :func:`from_deltas` (a network
+that forecasts the change from the last input frame) and
+:class:`MaskedMSELoss` (a loss that ignores undetected target entries).
+
 Shape legend: B batch, L input length, T output length (horizon),
 C features (target components), H hidden size.
 """
@@ -20,9 +25,38 @@ from torch import nn
 
 from sayhi.errors import ConfigError
 
-__all__ = ["BlockRNNNet", "RNN_KINDS"]
+__all__ = ["BlockRNNNet", "MaskedMSELoss", "RNN_KINDS", "from_deltas"]
 
 RNN_KINDS = ("RNN", "LSTM", "GRU")
+
+
+def from_deltas(last: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """Forecast rows from forecast changes: ``last + delta``, 0 where ``last`` is 0.
+
+    ``last`` is the last input frame, (B, 1, C[, 1]); ``delta`` the network's
+    output, (B, T, C[, 1]). An entry that is exactly 0 in the last frame is an
+    undetected part (or a landmark below visibility 0.5): its forecast is 0,
+    the part stays undetected, as repeating the last frame would have it (a
+    change from "nothing" means nothing). So the forecast never puts
+    small non-zero values where the action classifier learned that 0 means
+    "not seen".
+    """
+    return torch.where(last != 0, last + delta, torch.zeros_like(delta))
+
+
+class MaskedMSELoss(nn.Module):
+    """Mean squared error over the target entries that are not exactly 0.
+
+    An exact 0 in a target row is an undetected part (MediaPipe found no
+    face or hand, or a landmark's visibility was below 0.5), not a position:
+    the plain MSE would teach the network to forecast the moment a part drops
+    out. Called as darts calls its ``loss_fn``: ``loss(prediction, target)``,
+    both (B, T, C); a batch without any detected entry gives 0.
+    """
+
+    def forward(self, prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        mask = (target != 0).to(prediction.dtype)
+        return (mask * (prediction - target) ** 2).sum() / mask.sum().clamp(min=1.0)
 
 
 class BlockRNNNet(nn.Module):
@@ -47,6 +81,10 @@ class BlockRNNNet(nn.Module):
         Dropout between stacked recurrent layers (only active in training).
     activation : str
         Name of a ``torch.nn`` activation, used between decoder layers.
+    deltas : bool
+        The decoder's output is the change from the last input frame; the
+        forecast is :func:`from_deltas` of it (False: the rows themselves,
+        darts' own module).
     """
 
     def __init__(
@@ -60,6 +98,7 @@ class BlockRNNNet(nn.Module):
         hidden_fc_sizes: tuple[int, ...] = (),
         dropout: float = 0.0,
         activation: str = "ReLU",
+        deltas: bool = False,
     ):
         super().__init__()
         if rnn not in RNN_KINDS:
@@ -67,6 +106,7 @@ class BlockRNNNet(nn.Module):
         self.n_features = n_features
         self.input_chunk_length = input_chunk_length
         self.output_chunk_length = output_chunk_length
+        self.deltas = bool(deltas)
         self.rnn = getattr(nn, rnn)(
             n_features, hidden_dim, n_rnn_layers, batch_first=True, dropout=dropout
         )
@@ -101,4 +141,5 @@ class BlockRNNNet(nn.Module):
         out = self.fc(out)
         # darts views this as (B, T, C, 1) for its single likelihood parameter;
         # without a likelihood that last axis carries nothing. -> (B, T, C)
-        return out.view(batch_size, self.output_chunk_length, self.n_features)
+        out = out.view(batch_size, self.output_chunk_length, self.n_features)
+        return from_deltas(x[:, -1:, :], out) if self.deltas else out
