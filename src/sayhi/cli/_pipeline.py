@@ -104,6 +104,10 @@ def train(
     ),
     epochs: int = typer.Option(_T.epochs, help="BlockRNN epochs (paper: 200)."),
     forecaster: str = typer.Option(_T.forecaster, help="blockrnn, zero or constant (baselines)."),
+    forecast_loss: str = typer.Option(_T.forecast_loss, help="BlockRNN loss: plain (MSE, the "
+                                      "paper's) or masked (undetected target entries ignored)."),
+    forecast_target: str = typer.Option(_T.forecast_target, help="BlockRNN forecasts rows (the "
+                                        "paper's) or deltas (change from the last frame)."),
     action: str = typer.Option(_T.action, help="Action classifier: svc (paper's choice) or rf."),
     groups: str = typer.Option(_T.groups, help="Feature groups, e.g. all, face, all+distance."),
     grid: bool = typer.Option(False, "--grid/--no-grid", help="Grid search (paper's grid)."),
@@ -121,6 +125,8 @@ def train(
     classifier). ``--policy window``: sayhi's window classifier with a commit
     rule tuned on grouped folds of the train split.
     """
+    from dataclasses import replace
+
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
 
@@ -128,8 +134,6 @@ def train(
         raise ConfigError(f"--policy must be paper or window, got {policy!r}")
     ds = open_dataset(dataset)
     if policy == "window":
-        from dataclasses import replace
-
         from sayhi.evaluate import train_policy
         from sayhi.timing import save_window_policy
 
@@ -139,8 +143,11 @@ def train(
         record |= {"dataset": str(ds.root), "simulated": bool(ds.info.simulated)}
         save_window_policy(pol, out, record)
     else:
-        _train_paper(ds, out, epochs, forecaster, action, groups, grid, folds or _T.search.folds,
-                     frame_step, scheduler, seed)  # fmt: skip
+        _train_paper(ds, out, replace(_T, forecaster=forecaster, epochs=epochs, action=action,
+                                      groups=groups, frame_step=frame_step, seed=seed,
+                                      forecast_loss=forecast_loss,
+                                      forecast_target=forecast_target),
+                     grid, folds or _T.search.folds, scheduler)  # fmt: skip
     console.print(f"model written to [bold]{out}[/bold]")
 
 
@@ -154,15 +161,16 @@ def _train_split(ds) -> list:
     return train
 
 
-def _train_paper(ds, out, epochs, forecaster, action, groups, grid, folds, frame_step,
-                 scheduler, seed) -> None:  # fmt: skip
+def _train_paper(ds, out, opts: TrainOptions, grid: bool, folds: int, scheduler) -> None:
+    from dataclasses import replace
+
     from sayhi.models import SearchOptions, save_bundle, train_bundle
     from sayhi.models.action import PAPER_GRIDS
 
-    search = SearchOptions(grid=PAPER_GRIDS[action] if grid and action in PAPER_GRIDS else None,
-                           folds=folds, n_jobs=-1, backend="dask" if scheduler else "loky")  # fmt: skip
-    opts = TrainOptions(forecaster=forecaster, epochs=epochs, action=action, groups=groups,
-                        search=search, frame_step=frame_step, seed=seed)  # fmt: skip
+    grid_of = PAPER_GRIDS.get(opts.action) if grid else None
+    search = SearchOptions(grid=grid_of, folds=folds, n_jobs=-1,
+                           backend="dask" if scheduler else "loky")  # fmt: skip
+    opts = replace(opts, search=search)
     opts.check()
     client = None
     if scheduler:

@@ -59,6 +59,7 @@ def make_forecaster(opts: TrainOptions):
         return BlockRNNForecaster(
             n_epochs=opts.epochs, hidden_dim=opts.hidden_dim, batch_size=opts.batch_size,
             max_samples_per_ts=opts.max_samples_per_ts, random_state=opts.seed,
+            masked_loss=opts.forecast_loss == "masked", deltas=opts.forecast_target == "deltas",
         )  # fmt: skip
     if opts.forecaster == "zero":
         return ZeroVelocityForecaster()
@@ -126,6 +127,8 @@ def training_record(data: TrainingData, opts: TrainOptions, result, seconds: dic
         },
         "forecaster": opts.forecaster,
         "epochs": opts.epochs if opts.forecaster == "blockrnn" else None,
+        **({"forecast_loss": opts.forecast_loss, "forecast_target": opts.forecast_target}
+           if opts.forecaster == "blockrnn" else {}),  # fmt: skip
         "best_params": result.best_params,
         "cv": result.cv_scores,
         "seconds": seconds,

@@ -157,15 +157,20 @@ def delta_module(rnn: str) -> type:
     parameters are darts' own, so the trained state dict still loads into
     :class:`BlockRNNNet`. darts takes a custom module as a subclass of
     ``CustomBlockRNNModule`` (the class, not an instance) that it builds with
-    no ``name``; one class per RNN kind carries it.
+    no ``name``; one class per RNN kind carries it. The decoder's last layer
+    starts at zero, so training starts from "repeat the last frame" (the
+    zero-velocity baseline) rather than from random changes.
     """
     from darts.models.forecasting.block_rnn_model import _BlockRNNModule
+    from torch import nn
 
     from sayhi.models._forecast_net import from_deltas
 
     class DeltaBlockRNNModule(_BlockRNNModule):
         def __init__(self, **kwargs) -> None:
             super().__init__(name=rnn, **kwargs)
+            nn.init.zeros_(self.fc[-1].weight)
+            nn.init.zeros_(self.fc[-1].bias)
 
         def forward(self, x_in):
             out = super().forward(x_in)

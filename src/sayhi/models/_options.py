@@ -11,7 +11,11 @@ from dataclasses import dataclass
 
 from sayhi.errors import ConfigError
 
-__all__ = ["SearchOptions", "TrainOptions"]
+__all__ = ["FORECAST_LOSSES", "FORECAST_TARGETS", "SearchOptions", "TrainOptions"]
+
+#: BlockRNN training losses and forecast targets (TrainOptions.forecast_loss/_target).
+FORECAST_LOSSES = ("plain", "masked")
+FORECAST_TARGETS = ("rows", "deltas")
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,12 @@ class TrainOptions:
     forecaster : {"blockrnn", "zero", "constant"}
     epochs, hidden_dim, batch_size, max_samples_per_ts
         BlockRNN settings (paper: 200 epochs).
+    forecast_loss : {"plain", "masked"}
+        BlockRNN training loss: darts' MSE over every entry (the paper's) or
+        over the detected (non-zero) target entries only.
+    forecast_target : {"rows", "deltas"}
+        What the BlockRNN's network forecasts: the feature rows (the paper's)
+        or their change from the last input frame.
     action : {"svc", "rf"}
     groups : str
         Feature groups of the action classifier.
@@ -55,6 +65,8 @@ class TrainOptions:
     hidden_dim: int = 25
     batch_size: int = 32
     max_samples_per_ts: int | None = None
+    forecast_loss: str = "plain"
+    forecast_target: str = "rows"
     action: str = "svc"
     groups: str = "all"
     search: SearchOptions = SearchOptions()
@@ -68,6 +80,12 @@ class TrainOptions:
         if self.forecaster not in ("blockrnn", "zero", "constant"):
             raise ConfigError(f"unknown forecaster {self.forecaster!r}; use blockrnn, zero or "
                               "constant")  # fmt: skip
+        if self.forecast_loss not in FORECAST_LOSSES:
+            raise ConfigError(f"unknown forecast loss {self.forecast_loss!r}; use "
+                              f"{' or '.join(FORECAST_LOSSES)}")  # fmt: skip
+        if self.forecast_target not in FORECAST_TARGETS:
+            raise ConfigError(f"unknown forecast target {self.forecast_target!r}; use "
+                              f"{' or '.join(FORECAST_TARGETS)}")  # fmt: skip
         for name in ("epochs", "hidden_dim", "batch_size", "frame_step"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
