@@ -107,6 +107,16 @@ def test_train_checks_options_before_training(small_sim, tmp_path, capsys):
     assert not (tmp_path / "m").exists()
 
 
+def test_train_takes_the_forecaster_options_into_the_model(small_sim, tmp_path, capsys):
+    out = tmp_path / "m"
+    assert main(["train", str(small_sim), "--out", str(out), "--forecast-loss", "l1"]) == 2
+    assert "unknown forecast loss 'l1'; use plain or masked" in _err(capsys)
+    assert main(["train", str(small_sim), "--out", str(out), "--epochs", "1", "--frame-step",
+                 "3", "--forecast-loss", "masked", "--forecast-target", "deltas"]) == 0  # fmt: skip
+    params = json.loads((out / "forecaster" / "manifest.json").read_text())["params"]
+    assert params["masked_loss"] is True and params["deltas"] is True
+
+
 def test_window_policy_trains_evaluates_and_benchmarks(small_sim, tmp_path, capsys):
     pol = tmp_path / "pol"
     assert main(["train", str(small_sim), "--out", str(pol), "--policy", "window",
