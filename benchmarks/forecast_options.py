@@ -112,7 +112,9 @@ def main() -> None:
         print(f"{name} trained in {time.perf_counter() - t0:.0f} s", flush=True)
     figures = {}
     for set_name, inters in sets.items():
-        figures[set_name] = {name: score(name, f, scorer, inters) for name, f in forecasters.items()}
+        figures[set_name] = {
+            name: score(name, f, scorer, inters) for name, f in forecasters.items()
+        }
         _print(set_name, figures[set_name])
     if args.out:
         with open(args.out, "w") as fh:
@@ -122,11 +124,19 @@ def main() -> None:
 
 def _print(set_name: str, rows: dict) -> None:
     base = rows["zero velocity"]
-    print(f"\n{set_name}: forecaster                      RMSE  /zero  RMSE(det) /zero"
-          "   acc  macroF1  acc+5  F1+5")
+    print(
+        f"\n{set_name}: forecaster                      RMSE  /zero  RMSE(det) /zero"
+        "   acc  macroF1  acc+5  F1+5"
+    )
     for name, r in rows.items():
-        fc = (f"{r['rmse']:.4f} {r['rmse'] / base['rmse']:5.3f}  {r['rmse_detected']:.4f}"
-              f"  {r['rmse_detected'] / base['rmse_detected']:5.3f}") if "rmse" in r else " " * 32
+        fc = (
+            (
+                f"{r['rmse']:.4f} {r['rmse'] / base['rmse']:5.3f}  {r['rmse_detected']:.4f}"
+                f"  {r['rmse_detected'] / base['rmse_detected']:5.3f}"
+            )
+            if "rmse" in r
+            else " " * 32
+        )
         print(f"  {name:<36} {fc}  {r['accuracy']:.3f}  {r['macro_f1']:.3f}  "
               f"{r['ahead_accuracy']:.3f}  {r['ahead_macro_f1']:.3f}")  # fmt: skip
 

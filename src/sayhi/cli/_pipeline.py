@@ -104,10 +104,14 @@ def train(
     ),
     epochs: int = typer.Option(_T.epochs, help="BlockRNN epochs (paper: 200)."),
     forecaster: str = typer.Option(_T.forecaster, help="blockrnn, zero or constant (baselines)."),
-    forecast_loss: str = typer.Option(_T.forecast_loss, help="BlockRNN loss: plain (MSE, the "
-                                      "paper's) or masked (undetected target entries ignored)."),
-    forecast_target: str = typer.Option(_T.forecast_target, help="BlockRNN forecasts rows (the "
-                                        "paper's) or deltas (change from the last frame)."),
+    forecast_loss: str = typer.Option(
+        _T.forecast_loss,
+        help="BlockRNN loss: plain (MSE, the paper's) or masked (undetected entries ignored).",
+    ),
+    forecast_target: str = typer.Option(
+        _T.forecast_target,
+        help="BlockRNN forecasts rows (the paper's) or deltas (change from the last frame).",
+    ),
     action: str = typer.Option(_T.action, help="Action classifier: svc (paper's choice) or rf."),
     groups: str = typer.Option(_T.groups, help="Feature groups, e.g. all, face, all+distance."),
     grid: bool = typer.Option(False, "--grid/--no-grid", help="Grid search (paper's grid)."),

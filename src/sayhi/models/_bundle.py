@@ -127,8 +127,8 @@ def training_record(data: TrainingData, opts: TrainOptions, result, seconds: dic
         },
         "forecaster": opts.forecaster,
         "epochs": opts.epochs if opts.forecaster == "blockrnn" else None,
-        **({"forecast_loss": opts.forecast_loss, "forecast_target": opts.forecast_target}
-           if opts.forecaster == "blockrnn" else {}),  # fmt: skip
+        "forecast_loss": opts.forecast_loss if opts.forecaster == "blockrnn" else None,
+        "forecast_target": opts.forecast_target if opts.forecaster == "blockrnn" else None,
         "best_params": result.best_params,
         "cv": result.cv_scores,
         "seconds": seconds,
