@@ -57,6 +57,7 @@ def fit_block_rnn(
     show_progress: bool,
     masked_loss: bool = False,
     deltas: bool = False,
+    zero_undetected: bool = False,
 ) -> DartsFit:
     """Train darts' ``BlockRNNModel`` on float32 arrays of shape (N_i, C).
 
@@ -64,8 +65,8 @@ def fit_block_rnn(
     none. Checkpoints, loggers and the work folder are switched off or sent to
     a temporary folder, so training leaves nothing in the working directory.
     ``masked_loss`` trains with :class:`MaskedMSELoss` (darts' ``loss_fn``);
-    ``deltas`` with :func:`delta_module` as darts' ``model`` (a custom
-    block-RNN module whose output is added to the last input frame).
+    ``deltas`` or ``zero_undetected`` with :func:`output_module` as darts'
+    ``model`` (a custom block-RNN module that ends in :func:`output_to_rows`).
     """
     with _quiet(), _torch_threads(n_threads):
         from darts import TimeSeries
@@ -105,7 +106,9 @@ def fit_block_rnn(
             darts_model = BlockRNNModel(
                 input_chunk_length=input_chunk_length,
                 output_chunk_length=output_chunk_length,
-                model=delta_module(model) if deltas else model,
+                model=output_module(model, deltas, zero_undetected)
+                if deltas or zero_undetected
+                else model,
                 loss_fn=MaskedMSELoss() if masked_loss else nn.MSELoss(),  # darts' default
                 hidden_dim=hidden_dim,
                 n_rnn_layers=n_rnn_layers,
@@ -148,38 +151,43 @@ def fit_block_rnn(
 
 
 @functools.cache
-def delta_module(rnn: str) -> type:
-    """darts' block-RNN module for ``rnn`` whose network forecasts changes.
+def output_module(rnn: str, deltas: bool, zero_undetected: bool) -> type:
+    """darts' block-RNN module for ``rnn`` that ends in :func:`output_to_rows`.
 
     Its forward is darts' own, followed by
-    :func:`sayhi.models._forecast_net.from_deltas` with the last input
-    frame, the same step :class:`BlockRNNNet` takes with ``deltas=True``; its
+    :func:`sayhi.models._forecast_net.output_to_rows` with the last input
+    frame, the same step :class:`BlockRNNNet` takes with the same flags; its
     parameters are darts' own, so the trained state dict still loads into
     :class:`BlockRNNNet`. darts takes a custom module as a subclass of
     ``CustomBlockRNNModule`` (the class, not an instance) that it builds with
-    no ``name``; one class per RNN kind carries it. The decoder's last layer
-    starts at zero, so training starts from "repeat the last frame" (the
-    zero-velocity baseline) rather than from random changes.
+    no ``name``; one class per setting carries it. With ``deltas`` the
+    decoder's last layer starts at zero, so training starts from "repeat the
+    last frame" (the zero-velocity baseline) rather than from random changes.
     """
     from darts.models.forecasting.block_rnn_model import _BlockRNNModule
     from torch import nn
 
-    from sayhi.models._forecast_net import from_deltas
+    from sayhi.models._forecast_net import output_to_rows
 
-    class DeltaBlockRNNModule(_BlockRNNModule):
+    class OutputBlockRNNModule(_BlockRNNModule):
         def __init__(self, **kwargs) -> None:
             super().__init__(name=rnn, **kwargs)
-            nn.init.zeros_(self.fc[-1].weight)
-            nn.init.zeros_(self.fc[-1].bias)
+            if deltas:
+                nn.init.zeros_(self.fc[-1].weight)
+                nn.init.zeros_(self.fc[-1].bias)
 
         def forward(self, x_in):
             out = super().forward(x_in)
             # (B, 1, C, 1): the last input frame, against (B, T, C, 1) predictions
             last = x_in.past_target[:, -1:, :, None]
-            return out.replace(prediction=from_deltas(last, out.prediction))
+            rows = output_to_rows(last, out.prediction, deltas=deltas,
+                                  zero_undetected=zero_undetected)  # fmt: skip
+            return out.replace(prediction=rows)
 
-    DeltaBlockRNNModule.__qualname__ = DeltaBlockRNNModule.__name__ = f"Delta{rnn}Module"
-    return DeltaBlockRNNModule
+    OutputBlockRNNModule.__qualname__ = OutputBlockRNNModule.__name__ = (
+        f"{'Delta' if deltas else 'Row'}{rnn}Module"
+    )
+    return OutputBlockRNNModule
 
 
 @contextlib.contextmanager

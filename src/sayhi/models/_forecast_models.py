@@ -236,13 +236,16 @@ class BlockRNNForecaster(Forecaster):
         Train on the MSE over the detected target entries only
         (:class:`~sayhi.models._forecast_net.MaskedMSELoss`): an exact 0 in a
         target row (a part not detected, a landmark below visibility 0.5) is
-        not a position to forecast. False: darts' plain MSE (the paper's).
+        not a position to forecast. As the network then never learns what
+        to forecast for a part that is not seen, an entry that is 0 in the
+        last input frame is forecast as 0 (it stays undetected). False:
+        darts' plain MSE over every entry (the paper's).
     deltas : bool
         The network forecasts the change from the last input frame; the
         forecast is that frame plus the change, except that an entry that is
-        0 in the last input frame is forecast as 0 (the part stays
-        undetected; :func:`~sayhi.models._forecast_net.from_deltas`).
-        False: the network forecasts the rows (the paper's).
+        0 in the last input frame is forecast as 0 (it stays undetected;
+        :func:`~sayhi.models._forecast_net.output_to_rows`). False: the
+        network forecasts the rows (the paper's).
 
     Attributes
     ----------
@@ -311,6 +314,7 @@ class BlockRNNForecaster(Forecaster):
             "hidden_fc_sizes": tuple(int(s) for s in self.hidden_fc_sizes),
             "dropout": float(self.dropout),
             "deltas": bool(self.deltas),
+            "zero_undetected": bool(self.deltas or self.masked_loss),
         }
 
     def _check_params(self) -> None:
@@ -369,6 +373,7 @@ class BlockRNNForecaster(Forecaster):
             show_progress=self.show_progress,
             masked_loss=bool(self.masked_loss),
             deltas=bool(self.deltas),
+            zero_undetected=bool(self.deltas or self.masked_loss),
         )
         network = BlockRNNNet(**self.network_config(train[0].shape[1]))
         network.load_state_dict(fitted.state_dict, strict=True)

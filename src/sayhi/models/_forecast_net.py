@@ -10,8 +10,9 @@ instance norm. Its parameter names are darts' own, so darts' state dict loads
 into it unchanged, and loading a saved model never needs darts.
 
 Two training options live here too, torch-only, so that training (darts) and
-prediction (this module) share one definition: :func:`from_deltas` (a network
-that forecasts the change from the last input frame) and
+prediction (this module) share one definition: :func:`output_to_rows` (a
+network that forecasts the change from the last input frame, undetected parts
+kept at 0) and
 :class:`MaskedMSELoss` (a loss that ignores undetected target entries).
 
 Shape legend: B batch, L input length, T output length (horizon),
@@ -25,23 +26,29 @@ from torch import nn
 
 from sayhi.errors import ConfigError
 
-__all__ = ["BlockRNNNet", "MaskedMSELoss", "RNN_KINDS", "from_deltas"]
+__all__ = ["BlockRNNNet", "MaskedMSELoss", "RNN_KINDS", "output_to_rows"]
 
 RNN_KINDS = ("RNN", "LSTM", "GRU")
 
 
-def from_deltas(last: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
-    """Forecast rows from forecast changes: ``last + delta``, 0 where ``last`` is 0.
+def output_to_rows(
+    last: torch.Tensor, out: torch.Tensor, *, deltas: bool, zero_undetected: bool
+) -> torch.Tensor:
+    """The forecast rows from the network's output.
 
-    ``last`` is the last input frame, (B, 1, C[, 1]); ``delta`` the network's
-    output, (B, T, C[, 1]). An entry that is exactly 0 in the last frame is an
-    undetected part (or a landmark below visibility 0.5): its forecast is 0,
-    the part stays undetected, as repeating the last frame would have it (a
-    change from "nothing" means nothing). So the forecast never puts
-    small non-zero values where the action classifier learned that 0 means
-    "not seen".
+    ``last`` is the last input frame, (B, 1, C[, 1]); ``out`` the network's
+    output, (B, T, C[, 1]). ``deltas``: the output is the change from
+    ``last``, the forecast ``last + out``. ``zero_undetected``: an entry that
+    is exactly 0 in the last frame (an undetected part, or a landmark below
+    visibility 0.5) is forecast as 0, the part stays undetected as repeating
+    the last frame would have it; so the action classifier never sees small
+    non-zero values where it learned that 0 means "not seen".
     """
-    return torch.where(last != 0, last + delta, torch.zeros_like(delta))
+    if deltas:
+        out = last + out
+    if zero_undetected:
+        out = torch.where(last != 0, out, torch.zeros_like(out))
+    return out
 
 
 class MaskedMSELoss(nn.Module):
@@ -81,10 +88,9 @@ class BlockRNNNet(nn.Module):
         Dropout between stacked recurrent layers (only active in training).
     activation : str
         Name of a ``torch.nn`` activation, used between decoder layers.
-    deltas : bool
-        The decoder's output is the change from the last input frame; the
-        forecast is :func:`from_deltas` of it (False: the rows themselves,
-        darts' own module).
+    deltas, zero_undetected : bool
+        How the decoder's output becomes the forecast (:func:`output_to_rows`);
+        both False: the output is the forecast, as in darts' own module.
     """
 
     def __init__(
@@ -99,6 +105,7 @@ class BlockRNNNet(nn.Module):
         dropout: float = 0.0,
         activation: str = "ReLU",
         deltas: bool = False,
+        zero_undetected: bool = False,
     ):
         super().__init__()
         if rnn not in RNN_KINDS:
@@ -107,6 +114,7 @@ class BlockRNNNet(nn.Module):
         self.input_chunk_length = input_chunk_length
         self.output_chunk_length = output_chunk_length
         self.deltas = bool(deltas)
+        self.zero_undetected = bool(zero_undetected)
         self.rnn = getattr(nn, rnn)(
             n_features, hidden_dim, n_rnn_layers, batch_first=True, dropout=dropout
         )
@@ -142,4 +150,6 @@ class BlockRNNNet(nn.Module):
         # darts views this as (B, T, C, 1) for its single likelihood parameter;
         # without a likelihood that last axis carries nothing. -> (B, T, C)
         out = out.view(batch_size, self.output_chunk_length, self.n_features)
-        return from_deltas(x[:, -1:, :], out) if self.deltas else out
+        return output_to_rows(
+            x[:, -1:, :], out, deltas=self.deltas, zero_undetected=self.zero_undetected
+        )
