@@ -11,9 +11,12 @@ dataset:
 
 1. forecast RMSE over every window (and over the detected target entries),
    and its ratio to repeating the last frame (zero velocity);
-2. the timing classifier's frame accuracy and macro-F1 (unsmoothed, as
+2. the timing classifier's frame accuracy and macro-F1 (default smoothing, as
    ``sayhi evaluate`` counts them) with each forecaster, beside classifying
-   each frame directly (no forecast) and zero / constant velocity.
+   each frame directly (no forecast) and zero / constant velocity;
+3. paired differences of accuracy and macro-F1 against classifying each
+   frame and against the paper's BlockRNN (plain/rows), with 95 % bootstrap
+   intervals over interactions.
 
 Accuracy figures, not timings; on simulated data they are figures on
 simulated data.
@@ -28,6 +31,7 @@ import time
 import numpy as np
 
 from sayhi.data import open_dataset
+from sayhi.evaluate._bootstrap import paired_difference, score_rule
 from sayhi.evaluate._experiment import evaluate_runs
 from sayhi.models import (
     ActionScorer,
@@ -39,7 +43,10 @@ from sayhi.models import (
     forecast_errors,
     train_action,
 )
-from sayhi.timing import TimingClassifier
+from sayhi.schema import LABELS
+from sayhi.timing import Smoothing, TimingClassifier, smooth
+
+PAIRED_AGAINST = ("no forecast (classify each frame)", "blockrnn plain/rows")
 
 COMBINATIONS = {
     f"blockrnn {loss}/{target}": dict(masked_loss=loss == "masked", deltas=target == "deltas")
@@ -75,6 +82,8 @@ def score(name: str, forecaster, scorer, inters: list) -> dict:
         out = {"rmse": forecast_errors(forecaster, series).rmse,
                "rmse_detected": detected_rmse(forecaster, series)}  # fmt: skip
     ev = evaluate_runs(runs, inters)
+    names = np.asarray(LABELS, dtype=object)
+    out["records"] = score_rule(inters, {k: names[smooth(v, Smoothing())] for k, v in runs.items()})
     out |= {"accuracy": ev["now"].accuracy, "macro_f1": ev["now"].macro_f1,
             "ahead_accuracy": ev["ahead"].accuracy, "ahead_macro_f1": ev["ahead"].macro_f1}  # fmt: skip
     return out
@@ -116,10 +125,12 @@ def main() -> None:
             name: score(name, f, scorer, inters) for name, f in forecasters.items()
         }
         _print(set_name, figures[set_name])
+        _print_paired(figures[set_name])
     if args.out:
         with open(args.out, "w") as fh:
             json.dump({"args": vars(args), "simulated": bool(ds.info.simulated),
-                       "figures": figures}, fh, indent=1)  # fmt: skip
+                       "figures": figures}, fh, indent=1,
+                      default=lambda records: None)  # fmt: skip
 
 
 def _print(set_name: str, rows: dict) -> None:
@@ -139,6 +150,18 @@ def _print(set_name: str, rows: dict) -> None:
         )
         print(f"  {name:<36} {fc}  {r['accuracy']:.3f}  {r['macro_f1']:.3f}  "
               f"{r['ahead_accuracy']:.3f}  {r['ahead_macro_f1']:.3f}")  # fmt: skip
+
+
+def _print_paired(rows: dict) -> None:
+    for base in (b for b in PAIRED_AGAINST if b in rows):
+        print(f"  minus {base}: accuracy, macro-F1 [95 % interval over interactions]")
+        for name, r in rows.items():
+            if name == base:
+                continue
+            d = paired_difference(r["records"], rows[base]["records"])
+            a, f = d["accuracy"], d["macro_f1"]
+            print(f"    {name:<36} {a.value:+.3f} [{a.low:+.3f}, {a.high:+.3f}]  "
+                  f"{f.value:+.3f} [{f.low:+.3f}, {f.high:+.3f}]")  # fmt: skip
 
 
 if __name__ == "__main__":
