@@ -8,6 +8,7 @@ prediction nor loading a saved model needs it.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import tempfile
 import time
@@ -54,17 +55,26 @@ def fit_block_rnn(
     max_samples_per_ts: int | None,
     n_threads: int | None,
     show_progress: bool,
+    masked_loss: bool = False,
+    deltas: bool = False,
+    zero_undetected: bool = False,
 ) -> DartsFit:
     """Train darts' ``BlockRNNModel`` on float32 arrays of shape (N_i, C).
 
     No scaling: the features are already in about [0, 1], and the paper did
     none. Checkpoints, loggers and the work folder are switched off or sent to
     a temporary folder, so training leaves nothing in the working directory.
+    ``masked_loss`` trains with :class:`MaskedMSELoss` (darts' ``loss_fn``);
+    ``deltas`` or ``zero_undetected`` with :func:`output_module` as darts'
+    ``model`` (a custom block-RNN module that ends in :func:`output_to_rows`).
     """
     with _quiet(), _torch_threads(n_threads):
         from darts import TimeSeries
         from darts.models import BlockRNNModel
         from pytorch_lightning.callbacks import Callback
+        from torch import nn
+
+        from sayhi.models._forecast_net import MaskedMSELoss
 
         class _History(Callback):
             def __init__(self) -> None:
@@ -96,7 +106,10 @@ def fit_block_rnn(
             darts_model = BlockRNNModel(
                 input_chunk_length=input_chunk_length,
                 output_chunk_length=output_chunk_length,
-                model=model,
+                model=output_module(model, deltas, zero_undetected)
+                if deltas or zero_undetected
+                else model,
+                loss_fn=MaskedMSELoss() if masked_loss else nn.MSELoss(),  # darts' default
                 hidden_dim=hidden_dim,
                 n_rnn_layers=n_rnn_layers,
                 hidden_fc_sizes=list(hidden_fc_sizes) or None,
@@ -135,6 +148,46 @@ def fit_block_rnn(
         if k.startswith(("rnn.", "up_sampler.", "fc."))
     }
     return DartsFit(darts_model, state, history.train, history.val, history.seconds)
+
+
+@functools.cache
+def output_module(rnn: str, deltas: bool, zero_undetected: bool) -> type:
+    """darts' block-RNN module for ``rnn`` that ends in :func:`output_to_rows`.
+
+    Its forward is darts' own, followed by
+    :func:`sayhi.models._forecast_net.output_to_rows` with the last input
+    frame, the same step :class:`BlockRNNNet` takes with the same flags; its
+    parameters are darts' own, so the trained state dict still loads into
+    :class:`BlockRNNNet`. darts takes a custom module as a subclass of
+    ``CustomBlockRNNModule`` (the class, not an instance) that it builds with
+    no ``name``; one class per setting carries it. With ``deltas`` the
+    decoder's last layer starts at zero, so training starts from "repeat the
+    last frame" (the zero-velocity baseline) rather than from random changes.
+    """
+    from darts.models.forecasting.block_rnn_model import _BlockRNNModule
+    from torch import nn
+
+    from sayhi.models._forecast_net import output_to_rows
+
+    class OutputBlockRNNModule(_BlockRNNModule):
+        def __init__(self, **kwargs) -> None:
+            super().__init__(name=rnn, **kwargs)
+            if deltas:
+                nn.init.zeros_(self.fc[-1].weight)
+                nn.init.zeros_(self.fc[-1].bias)
+
+        def forward(self, x_in):
+            out = super().forward(x_in)
+            # (B, 1, C, 1): the last input frame, against (B, T, C, 1) predictions
+            last = x_in.past_target[:, -1:, :, None]
+            rows = output_to_rows(last, out.prediction, deltas=deltas,
+                                  zero_undetected=zero_undetected)  # fmt: skip
+            return out.replace(prediction=rows)
+
+    OutputBlockRNNModule.__qualname__ = OutputBlockRNNModule.__name__ = (
+        f"{'Delta' if deltas else 'Row'}{rnn}Module"
+    )
+    return OutputBlockRNNModule
 
 
 @contextlib.contextmanager
