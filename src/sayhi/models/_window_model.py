@@ -53,7 +53,7 @@ class WindowOptions:
 
     n_components: int = 24
     context: ContextOptions = field(default_factory=ContextOptions)
-    max_iter: int = 80
+    max_iter: int = 160
     learning_rate: float = 0.1
     max_depth: int = 6
     max_leaf_nodes: int = 31
