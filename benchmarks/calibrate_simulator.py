@@ -43,8 +43,11 @@ def main() -> None:
             yt = np.concatenate([i.labels for i in test])
             pred = model.predict(np.concatenate([i.features for i in test]))
             rep = report_from_confusion(confusion(yt, pred))
-            print(f"{sep:10.2f} {seed:4d} {rep.accuracy:8.3f} {rep.macro_f1:8.3f} "
-                  f"{rep.recall[0]:13.3f} {rep.recall[1]:12.3f} {rep.recall[2]:11.3f}", flush=True)
+            print(
+                f"{sep:10.2f} {seed:4d} {rep.accuracy:8.3f} {rep.macro_f1:8.3f} "
+                f"{rep.recall[0]:13.3f} {rep.recall[1]:12.3f} {rep.recall[2]:11.3f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -76,20 +76,26 @@ def main() -> None:
 
     torch.set_num_threads(1)
     test = list(open_dataset(args.dataset).interactions("test"))
-    print(f"pinned to core {CORE} (affinity {sorted(os.sched_getaffinity(0))}), "
-          f"pace {args.pace_ms:g} ms")
+    print(
+        f"pinned to core {CORE} (affinity {sorted(os.sched_getaffinity(0))}), "
+        f"pace {args.pace_ms:g} ms"
+    )
     results = {}
     for name, folder in (("sayhi policy", args.policy), ("paper's pipeline", args.baseline)):
         pol = load_policy(folder)
         _latencies(pol, test[:1], 50)  # warm-up
         ms, cpu = _latencies(pol, test, args.frames, args.pace_ms / 1e3)
         results[name] = ms
-        print(f"{name:18s} {len(ms)} frames: median {np.median(ms):.3f} ms, "
-              f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms "
-              f"(CPU time: median {np.median(cpu):.3f} ms, p99 {np.percentile(cpu, 99):.3f} ms)")
+        print(
+            f"{name:18s} {len(ms)} frames: median {np.median(ms):.3f} ms, "
+            f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms "
+            f"(CPU time: median {np.median(cpu):.3f} ms, p99 {np.percentile(cpu, 99):.3f} ms)"
+        )
     a, b = results["sayhi policy"], results["paper's pipeline"]
-    print(f"ratio (paper's pipeline / sayhi policy): median {np.median(b) / np.median(a):.1f}x, "
-          f"p99 {np.percentile(b, 99) / np.percentile(a, 99):.1f}x")
+    print(
+        f"ratio (paper's pipeline / sayhi policy): median {np.median(b) / np.median(a):.1f}x, "
+        f"p99 {np.percentile(b, 99) / np.percentile(a, 99):.1f}x"
+    )
 
 
 if __name__ == "__main__":

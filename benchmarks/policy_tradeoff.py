@@ -62,8 +62,15 @@ def main() -> None:
                    label=f"safe for openers (ready ≥ {opts.min_ready:.0%})")  # fmt: skip
         scale = 100 if key == "missed" else 1
         for f, mark, name in ((best, "*", "chosen"), (old, "s", "earlier default")):
-            ax.scatter(f.collision * 100, getattr(f, key) * scale, s=160 if mark == "*" else 70,
-                       marker=mark, c="tab:red" if mark == "*" else "k", label=name, zorder=3)
+            ax.scatter(
+                f.collision * 100,
+                getattr(f, key) * scale,
+                s=160 if mark == "*" else 70,
+                marker=mark,
+                c="tab:red" if mark == "*" else "k",
+                label=name,
+                zorder=3,
+            )
         target = opts.max_missed * 100 if key == "missed" else opts.max_delay_s
         ax.axvline(opts.max_collision * 100, ls="--", c="tab:green")
         ax.axhline(target, ls="--", c="tab:green", label="issue 8's targets")

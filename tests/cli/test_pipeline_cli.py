@@ -46,8 +46,16 @@ def test_simulate_refuses_to_overwrite(tmp_path, capsys):
 def test_quick_demo_writes_report_model_and_consistent_json(tmp_path, capsys):
     assert main(["demo", "--quick", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
-    for title in ("Table I", "Table II", "Table III", "Table IV", "Table V", "Event metrics",
-                  "Policies side by side, test split", "Policies side by side, held-out seeds"):
+    for title in (
+        "Table I",
+        "Table II",
+        "Table III",
+        "Table IV",
+        "Table V",
+        "Event metrics",
+        "Policies side by side, test split",
+        "Policies side by side, held-out seeds",
+    ):
         assert title in out
     assert "SIMULATED" in out
     report = tmp_path / "demo" / "report"
@@ -58,8 +66,13 @@ def test_quick_demo_writes_report_model_and_consistent_json(tmp_path, capsys):
     res = json.loads((report / "results.json").read_text())
     held = res["comparison"]["held-out seeds"]
     assert held["datasets"] == {"seed 1": 12, "seed 2": 12, "seed 3": 12}
-    for rule in ("paper pipeline", "sayhi policy", "shortcut: distance",
-                 "shortcut: distance + time", "Furhat rule (< 1 m)"):
+    for rule in (
+        "paper pipeline",
+        "sayhi policy",
+        "shortcut: distance",
+        "shortcut: distance + time",
+        "Furhat rule (< 1 m)",
+    ):
         iv = held["rules"][rule]["macro_f1"]
         assert iv["low"] <= iv["value"] <= iv["high"]
     policy = json.loads((tmp_path / "demo" / "policy" / "manifest.json").read_text())

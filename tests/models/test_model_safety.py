@@ -325,7 +325,8 @@ def test_zip_bomb_is_refused_before_unpacking(model, marker, monkeypatch):
     path = model / "action.skops"
     schema, members = _read(path)
     _find(schema, "SVC")["content"]["content"]["C"] = _node(
-        "NdArrayNode", "numpy.ndarray", type="numpy", file="8.npy")
+        "NdArrayNode", "numpy.ndarray", type="numpy", file="8.npy"
+    )
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
         z.writestr("schema.json", json.dumps(schema))
         for name, data in {**members, "8.npy": _npy(np.zeros(30 << 17))}.items():
@@ -338,8 +339,11 @@ def test_zip_bomb_is_refused_before_unpacking(model, marker, monkeypatch):
 
 def test_one_array_referenced_over_and_over_is_refused(model, marker, monkeypatch):
     big = _npy(np.zeros(100_000))  # 0.8 MB, referenced 50 times: 40 MB of copies
-    node = _node("ListNode", "builtins.list",
-                 content=[_node("NdArrayNode", "numpy.ndarray", type="numpy", file="7.npy")] * 50)
+    node = _node(
+        "ListNode",
+        "builtins.list",
+        content=[_node("NdArrayNode", "numpy.ndarray", type="numpy", file="7.npy")] * 50,
+    )
     monkeypatch.setattr(_skops, "MAX_UNPACKED_BYTES", 20 << 20)
     _inject(model, node, {"7.npy": big})  # fmt: skip
     _refused(load_bundle, model, "references more than", marker)

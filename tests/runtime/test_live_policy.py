@@ -89,8 +89,13 @@ def test_the_paper_s_pipeline_gets_the_live_smoothing_inside_the_policy(
 ):
     def policy_of(model, smoothing):
         notices = []
-        o = LaunchOptions(model=model, replay=sim_dataset, policy_smoothing=smoothing,
-                          log=tmp_path / "log", station=StationOptions(consent="always"))
+        o = LaunchOptions(
+            model=model,
+            replay=sim_dataset,
+            policy_smoothing=smoothing,
+            log=tmp_path / "log",
+            station=StationOptions(consent="always"),
+        )
         loop = build_loop(o, constant_greeter("Hallo!"), notice=notices.append,
                           robot_options={"out": io.StringIO()})  # fmt: skip
         loop.source.close()

@@ -133,7 +133,11 @@ def test_visitors_who_will_open_make_small_mouth_movements_well_before_speaking(
     # the paper: "listen" is distinguished only by minimal mouth movements;
     # here they come at a rate of the visitor's own from the moment it attends
     # to the robot, not only right before the utterance
-    users = [sc for sc in _visitors(40, "user") if sc.utterance_s - (sc.labels != "wait").argmax() / 10 > 5]
+    users = [
+        sc
+        for sc in _visitors(40, "user")
+        if sc.utterance_s - (sc.labels != "wait").argmax() / 10 > 5
+    ]
     robots = _visitors(40, "robot")
     tellers = [sc for sc in users if sc.visitor.tells]
     assert len(tellers) >= 0.7 * len(users) and any(not sc.visitor.tells for sc in users)

@@ -92,7 +92,9 @@ def test_policy_folder_round_trips_through_load_policy(tmp_path, sim, model):
     policy = WindowPolicy(model, CommitRule(0.5, 10, 0.6, 4.0))
     folder = save_window_policy(policy, tmp_path / "pol", {"note": "test"})
     manifest = json.loads((folder / "manifest.json").read_text())
-    assert manifest["kind"] == "sayhi.window-policy" and manifest["commit_rule"]["max_wait_s"] == 4.0
+    assert (
+        manifest["kind"] == "sayhi.window-policy" and manifest["commit_rule"]["max_wait_s"] == 4.0
+    )
     assert sorted(p.name for p in folder.iterdir()) == ["manifest.json", "window.safetensors"]
     loaded = load_policy(folder)
     x = sim[0].features

@@ -14,19 +14,29 @@ from sayhi.cli._pipeline import _P, console
 
 @app.command()
 def benchmark(
-    models: list[Path] = typer.Argument(None, help="Model folders (either kind); the first is "
-                                        "the reference of the paired differences."),
-    seeds: list[int] = typer.Option([1, 2, 3], "--seed", help="Seeds of the held-out datasets "
-                                    "(repeat the option)."),
+    models: list[Path] = typer.Argument(
+        None,
+        help="Model folders (either kind); the first is the reference of the paired differences.",
+    ),
+    seeds: list[int] = typer.Option(
+        [1, 2, 3], "--seed", help="Seeds of the held-out datasets (repeat the option)."
+    ),
     n: int = typer.Option(60, help="Interactions per held-out dataset."),
-    train: Path = typer.Option(None, help="Dataset whose train split fits the shortcut "
-                               "baselines (distance only; distance + time since close)."),
-    dataset: Path = typer.Option(None, help="Instead: grouped k-fold over this dataset (your "
-                                 "own recordings): sayhi's policy and the baselines refitted "
-                                 "per fold."),
+    train: Path = typer.Option(
+        None,
+        help="Dataset whose train split fits the shortcut "
+        "baselines (distance only; distance + time since close).",
+    ),
+    dataset: Path = typer.Option(
+        None,
+        help="Instead: grouped k-fold over this dataset (your "
+        "own recordings): sayhi's policy and the baselines refitted "
+        "per fold.",
+    ),
     folds: int = typer.Option(5, help="Folds of --dataset."),
-    max_iter: int = typer.Option(_P.window.max_iter, help="--dataset: boosting iterations of "
-                                 "sayhi's policy."),
+    max_iter: int = typer.Option(
+        _P.window.max_iter, help="--dataset: boosting iterations of sayhi's policy."
+    ),
     n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
     out: Path = typer.Option(None, "--out", "-o", help="Write the comparison as JSON here."),
 ) -> None:
@@ -55,7 +65,9 @@ def benchmark(
         ds = open_dataset(dataset)
         inters = list(ds.interactions(None))
         if len(inters) < folds:
-            raise ConfigError(f"dataset '{dataset}' has {len(inters)} interactions for {folds} folds")
+            raise ConfigError(
+                f"dataset '{dataset}' has {len(inters)} interactions for {folds} folds"
+            )
         opts = replace(_P, window=replace(_P.window, max_iter=max_iter))
         result = kfold_comparison(inters, folds, opts, n_boot=n_boot, progress=console.print)
         title = f"Grouped {folds}-fold over {dataset} ({len(inters)} interactions)"

@@ -115,9 +115,12 @@ def train(
     action: str = typer.Option(_T.action, help="Action classifier: svc (paper's choice) or rf."),
     groups: str = typer.Option(_T.groups, help="Feature groups, e.g. all, face, all+distance."),
     grid: bool = typer.Option(False, "--grid/--no-grid", help="Grid search (paper's grid)."),
-    folds: int = typer.Option(None, help=f"Grouped CV folds: of the grid search (default "
-                              f"{_T.search.folds}, the paper's) or of the window policy's "
-                              f"commit-rule tuning (default {_P.folds})."),
+    folds: int = typer.Option(
+        None,
+        help=f"Grouped CV folds: of the grid search (default "
+        f"{_T.search.folds}, the paper's) or of the window policy's "
+        f"commit-rule tuning (default {_P.folds}).",
+    ),
     max_iter: int = typer.Option(_P.window.max_iter, help="Window policy: boosting iterations."),
     frame_step: int = typer.Option(_T.frame_step, help="Train the classifier on every k-th frame."),
     scheduler: str = typer.Option(None, help="Dask scheduler address for the grid search."),
@@ -141,8 +144,9 @@ def train(
         from sayhi.evaluate import train_policy
         from sayhi.timing import save_window_policy
 
-        opts = replace(_P, folds=folds or _P.folds,
-                       window=replace(_P.window, seed=seed, max_iter=max_iter))
+        opts = replace(
+            _P, folds=folds or _P.folds, window=replace(_P.window, seed=seed, max_iter=max_iter)
+        )
         pol, record = train_policy(_train_split(ds), opts, _progress_printer())
         record |= {"dataset": str(ds.root), "simulated": bool(ds.info.simulated)}
         save_window_policy(pol, out, record)
@@ -194,10 +198,12 @@ def evaluate(
     model: Path = typer.Argument(..., help="Model folder from `sayhi train` or `sayhi demo`."),
     dataset: Path = typer.Argument(..., help="Dataset folder."),
     split: str = typer.Option("test", help="Split to evaluate: test, train or all."),
-    min_dwell: int = typer.Option(_S.min_dwell, help="Smoothing (paper's model): frames a new "
-                                  "action must persist."),
-    hysteresis: float = typer.Option(_S.hysteresis, help="Smoothing (paper's model): score "
-                                     "margin to switch action."),
+    min_dwell: int = typer.Option(
+        _S.min_dwell, help="Smoothing (paper's model): frames a new action must persist."
+    ),
+    hysteresis: float = typer.Option(
+        _S.hysteresis, help="Smoothing (paper's model): score margin to switch action."
+    ),
     n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
     out: Path = typer.Option(None, "--out", "-o", help="Write results.json here."),
 ) -> None:

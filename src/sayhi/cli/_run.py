@@ -61,12 +61,14 @@ def run(
     ),  # fmt: skip
     locale: str = typer.Option(_S.locale, help="Language the robot opens in (de, en)."),
     min_dwell: int = typer.Option(
-        None, help=f"Paper's pipeline only: frames a new action must win in a row (default "
-        f"{LIVE_SMOOTHING.min_dwell}). A window policy's own commit rule decides: ignored there."
+        None,
+        help=f"Paper's pipeline only: frames a new action must win in a row (default "
+        f"{LIVE_SMOOTHING.min_dwell}). A window policy's own commit rule decides: ignored there.",
     ),  # fmt: skip
     hysteresis: float = typer.Option(
-        None, help=f"Paper's pipeline only: score margin to switch action (default "
-        f"{LIVE_SMOOTHING.hysteresis}). Ignored for a window policy."
+        None,
+        help=f"Paper's pipeline only: score margin to switch action (default "
+        f"{LIVE_SMOOTHING.hysteresis}). Ignored for a window policy.",
     ),  # fmt: skip
     presence: str = typer.Option(
         _default("presence"), help="auto (HOG, then MediaPipe pose), hog, mediapipe, yolo."
@@ -82,8 +84,9 @@ def run(
         _S.lost_after_s, help="Seconds without a person that end a session."
     ),  # fmt: skip
     listen_timeout: float = typer.Option(
-        _S.listen_timeout_s, help="Paper's pipeline: greet after listening this long in silence "
-        "(a window policy's commit rule holds its own deadline)."
+        _S.listen_timeout_s,
+        help="Paper's pipeline: greet after listening this long in silence "
+        "(a window policy's commit rule holds its own deadline).",
     ),  # fmt: skip
     session_timeout: float = typer.Option(_S.session_timeout_s, help="Longest session, seconds."),
     retention_days: float = typer.Option(
@@ -112,8 +115,10 @@ def run(
                         session_timeout_s=session_timeout)  # fmt: skip
     smoothing = None
     if min_dwell is not None or hysteresis is not None:
-        smoothing = Smoothing(LIVE_SMOOTHING.min_dwell if min_dwell is None else min_dwell,
-                              LIVE_SMOOTHING.hysteresis if hysteresis is None else hysteresis)
+        smoothing = Smoothing(
+            LIVE_SMOOTHING.min_dwell if min_dwell is None else min_dwell,
+            LIVE_SMOOTHING.hysteresis if hysteresis is None else hysteresis,
+        )
     opts = LaunchOptions(model=model, camera=camera, video=video, replay=replay,
                          interactions=tuple(interaction or ()), split=split,
                          policy_smoothing=smoothing, robot=robot, server=server,

@@ -20,8 +20,14 @@ from sayhi.evaluate._bootstrap import (
 )
 from sayhi.schema import LABELS
 
-__all__ = ["policy_runs", "compare", "comparison_rows", "standard_rules", "kfold_comparison",
-           "HEADLINE"]
+__all__ = [
+    "policy_runs",
+    "compare",
+    "comparison_rows",
+    "standard_rules",
+    "kfold_comparison",
+    "HEADLINE",
+]
 
 #: The figures a comparison table shows, in order (event metrics first).
 HEADLINE = ("collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "missed_rate",
@@ -76,7 +82,9 @@ def compare(datasets: dict[str, Sequence], rules: dict[str, Callable], reference
     out = {"datasets": {d: len(i) for d, i in datasets.items()}, "reference": reference,
            "n_boot": n_boot, "rules": {}, "vs_reference": {}}  # fmt: skip
     for name, rec in records.items():
-        out["rules"][name] = {k: v.to_json() for k, v in bootstrap_figures(rec, n_boot, seed).items()}
+        out["rules"][name] = {
+            k: v.to_json() for k, v in bootstrap_figures(rec, n_boot, seed).items()
+        }
         if name != reference:
             diff = paired_difference(rec, records[reference], n_boot, seed)
             out["vs_reference"][name] = {k: v.to_json() for k, v in diff.items()}
@@ -106,7 +114,6 @@ def comparison_rows(result: dict, figures: Sequence[str] = HEADLINE) -> tuple[li
         rows.append([f"Δ {name}",
                      *[_fmt(figs[f], f, signed=True) for f in figures]])  # fmt: skip
     return cols, rows
-
 
 
 def standard_rules(policies: dict, train: Sequence | None = None) -> dict[str, Callable]:

@@ -37,8 +37,15 @@ from sayhi.models.action import PAPER_GRIDS
 from sayhi.schema import LABELS
 from sayhi.timing import Smoothing, TimingClassifier, smooth
 
-__all__ = ["Preset", "PRESETS", "ExperimentResult", "run_experiment", "evaluate_runs",
-           "evaluate_actions", "compare_policies"]
+__all__ = [
+    "Preset",
+    "PRESETS",
+    "ExperimentResult",
+    "run_experiment",
+    "evaluate_runs",
+    "evaluate_actions",
+    "compare_policies",
+]
 
 
 @dataclass(frozen=True)
@@ -213,8 +220,12 @@ def run_experiment(
         }  # fmt: skip
         if (kind, groups) == ("svc", "all"):
             fig["table_iii"] = rep.to_json()
-            record = training_record(data, stage, result, {
-                "forecaster": times["train_blockrnn"], "action": times["train_svc_all"]})
+            record = training_record(
+                data,
+                stage,
+                result,
+                {"forecaster": times["train_blockrnn"], "action": times["train_svc_all"]},
+            )
             record["preset"] = preset.name
             res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record)
     fig["table_ii"] = table_ii

@@ -39,8 +39,15 @@ from sayhi.models import fit_window_classifier
 from sayhi.schema import LABELS
 from sayhi.timing import CommitRule, WindowPolicy, commit_actions
 
-__all__ = ["PolicyOptions", "RuleFigures", "grouped_folds", "out_of_fold_scores", "rule_figures",
-           "train_policy", "tune_commit_rule"]
+__all__ = [
+    "PolicyOptions",
+    "RuleFigures",
+    "grouped_folds",
+    "out_of_fold_scores",
+    "rule_figures",
+    "train_policy",
+    "tune_commit_rule",
+]
 
 _NAMES = np.asarray(LABELS, dtype=object)
 

@@ -35,7 +35,6 @@ class SearchOptions:
     verbose: int = 0
 
 
-
 @dataclass(frozen=True)
 class TrainOptions:
     """How to train a timing model.

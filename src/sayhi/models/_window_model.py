@@ -65,8 +65,14 @@ class WindowOptions:
 
     def check(self) -> None:
         """Raise ConfigError for settings that cannot train."""
-        for name in ("n_components", "max_iter", "max_depth", "pca_frames", "frame_step",
-                     "threads"):
+        for name in (
+            "n_components",
+            "max_iter",
+            "max_depth",
+            "pca_frames",
+            "frame_step",
+            "threads",
+        ):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"window classifier: {name} must be at least 1, "
                                   f"got {getattr(self, name)}")  # fmt: skip
@@ -145,8 +151,7 @@ def _fit(interactions: Sequence, options: WindowOptions) -> WindowClassifier:
     rng = np.random.default_rng(options.seed)
     x_all = np.concatenate([i.features for i in interactions])
     pick = rng.choice(len(x_all), min(len(x_all), options.pca_frames), replace=False)
-    mean, comps = _pca(x_all[np.sort(pick)].astype(np.float64), options.n_components,
-                       options.seed)
+    mean, comps = _pca(x_all[np.sort(pick)].astype(np.float64), options.n_components, options.seed)
     del x_all
     step = slice(None, None, options.frame_step)
     feats = np.concatenate([context_features(i.features, mean, comps, options.context)[step]
