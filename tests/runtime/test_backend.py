@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import json
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -121,17 +120,11 @@ def test_with_consent_every_record_reaches_the_back_end_once(serve, sim_dataset,
 
 
 class _Outage:
-    """Stops the server at one clock time of the replay and starts it again at another.
+    """Stops the server at one clock time of the replay and starts it again at another."""
 
-    The replay runs as fast as possible, so the outage would last a few
-    milliseconds of wall time: the server stays down (the replay waits)
-    until the robot has said so in a notice, however busy the machine.
-    """
-
-    def __init__(self, inner, serve, stop_at, start_at, notices, patience_s=30.0):
+    def __init__(self, inner, serve, stop_at, start_at):
         self.inner, self.serve = inner, serve
         self.stop_at, self.start_at = stop_at, start_at
-        self.notices, self.patience_s = notices, patience_s
         self.realtime = False
 
     def start(self):
@@ -143,15 +136,9 @@ class _Outage:
             self.stop_at = None
             self.serve.stop()
         if frame is not None and self.start_at is not None and frame.t >= self.start_at:
-            self._until_noticed()
             self.start_at = None
             self.serve.start()
         return frame
-
-    def _until_noticed(self):
-        deadline = time.monotonic() + self.patience_s
-        while not any("unreachable" in n for n in self.notices) and time.monotonic() < deadline:
-            time.sleep(0.05)
 
     def close(self):
         self.inner.close()
@@ -166,8 +153,10 @@ def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
         script = visitor_script(spans, tmp_path / "v.txt")
         serve.client().post("/consent", json={"station_id": STATION})
         t0 = spans[0][1]
-        loop, notices, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
-        loop.source = _Outage(loop.source, serve, t0 + 3.0, t0 + 6.0, notices)
+        loop, notices, _ = _loop(
+            sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids,
+            source_wrap=lambda s: _Outage(s, serve, t0 + 3.0, t0 + 6.0),
+        )  # fmt: skip
         loop.run()  # closing the loop waits for the sender to catch up
         assert any("unreachable" in n for n in notices)
         folder, local = _local(tmp_path / "log")

@@ -145,7 +145,7 @@ def test_visitors_who_will_open_make_small_mouth_movements_well_before_speaking(
     robot_rate = np.mean([_mouth_bumps_per_s(sc) for sc in robots])
     assert user_rate > 0.3 and user_rate > 4 * robot_rate
     # without separation the cue is gone
-    flat = [sc for sc in _visitors(40, "user", Behaviour(separation=0.0))]
+    flat = _visitors(40, "user", Behaviour(separation=0.0))
     assert all(sc.visitor.cue_rate == 0.0 for sc in flat)
 
 
