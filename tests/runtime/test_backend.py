@@ -120,23 +120,30 @@ def test_with_consent_every_record_reaches_the_back_end_once(serve, sim_dataset,
 
 
 class _Outage:
-    """Stops the server at one clock time of the replay and starts it again at another."""
+    """Stops the server at one clock time of the replay; starts it again at another, once
+    ``noticed()`` (the replay runs as fast as possible: without that wait the outage could
+    be over before the robot's sender has tried to reach the server)."""
 
-    def __init__(self, inner, serve, stop_at, start_at):
+    def __init__(self, inner, serve, stop_at, start_at, noticed):
         self.inner, self.serve = inner, serve
-        self.stop_at, self.start_at = stop_at, start_at
+        self.stop_at, self.start_at, self.noticed = stop_at, start_at, noticed
         self.realtime = False
 
     def start(self):
         self.inner.start()
 
     def read(self):
+        import time
+
         frame = self.inner.read()
         if frame is not None and self.stop_at is not None and frame.t >= self.stop_at:
             self.stop_at = None
             self.serve.stop()
         if frame is not None and self.start_at is not None and frame.t >= self.start_at:
             self.start_at = None
+            deadline = time.monotonic() + 30
+            while not self.noticed() and time.monotonic() < deadline:
+                time.sleep(0.05)
             self.serve.start()
         return frame
 
@@ -152,20 +159,26 @@ def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
         spans = _spans(sim_dataset, ids)
         script = visitor_script(spans, tmp_path / "v.txt")
         serve.client().post("/consent", json={"station_id": STATION})
-        t0 = spans[0][1]
-        loop, notices, _ = _loop(
-            sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids,
-            source_wrap=lambda s: _Outage(s, serve, t0 + 3.0, t0 + 6.0),
-        )  # fmt: skip
+        t0, spoken = spans[0][1], spans[0][1] + spans[0][2]["utterance_s"]
+        loop, notices, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
+        down = lambda: any("unreachable" in n for n in notices)  # noqa: E731
+        # down from 3 s into the interaction until after the visitor has spoken to the robot
+        loop.source = _Outage(loop.source, serve, t0 + 3.0, spoken + 1.0, down)
         loop.run()  # closing the loop waits for the sender to catch up
-        assert any("unreachable" in n for n in notices)
+        assert down() and any("reachable again" in n for n in notices)
         folder, local = _local(tmp_path / "log")
+        assert [x["type"] for x in local].count("utterance") >= 1  # sent while it was down
         robot = serve.client()
         events = robot.get(f"/sessions/{folder.name}/events").json()
         local_events = [x for x in local if x["type"] != "utterance"]
         refs = [e["data"].get("client_ref") or e.get("client_ref") for e in events]
         assert len(refs) == len(set(refs)) == len(local_events)
         assert [e["type"] for e in events] == [x["type"] for x in local_events]  # in order
+        said = robot.get(f"/sessions/{folder.name}/utterances").json()
+        assert [u["text"] for u in said if u["speaker"] == "user"] == [
+            x["data"]["text"] for x in local if x["type"] == "utterance"
+            and x["data"]["speaker"] == "user"
+        ]  # fmt: skip
         assert robot.get(f"/sessions/{folder.name}").json()["ended_at"] is not None
     finally:
         if serve.proc is None:

@@ -336,3 +336,16 @@ def test_the_paper_s_pipeline_keeps_its_dwell_inside_the_policy():
     decided = [r.data for r in d.records("timing_decision")]
     assert [x["action"] for x in decided[:16]] == ["wait"] * 16
     assert max(decided[0]["scores"], key=decided[0]["scores"].get) == "speak"
+
+
+def test_a_frame_the_detector_missed_as_the_session_opens_does_not_end_it():
+    # seen in a replay of simulated footage: one frame without a face at the moment the
+    # back-end's start_session answer came ended the session at once as "person_lost"
+    d = Driver(_station(["wait"], consent="always", lost_after_s=1.0))
+    d.run(3)
+    d.tick(present=False)
+    d.tick(replies=[Reply("start_session", True, {"session_id": "s-1"})])
+    d.run(20)
+    assert d.st.session_id == "s-1" and d.st.state == "in_session" and d.st.ended == []
+    d.run(11, present=False)
+    assert d.st.ended == [("s-1", "person_lost")]

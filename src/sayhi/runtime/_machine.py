@@ -294,7 +294,7 @@ class Station:
         else:
             self._seen = 0
         confirmed = self._seen >= o.confirm_frames
-        gone = tick.t - self._last_seen >= o.lost_after_s
+        gone = self._gone()
         if self.state == "idle" and confirmed:
             self._set_state("waiting_consent")
             self._last_poll = -np.inf
@@ -308,6 +308,10 @@ class Station:
                 self._end("user_left" if self._opened else "person_lost")
         elif self.state == "departing" and gone:
             self._set_state("idle")
+
+    def _gone(self) -> bool:
+        """No one seen for ``lost_after_s``: a detector missing a frame or two is not a departure."""
+        return self._t - self._last_seen >= self.options.lost_after_s
 
     def _wait_for_consent(self, gone: bool) -> None:
         o = self.options
@@ -341,7 +345,7 @@ class Station:
             self._starting = False
             if reply.ok and self.state in ("waiting_consent", "idle"):
                 self._begin(reply.data["session_id"], reply.data.get("condition"))
-                if self.state == "in_session" and self._seen == 0:
+                if self.state == "in_session" and self._gone():
                     self._end("person_lost")  # gone while the session was being opened
         elif reply.op == "answer" and self.state == "in_session":
             self._on_answer(reply)
