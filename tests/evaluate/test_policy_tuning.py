@@ -44,7 +44,7 @@ def test_the_tuner_prefers_rules_safe_for_openers():
     inters, scores = zip(*pairs, strict=True)
     opts = PolicyOptions(min_close_s=(0.0,), evidence_frames=(5,), threshold=(1.0,),
                          max_wait_s=(1.5, 3.0), speak_lead_s=(0.0,),
-                         listen_delay_s=(0.0, 8.0))  # fmt: skip
+                         listen_delay_s=(0.0, 8.0), max_delay_s=2.0)  # fmt: skip
     rule, record = tune_commit_rule(inters, scores, opts)
     # only (1.5 s, +8 s x 0.56 listen lean) greets waiting visitors within 2 s
     # and users (who speak 3-5 s after close) never

@@ -38,4 +38,4 @@ def test_options_are_still_importable_where_they_were():
     from sayhi.models.action import SearchOptions as S
 
     assert (P, T, S) == (PolicyOptions, TrainOptions, SearchOptions)
-    assert TrainOptions().search == SearchOptions() and PolicyOptions().folds == 3
+    assert TrainOptions().search == SearchOptions() and PolicyOptions().folds == 5

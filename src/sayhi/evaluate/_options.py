@@ -26,15 +26,20 @@ class PolicyOptions:
     window : WindowOptions
         The classifier.
     folds : int
-        Grouped folds over the training interactions for tuning the commit rule.
+        Grouped folds over the training interactions for tuning the commit
+        rule (5: each out-of-fold classifier sees 80 % of them, nearer the
+        final one's strength than with 3).
     max_collision : float
         A safe rule greets before at most this share of the user openers
-        (15 %: issue 8's target of 20 % less a margin, because out-of-fold
-        figures flatter the held-out ones by a few points)
+        (15 %: issue 8's target of 20 % less a margin, because the rule
+        chosen among many flatters its out-of-fold figures)
     min_ready : float
         and is ready for at least this share of them; an acceptable one also
     max_delay_s : float
-        has a robot-opened median greeting delay of at most this,
+        has a robot-opened median greeting delay of at most this (1.5 s:
+        issue 8's target of 2 s less a margin, for the same reason: the
+        chosen rules' held-out delays came out 0.3-0.7 s above their
+        out-of-fold ones, docs/policy.md),
     max_missed : float
         and never greets at most this share of the robot openers.
     min_close_s, evidence_frames, threshold, max_wait_s, speak_lead_s, listen_delay_s : tuple
@@ -43,14 +48,14 @@ class PolicyOptions:
     """
 
     window: WindowOptions = field(default_factory=WindowOptions)
-    folds: int = 3
+    folds: int = 5
     max_collision: float = 0.15
     min_ready: float = 0.8
-    max_delay_s: float = 2.0
+    max_delay_s: float = 1.5
     max_missed: float = 0.1
     min_close_s: tuple[float, ...] = (0.0, 1.0)
     evidence_frames: tuple[int, ...] = (10, 20, 30)
-    threshold: tuple[float, ...] = (0.85, 0.9, 1.0)
+    threshold: tuple[float, ...] = (0.8, 0.85, 0.9, 1.0)
     max_wait_s: tuple[float | None, ...] = (None, 2.0, 4.0, 6.0, 8.0, 10.0)
     speak_lead_s: tuple[float, ...] = (0.0, 2.0, 4.0)
     listen_delay_s: tuple[float, ...] = (0.0, 2.0, 4.0, 8.0, 16.0)
