@@ -6,7 +6,10 @@ harder class (paper: recall 45 % listen, 72 % speak). The timing classifier
 scores about what the SVC scores on each frame (see README), so this script
 fits the paper's SVC (C=1, gamma='scale', balanced) on every ``--step``-th
 training frame and prints test accuracy and recall per class, for a few
-separations and seeds (all on SIMULATED data).
+separations and seeds (all on SIMULATED data). The test split is the
+paper's 22 interactions, so the recall pattern swings with the seed: check
+several (docs/simulator.md, "Calibration", has the figures of
+``--step 6 --seeds 0 1``).
 
     python benchmarks/calibrate_simulator.py --separation 0.6 0.8 1.0 --seeds 0 1
 """

@@ -156,3 +156,23 @@ def test_where_a_visitor_stops_does_not_give_the_opener_away():
     stops = {o: np.array([draw_visitor(rng, "male", o, Behaviour()).stop_m for _ in range(4000)])
              for o in ("user", "robot")}  # fmt: skip
     assert abs(stops["user"].mean() - stops["robot"].mean()) < 0.015
+
+
+def _pitched_down_share(sc) -> float:
+    """Share of the frames standing close in which the head pitches down (reading the tablet)."""
+    close = (sc.labels != "wait") & (sc.gait_amp < 0.05)
+    return float((sc.head_pitch[close] < -0.2).mean()) if close.any() else 0.0
+
+
+def test_visitors_who_wait_read_the_robots_tablet_those_about_to_open_rarely():
+    # the robot's housing has a tablet below the head (the paper's setup):
+    # a visitor waiting for the robot reads it part of the time, head pitched
+    # down; one about to address the robot looks at its face
+    robots = [_pitched_down_share(sc) for sc in _visitors(40, "robot")]
+    tellers = [_pitched_down_share(sc) for sc in _visitors(40, "user") if sc.visitor.tells]
+    assert 0.2 < np.mean(robots) < 0.8
+    assert np.mean(robots) > 4 * np.mean(tellers)
+    # without separation both read alike
+    flat_r = [sc.visitor.read_share for sc in _visitors(40, "robot", Behaviour(separation=0.0))]
+    flat_u = [sc.visitor.read_share for sc in _visitors(40, "user", Behaviour(separation=0.0))]
+    assert abs(np.mean(flat_r) - np.mean(flat_u)) < 0.1

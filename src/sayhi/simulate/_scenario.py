@@ -65,6 +65,19 @@ class Behaviour:
     attend_m: tuple[float, float] = (2.6, 0.6)
     #: Seconds a visitor who waited in vain takes to turn away (uniform range).
     leave_s: tuple[float, float] = (1.0, 2.0)
+    #: Share of the time spent attending to the robot that a visitor reads its
+    #: housing (the tablet below the head) instead of looking at its face, at
+    #: separation 0 (everyone), and at separation 1 for visitors who wait and
+    #: for those who will open and show it.
+    read_share: tuple[float, float, float] = (0.25, 0.7, 0.05)
+    #: How far (rad, uniform range) the head pitches down to read the tablet.
+    read_pitch: tuple[float, float] = (0.25, 0.45)
+    #: Beta parameters of the share of time at the robot, at separation 1, of
+    #: a visitor who will open and shows it, and of one who waits.
+    opener_gaze_ab: tuple[float, float] = (3.0, 3.0)
+    waiter_gaze_ab: tuple[float, float] = (10.0, 1.2)
+    #: Highest jawOpen of the speech onset ramp of an opener who shows it, at separation 1.
+    ramp_amp: float = 0.5
 
     def close_mean_s(self, opener: str) -> float:
         if self.paper_close_lengths:
@@ -81,6 +94,8 @@ class Visitor:
     shoulder_scale: float
     opener: str  # "user" or "robot"
     gaze_at_robot: float  # share of time looking at the robot once close
+    read_share: float  # share of that time spent reading the robot's tablet
+    read_pitch: float  # how far the head pitches down to read it, rad
     stop_m: float
     speed: float
     mouth_pre_s: float  # mouth starts moving this long before the utterance
@@ -136,13 +151,15 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
     # it to greet more steadily (expectantly); the user who will open differs
     # mainly in the mouth: it starts to move well before the utterance, and
     # more small movements overall ("minimal mouth movements", the paper's words).
+    r0, r_wait, r_tell = b.read_share
     if tells:
-        gaze_ab, stop_mean, fidget_hi = (_mix(4.0, 3.0, w), 3.0), 1.1, _mix(0.12, 0.25, w)
-        wave_p, arms_p = _mix(0.1, 0.18, w), _mix(0.2, 0.1, w)
+        gaze_ab = tuple(_mix(a0, a1, w) for a0, a1 in zip((4.0, 3.0), b.opener_gaze_ab))
+        stop_mean, fidget_hi = 1.1, _mix(0.12, 0.25, w)
+        wave_p, arms_p, read = _mix(0.1, 0.18, w), _mix(0.2, 0.1, w), _mix(r0, r_tell, w)
     else:  # waiting for the robot: expectant, still, mouth closed
-        gaze_ab = (_mix(4.0, 10.0, w), _mix(3.0, 1.2, w))
+        gaze_ab = tuple(_mix(a0, a1, w) for a0, a1 in zip((4.0, 3.0), b.waiter_gaze_ab))
         stop_mean, fidget_hi = 1.1, _mix(0.12, 0.06, w)
-        wave_p, arms_p = _mix(0.1, 0.05, w), _mix(0.2, 0.35, w)
+        wave_p, arms_p, read = _mix(0.1, 0.05, w), _mix(0.2, 0.35, w), _mix(r0, r_wait, w)
     early = w if tells else 0.0
     return Visitor(
         gender=gender,
@@ -150,10 +167,12 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
         shoulder_scale=float(np.clip(shoulder, 0.8, 1.15)),
         opener=opener,
         gaze_at_robot=float(rng.beta(*gaze_ab)),
+        read_share=float(rng.beta(4.0 * read, 4.0 * (1 - read))) if read > 0 else 0.0,
+        read_pitch=float(rng.uniform(*b.read_pitch)),
         stop_m=float(np.clip(rng.normal(stop_mean, 0.22), 0.6, 1.8)),
         speed=float(np.clip(rng.normal(1.0, 0.15), 0.6, 1.4)),
         mouth_pre_s=float(rng.uniform(0.3, _mix(0.6, 2.5, early))) if user else 0.0,
-        mouth_amp=float(rng.uniform(0.04, _mix(0.08, 0.5, early))) if user else 0.0,
+        mouth_amp=float(rng.uniform(0.04, _mix(0.08, b.ramp_amp, early))) if user else 0.0,
         fidget_rate=float(rng.uniform(0.02, fidget_hi)),
         cue_rate=float(w * rng.uniform(*b.cue_rate)) if tells else 0.0,
         wave=bool(rng.random() < wave_p),
@@ -283,7 +302,13 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
     toward = np.arctan2(-x, z) - body_yaw  # yaw that points the face at the camera
     head_yaw = np.where(look > 0, toward, around) + _smooth(rng, n, 0.06, 0.8)
     head_yaw = _ema(head_yaw * (1 - leaving), 0.4)  # leaving: looks where it walks
-    head_pitch = _smooth(rng, n, 0.06, 1.5) + np.where(look > 0, 0.0, -0.1)
+    # Attending to the robot, a visitor looks at its face or reads its housing
+    # (the tablet below the head): the same yaw, the head pitched down.
+    # Only standing in front of it (within 2 m, the tablet is small).
+    standing = (walking == 0) & (np.hypot(x, z) < 2.0)
+    reads = (look > 0) * _markov_gaze(rng, n, v.read_share, dwell_s=2.0) * standing
+    pitch = np.where(look > 0, -v.read_pitch * reads, -0.1)
+    head_pitch = _smooth(rng, n, 0.06, 1.5) + _ema(pitch, 0.4)
 
     # --- mouth: spontaneous movements for everyone, speech onset for openers ---
     jaw = np.zeros(n)
