@@ -135,6 +135,11 @@ def _mix(a: float, b: float, w: float) -> float:
     return (1 - w) * a + w * b
 
 
+def _gaze_ab(distinct: tuple[float, float], w: float) -> tuple[float, float]:
+    """Beta parameters of the gaze share: Beta(4, 3) for everyone at w = 0, ``distinct`` at 1."""
+    return _mix(4.0, distinct[0], w), _mix(3.0, distinct[1], w)
+
+
 def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviour,
                  n_faces: int = 3) -> Visitor:  # fmt: skip
     """Draw a visitor's traits; opener-dependent ones use ``b.separation``."""
@@ -153,11 +158,11 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
     # more small movements overall ("minimal mouth movements", the paper's words).
     r0, r_wait, r_tell = b.read_share
     if tells:
-        gaze_ab = tuple(_mix(a0, a1, w) for a0, a1 in zip((4.0, 3.0), b.opener_gaze_ab))
+        gaze_ab = _gaze_ab(b.opener_gaze_ab, w)
         stop_mean, fidget_hi = 1.1, _mix(0.12, 0.25, w)
         wave_p, arms_p, read = _mix(0.1, 0.18, w), _mix(0.2, 0.1, w), _mix(r0, r_tell, w)
     else:  # waiting for the robot: expectant, still, mouth closed
-        gaze_ab = tuple(_mix(a0, a1, w) for a0, a1 in zip((4.0, 3.0), b.waiter_gaze_ab))
+        gaze_ab = _gaze_ab(b.waiter_gaze_ab, w)
         stop_mean, fidget_hi = 1.1, _mix(0.12, 0.06, w)
         wave_p, arms_p, read = _mix(0.1, 0.05, w), _mix(0.2, 0.35, w), _mix(r0, r_wait, w)
     early = w if tells else 0.0
