@@ -12,6 +12,7 @@ several (docs/simulator.md, "Calibration", has the figures of
 ``--step 6 --seeds 0 1``).
 
     python benchmarks/calibrate_simulator.py --separation 0.6 0.8 1.0 --seeds 0 1
+    python benchmarks/calibrate_simulator.py --step 6 --seeds 0 1 --read-share 0.25 0.7 0.05
 """
 
 from __future__ import annotations
@@ -32,11 +33,24 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--step", type=int, default=3)
     ap.add_argument("--tell-share", type=float, default=Behaviour().tell_share)
+    ap.add_argument(
+        "--read-share",
+        type=float,
+        nargs=3,
+        default=Behaviour().read_share,
+        metavar=("ALL", "WAITERS", "OPENERS"),
+        help="Behaviour.read_share: visitors reading the robot's tablet (off: 0 0 0)",
+    )
     args = ap.parse_args()
     print("separation seed accuracy macro_f1 recall_listen recall_speak recall_wait (simulated)")
     for sep in args.separation:
         for seed in args.seeds:
-            b = replace(Behaviour(), separation=sep, tell_share=args.tell_share)
+            b = replace(
+                Behaviour(),
+                separation=sep,
+                tell_share=args.tell_share,
+                read_share=tuple(args.read_share),
+            )
             inters = list(simulate(SimulationOptions(seed=seed, behaviour=b)))
             train = [i for i in inters if i.meta["split"] == "train"]
             test = [i for i in inters if i.meta["split"] == "test"]

@@ -1,5 +1,6 @@
 import collections
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -164,15 +165,26 @@ def _pitched_down_share(sc) -> float:
     return float((sc.head_pitch[close] < -0.2).mean()) if close.any() else 0.0
 
 
+READING = Behaviour(read_share=(0.25, 0.7, 0.05))  # the paper's recall pattern (docs/simulator.md)
+
+
 def test_visitors_who_wait_read_the_robots_tablet_those_about_to_open_rarely():
     # the robot's housing has a tablet below the head (the paper's setup):
     # a visitor waiting for the robot reads it part of the time, head pitched
     # down; one about to address the robot looks at its face
-    robots = [_pitched_down_share(sc) for sc in _visitors(40, "robot")]
-    tellers = [_pitched_down_share(sc) for sc in _visitors(40, "user") if sc.visitor.tells]
+    robots = [_pitched_down_share(sc) for sc in _visitors(40, "robot", READING)]
+    tellers = [_pitched_down_share(sc) for sc in _visitors(40, "user", READING)
+               if sc.visitor.tells]  # fmt: skip
     assert 0.2 < np.mean(robots) < 0.8
     assert np.mean(robots) > 4 * np.mean(tellers)
     # without separation both read alike
-    flat_r = [sc.visitor.read_share for sc in _visitors(40, "robot", Behaviour(separation=0.0))]
-    flat_u = [sc.visitor.read_share for sc in _visitors(40, "user", Behaviour(separation=0.0))]
+    flat = replace(READING, separation=0.0)
+    flat_r = [sc.visitor.read_share for sc in _visitors(40, "robot", flat)]
+    flat_u = [sc.visitor.read_share for sc in _visitors(40, "user", flat)]
     assert abs(np.mean(flat_r) - np.mean(flat_u)) < 0.1
+
+
+def test_by_default_nobody_reads_the_tablet():
+    scenes = _visitors(20, "robot") + _visitors(20, "user")
+    assert all(sc.visitor.read_share == 0.0 for sc in scenes)
+    assert np.mean([_pitched_down_share(sc) for sc in scenes]) < 0.05  # looking around only

@@ -68,9 +68,10 @@ class Behaviour:
     #: Share of the time spent attending to the robot that a visitor reads its
     #: housing (the tablet below the head) instead of looking at its face, at
     #: separation 0 (everyone), and at separation 1 for visitors who wait and
-    #: for those who will open and show it.
-    read_share: tuple[float, float, float] = (0.25, 0.7, 0.05)
-    #: How far (rad, uniform range) the head pitches down to read the tablet.
+    #: for those who will open and show it. Off by default; ``(0.25, 0.7,
+    #: 0.05)`` gives the paper's recall pattern (``listen`` harder than
+    #: ``speak``) at a cost to sayhi's policy (docs/simulator.md).
+    read_share: tuple[float, float, float] = (0.0, 0.0, 0.0)
     read_pitch: tuple[float, float] = (0.25, 0.45)
     #: Beta parameters of the share of time at the robot, at separation 1, of
     #: a visitor who will open and shows it, and of one who waits.
@@ -173,7 +174,7 @@ def draw_visitor(rng: np.random.Generator, gender: str, opener: str, b: Behaviou
         opener=opener,
         gaze_at_robot=float(rng.beta(*gaze_ab)),
         read_share=float(rng.beta(4.0 * read, 4.0 * (1 - read))) if read > 0 else 0.0,
-        read_pitch=float(rng.uniform(*b.read_pitch)),
+        read_pitch=float(rng.uniform(*b.read_pitch)) if read > 0 else 0.0,
         stop_m=float(np.clip(rng.normal(stop_mean, 0.22), 0.6, 1.8)),
         speed=float(np.clip(rng.normal(1.0, 0.15), 0.6, 1.4)),
         mouth_pre_s=float(rng.uniform(0.3, _mix(0.6, 2.5, early))) if user else 0.0,
@@ -307,13 +308,9 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
     toward = np.arctan2(-x, z) - body_yaw  # yaw that points the face at the camera
     head_yaw = np.where(look > 0, toward, around) + _smooth(rng, n, 0.06, 0.8)
     head_yaw = _ema(head_yaw * (1 - leaving), 0.4)  # leaving: looks where it walks
-    # Attending to the robot, a visitor looks at its face or reads its housing
-    # (the tablet below the head): the same yaw, the head pitched down.
-    # Only standing in front of it (within 2 m, the tablet is small).
-    standing = (walking == 0) & (np.hypot(x, z) < 2.0)
-    reads = (look > 0) * _markov_gaze(rng, n, v.read_share, dwell_s=2.0) * standing
-    pitch = np.where(look > 0, -v.read_pitch * reads, -0.1)
-    head_pitch = _smooth(rng, n, 0.06, 1.5) + _ema(pitch, 0.4)
+    head_pitch = _smooth(rng, n, 0.06, 1.5) + np.where(look > 0, 0.0, -0.1)
+    if v.read_share > 0:  # off by default (Behaviour.read_share)
+        head_pitch = head_pitch - v.read_pitch * _reading(rng, v, look, walking, np.hypot(x, z))
 
     # --- mouth: spontaneous movements for everyone, speech onset for openers ---
     jaw = np.zeros(n)
@@ -364,6 +361,17 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
         labels=labels,
         utterance_s=utterance_s,
     )
+
+
+def _reading(rng, v: Visitor, look: np.ndarray, walking: np.ndarray, dist: np.ndarray):
+    """1 while a visitor attending to the robot reads the tablet below its head (smoothed).
+
+    The same yaw as looking at the robot's face, the head pitched down; only
+    standing in front of it (within 2 m: the tablet is small).
+    """
+    standing = (walking == 0) & (dist < 2.0)
+    reads = (look > 0) * _markov_gaze(rng, len(look), v.read_share, dwell_s=2.0) * standing
+    return _ema(reads, 0.4)
 
 
 def _mouth_cues(rng, v: Visitor, b: Behaviour, attending: np.ndarray) -> np.ndarray:
