@@ -73,9 +73,7 @@ def main() -> None:
             )
         target = opts.max_missed * 100 if key == "missed" else opts.max_delay_s
         ax.axvline(opts.max_collision * 100, ls="--", c="tab:green")
-        ax.axhline(
-            target, ls="--", c="tab:green", label="tuning targets (collisions: 20 % less a margin)"
-        )
+        ax.axhline(target, ls="--", c="tab:green", label="tuning targets (docs/policy.md)")
         ax.set_xlabel("collisions: greeted before a user who opens (%)")
         ax.set_ylabel(label)
     axes[0].legend(fontsize=8, loc="upper right")
