@@ -88,6 +88,7 @@ def simulate(
 
 from sayhi.evaluate._options import PolicyOptions  # noqa: E402
 from sayhi.models._options import TrainOptions  # noqa: E402
+from sayhi.runtime._launch import LIVE_SMOOTHING  # noqa: E402
 from sayhi.timing import Smoothing  # noqa: E402
 
 _T, _S, _P = TrainOptions(), Smoothing(), PolicyOptions()
@@ -199,7 +200,10 @@ def evaluate(
     dataset: Path = typer.Argument(..., help="Dataset folder."),
     split: str = typer.Option("test", help="Split to evaluate: test, train or all."),
     min_dwell: int = typer.Option(
-        _S.min_dwell, help="Smoothing (paper's model): frames a new action must persist."
+        _S.min_dwell,
+        help="Smoothing (paper's model): frames a new action must persist. The default is "
+        f"the paper's protocol; `sayhi run` uses {LIVE_SMOOTHING.min_dwell}: pass that to score "
+        "what the robot does live.",
     ),
     hysteresis: float = typer.Option(
         _S.hysteresis, help="Smoothing (paper's model): score margin to switch action."
