@@ -110,6 +110,11 @@ def serve(
     body_timeout: float = typer.Option(
         _D("body_timeout_s"), help="Seconds a client has to send a request body (then 408)."
     ),
+    header_timeout: float = typer.Option(
+        _D("header_timeout_s"),
+        help="Seconds a client has to send a request line and headers, from connecting or "
+        "from the previous response (then the connection is closed: slowloris).",
+    ),
     log_level: str = typer.Option("info", help="uvicorn log level."),
 ) -> None:
     """Run the back-end: sessions, consent, utterances, dialogue, maintenance.
@@ -123,6 +128,7 @@ def serve(
     from sayhi.server import create_app, default_data_dir, load_or_create_keys
     from sayhi.server._config import load_or_create_viewer_key, private_folder
     from sayhi.server._db import safe_url
+    from sayhi.server._header_timeout import header_timeout_protocol
 
     data_dir = private_folder(data_dir or default_data_dir())
     if database_url is None:
@@ -164,6 +170,7 @@ def serve(
         max_body_bytes=max_body_kib * 1024,
         max_json_depth=max_json_depth,
         body_timeout_s=body_timeout,
+        header_timeout_s=header_timeout,
         viewer_key=viewer_key,
     )
     application = create_app(config)  # migrates and loads the KB: fails here, not later
@@ -172,5 +179,7 @@ def serve(
     console.print(f"API docs: http://{host}:{port}/docs")
     console.print(f"live view: http://{host}:{port}/view (admin or viewer key)")
     # timeout_graceful_shutdown: open /view pages keep event streams open; Ctrl-C must not wait.
+    # http: uvicorn's h11 with a deadline on request headers (uvicorn has none).
     uvicorn.run(application, host=host, port=port, log_level=log_level, access_log=False,
-                timeout_graceful_shutdown=5)  # fmt: skip
+                timeout_graceful_shutdown=5,
+                http=header_timeout_protocol(config.header_timeout_s))  # fmt: skip

@@ -72,6 +72,12 @@ class ServerConfig:
     body_timeout_s : float
         Time a client has to send its whole request body (408 and the
         connection closed beyond).
+    header_timeout_s : float
+        Time a client has to send a request line and headers, from connecting
+        or from the previous response (the connection closed beyond). Enforced
+        by the HTTP protocol ``sayhi serve`` gives uvicorn
+        (:func:`sayhi.server._header_timeout.header_timeout_protocol`), not by
+        the app.
     """
 
     database_url: str
@@ -93,6 +99,7 @@ class ServerConfig:
     max_body_bytes: int = 64 * 1024
     max_json_depth: int = 32
     body_timeout_s: float = 10.0
+    header_timeout_s: float = 10.0
     viewer_key: str | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -117,6 +124,7 @@ class ServerConfig:
             "max_body_bytes": self.max_body_bytes >= 1024,
             "max_json_depth": self.max_json_depth >= 2,
             "body_timeout_s": self.body_timeout_s > 0,
+            "header_timeout_s": self.header_timeout_s > 0,
         }
         for name, ok in checks.items():
             if not ok:
