@@ -22,6 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from sayhi.errors import SayhiError
 from sayhi.evaluate import confusion, report_from_confusion
 from sayhi.models import make_action_classifier
 from sayhi.simulate import Behaviour, SimulationOptions, simulate
@@ -68,4 +69,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except SayhiError as exc:  # a bad option: one line, no traceback
+        raise SystemExit(f"error: {exc}") from None

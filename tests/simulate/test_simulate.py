@@ -111,6 +111,8 @@ def test_distance_proxy_tracks_the_approach(sim):
 def test_bad_options_are_refused():
     with pytest.raises(ConfigError, match="n_test must be between 1 and 9"):
         list(simulate(SimulationOptions(n_interactions=10, n_test=10)))
+    with pytest.raises(ConfigError, match="read_share must be three shares in"):
+        list(simulate(SimulationOptions(behaviour=Behaviour(read_share=(0.2, 1.0, 0.0)))))
 
 
 def _visitors(n: int, opener: str, behaviour: Behaviour = Behaviour()):

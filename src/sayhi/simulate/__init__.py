@@ -65,6 +65,9 @@ class SimulationOptions:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if not 0.0 <= self.behaviour.separation <= 1.0:
             raise ConfigError(f"separation must be in [0, 1], got {self.behaviour.separation}")
+        if not all(0.0 <= r < 1.0 for r in self.behaviour.read_share):
+            raise ConfigError(f"read_share must be three shares in [0, 1), got "
+                              f"{self.behaviour.read_share}")  # fmt: skip
 
 
 def _exact(n: int, share: float, rng: np.random.Generator, yes, no) -> list:

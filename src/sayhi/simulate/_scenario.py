@@ -72,6 +72,7 @@ class Behaviour:
     #: 0.05)`` gives the paper's recall pattern (``listen`` harder than
     #: ``speak``) at a cost to sayhi's policy (docs/simulator.md).
     read_share: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: How far (rad, uniform range) the head pitches down to read the tablet.
     read_pitch: tuple[float, float] = (0.25, 0.45)
     #: Beta parameters of the share of time at the robot, at separation 1, of
     #: a visitor who will open and shows it, and of one who waits.
