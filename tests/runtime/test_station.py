@@ -349,3 +349,42 @@ def test_a_frame_the_detector_missed_as_the_session_opens_does_not_end_it():
     assert d.st.session_id == "s-1" and d.st.state == "in_session" and d.st.ended == []
     d.run(11, present=False)
     assert d.st.ended == [("s-1", "person_lost")]
+
+
+def test_after_a_silence_the_robot_listens_again_and_hears_a_visitor_who_speaks_later():
+    # issue 18: after one SILENCE from listen the station never listened again
+    d = _in_session(["listen"])
+    d.run(3)
+    assert len(d.robot("listen")) == 1
+    d.tick(events=[RobotEvent("user_silent", "SILENCE")])  # the robot's listen timed out
+    assert len(d.robot("listen")) == 2  # listening again, nobody talking
+    d.run(5)
+    d.tick(events=[RobotEvent("user_silent", "SILENCE")])
+    assert len(d.robot("listen")) == 3
+    d.tick(events=[RobotEvent("user_speaking")])
+    d.tick(events=[RobotEvent("heard", "Wo ist der Ausgang?", "de", 0.9)])
+    assert [u.data["speaker"] for u in d.records("utterance")] == ["user", "robot"]
+    assert d.records("greeting")[0].data["opener"] == "user"
+
+
+def test_a_silence_while_the_robot_talks_does_not_start_listening():
+    d = _in_session(["speak"])
+    d.run(2)
+    assert len(d.robot("say")) == 1 and d.robot("listen") == []
+    d.tick(events=[RobotEvent("user_silent")])  # e.g. the end of a hear without words
+    assert d.robot("listen") == []
+    d.tick(events=[RobotEvent("speech_done", "Hallo!")])
+    assert len(d.robot("listen")) == 1  # after its greeting the robot listens
+
+
+def test_nobody_in_view_is_never_greeted_by_the_policy_or_the_listen_timeout():
+    # issue 18: the robot greeted a visitor whose data had ended, until --lost-after
+    d = _in_session(["wait", "speak"], lost_after_s=3.0)
+    d.run(5, present=False)
+    assert d.robot("say") == [] and d.records("greeting") == []
+    d.tick(present=True)
+    assert len(d.robot("say")) == 1  # back in view: greeted
+    d = _in_session(["listen"], lost_after_s=3.0, listen_timeout_s=1.0)
+    d.run(5)
+    d.run(31, present=False)
+    assert d.records("greeting") == [] and d.st.ended == [("s-1", "person_lost")]

@@ -16,17 +16,10 @@ from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._machine import Station, StationOptions
 from sayhi.runtime._robot import open_robot
 from sayhi.runtime._runner import Clock, LiveLoop, RunOptions
-from sayhi.timing import Smoothing
+from sayhi.timing import LIVE_SMOOTHING, Smoothing
 
 __all__ = ["LIVE_SMOOTHING", "LaunchOptions", "build_loop"]
 
-#: The live smoothing of the paper's pipeline (``sayhi run``'s default): a new
-#: action must win 8 frames in a row (0.8 s). On the demo's simulated test set a
-#: dwell of 8 cut collisions by a quarter and premature greetings by half for 1.3
-#: points of frame accuracy (README, event metrics). It goes into the policy
-#: (``load_policy``), so ``sayhi evaluate --min-dwell 8`` scores what the robot
-#: does; a window policy's own commit rule decides instead.
-LIVE_SMOOTHING = Smoothing(min_dwell=8)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._robot import RobotEvent
 from sayhi.schema import LABELS
+from sayhi.timing import Conduct
 
 __all__ = ["BackendCall", "Record", "Reply", "RobotCall", "Station", "StationOptions", "Tick"]
 
@@ -224,6 +225,8 @@ class Station:
         self._polls = 0  # presence questions not answered yet
         self._robot_up = True
         self._user_talking = False
+        self._present_now = False
+        self._conduct = Conduct(options.listen_timeout_s)
         self._out: list = []
 
     # ---------------------------------------------------------------- public
@@ -246,6 +249,7 @@ class Station:
         """Advance by one frame; return the effects to carry out, in order."""
         self._out = []
         self._t, self._wall = tick.t, tick.wall
+        self._present_now = tick.present
         for event in tick.robot_events:
             self._on_robot(event)
         for reply in tick.replies:
@@ -373,6 +377,7 @@ class Station:
         self._n_utt = 0
         self._end_after_speech = False
         self.policy.reset()
+        self._conduct.reset(self._policy_greets)
         self._set_state("in_session")
         self._record("session_start", t=0.0, station_id=self.options.station_id,
                       condition=condition, at=self._wall.isoformat(),
@@ -381,10 +386,10 @@ class Station:
     def _in_session(self, tick: Tick) -> None:
         if tick.features is not None:
             self._decide(tick.features)
+        else:
+            self._act(self._conduct.tick(self._t, present=self._present_now,
+                                         user_talking=self._user_talking))  # fmt: skip
         o = self.options
-        if self._phase == "listening" and not self._user_talking and not self._policy_greets \
-                and self._t - self._committed_at >= o.listen_timeout_s:  # fmt: skip
-            self._greet_first("listen_timeout")
         if self._awaiting and self._t - self._awaiting[1] >= o.answer_timeout_s:
             self._awaiting = None
             lang = self._last_language or o.locale
@@ -422,10 +427,15 @@ class Station:
                      scores={k: round(float(s), 4) for k, s in zip(LABELS, d.scores, strict=True)},
                      forecasted=bool(d.forecasted))  # fmt: skip
         self._frame += 1
-        if self._phase == "timing" and action == "listen":
-            self._start_listening("policy")
-        elif self._phase in ("timing", "listening") and action == "speak":
-            self._greet_first("policy")
+        self._act(self._conduct.step(self._t, action, present=self._present_now,
+                                     user_talking=self._user_talking))  # fmt: skip
+
+    def _act(self, move: str | None) -> None:
+        """Carry out what the station's conduct (``sayhi.timing.Conduct``) decided."""
+        if move == "listen":
+            self._start_listening(self._conduct.why)
+        elif move == "greet":
+            self._greet_first(self._conduct.why)
 
     def _start_listening(self, why: str) -> None:
         self._phase = "listening"
@@ -440,8 +450,6 @@ class Station:
         self._robot("listen", None)
 
     def _greet_first(self, why: str) -> None:
-        if self._user_talking:
-            return  # the visitor is opening: do not talk over them
         self._record("commit", action="greet", frame=self._frame - 1, t=self._rel(), why=why)
         if self._committed_at is None:
             self._robot("attend", None)
@@ -451,6 +459,7 @@ class Station:
     def _open(self, opener: str, heard: str | None) -> None:
         g = self.greeter(heard, self._wall, self.options.locale)
         self._phase, self._opened = "dialogue", True
+        self._conduct.opened()
         self._record("greeting", text=g.text, type=g.type, language=g.language, opener=opener,
                      t=self._rel())  # fmt: skip
         self._queue_say(g.text, g.language, front=True)
@@ -521,10 +530,10 @@ class Station:
             return
         if event.kind == "user_speaking":
             self._record("user_speech", speaking=True, t=self._rel())
-            if self._phase == "timing":
-                self._start_listening("user_speaking")  # the visitor is opening: catch the rest
+            self._act(self._conduct.user_started(self._t))  # the visitor opens: catch the rest
         elif event.kind == "user_silent":
             self._record("user_speech", speaking=False, t=self._rel())
+            self._listen_again()
         elif event.kind == "heard":
             self._on_heard(event)
         elif event.kind == "speech_done":
@@ -544,6 +553,13 @@ class Station:
             self._open("user", text)
         ref = self._utterance("user", text, event.language, event.confidence)
         self._awaiting = (ref, self._t)
+
+    def _listen_again(self) -> None:
+        """The robot's listening ended in silence: listen again while nobody talks."""
+        self._listening = False
+        quiet = not (self._robot_speaking or self._speech or self._awaiting)
+        if self._phase != "timing" and quiet and self._robot_up:
+            self._listen()
 
     def _on_speech_done(self) -> None:
         self._robot_speaking = False

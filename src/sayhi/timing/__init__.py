@@ -1,6 +1,13 @@
-"""The timing classifier (streaming forecast-then-classify, smoothing) and policies."""
+"""The timing classifier (streaming forecast-then-classify, smoothing), policies, the station's conduct."""
 
 from sayhi.timing._classifier import Decision, TimingClassifier, TimingRun
+from sayhi.timing._conduct import (
+    LIVE_SMOOTHING,
+    Conduct,
+    ConductOptions,
+    conducted_states,
+    session_start_frame,
+)
 from sayhi.timing._policy import Policy, load_policy, policy_kinds, register_policy_loader
 from sayhi.timing._smoothing import Smoother, Smoothing, smooth
 from sayhi.timing._window_policy import (
@@ -12,7 +19,8 @@ from sayhi.timing._window_policy import (
 )
 
 __all__ = [
-    "CommitRule", "Decision", "Policy", "WindowPolicy", "commit_actions", "load_window_policy",
-    "save_window_policy", "Smoother", "Smoothing", "TimingClassifier", "TimingRun",
-    "load_policy", "policy_kinds", "register_policy_loader", "smooth",
+    "CommitRule", "Conduct", "ConductOptions", "Decision", "LIVE_SMOOTHING", "Policy",
+    "WindowPolicy", "commit_actions", "conducted_states", "load_window_policy",
+    "save_window_policy", "session_start_frame", "Smoother", "Smoothing", "TimingClassifier",
+    "TimingRun", "load_policy", "policy_kinds", "register_policy_loader", "smooth",
 ]  # fmt: skip
