@@ -31,8 +31,8 @@ __all__ = ["FIGURES", "Interval", "RuleRecords", "score_rule", "concat_records",
 
 #: Figures with intervals, in the order they are shown; the first are the headline.
 FIGURES = (
-    "collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "missed_rate",
-    "premature_rate", "macro_f1", "accuracy", "weighted_f1", "listen_recall", "speak_recall",
+    "collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "greeted_2s_rate",
+    "missed_rate", "premature_rate", "macro_f1", "accuracy", "weighted_f1", "listen_recall", "speak_recall",
 )  # fmt: skip
 
 
@@ -45,7 +45,9 @@ class Interval:
     high: float
 
     def to_json(self) -> dict:
-        return {k: (None if np.isnan(v) else float(v)) for k, v in self.__dict__.items()}
+        """NaN (undefined) -> None; +inf (a median delay over mostly missed greetings) -> "never"."""
+        return {k: None if np.isnan(v) else "never" if v == np.inf else float(v)
+                for k, v in self.__dict__.items()}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -110,8 +112,11 @@ def _event_arrays(events: list[InteractionEvents]) -> dict[str, np.ndarray]:
 
     ready = col("ready")
     lead = np.where(ready == 1, col("lead_s"), np.nan)
+    missed = col("missed")
+    # a missed greeting is a delay of never (+inf): never greeting cannot improve a delay
+    delay = np.where(missed == 1, np.inf, col("delay_s"))
     return {"collision": col("collision"), "ready": ready, "lead": lead,
-            "delay": col("delay_s"), "missed": col("missed")}  # fmt: skip
+            "delay": delay, "missed": missed}  # fmt: skip
 
 
 def _nan_stat(values: np.ndarray, counts: np.ndarray, stat: str) -> np.ndarray:
@@ -139,12 +144,14 @@ def _figures(records: RuleRecords, counts: np.ndarray) -> dict[str, np.ndarray]:
     out = _frame_figures(np.einsum("bn,nij->bij", counts, records.confusions))
     ev = _event_arrays(records.events)
     delay = ev["delay"]
-    premature = np.where(np.isnan(delay), np.nan, (delay < 0).astype(float))
+    premature = np.where(np.isnan(delay) | np.isinf(delay), np.nan, (delay < 0).astype(float))
+    within_2s = np.where(np.isnan(delay), np.nan, (delay <= 2.0).astype(float))
     out.update(
         collision_rate=_nan_stat(ev["collision"], counts, "mean"),
         ready_rate=_nan_stat(ev["ready"], counts, "mean"),
         median_lead_s=_nan_stat(ev["lead"], counts, "median"),
         median_delay_s=_nan_stat(delay, counts, "median"),
+        greeted_2s_rate=_nan_stat(within_2s, counts, "mean"),
         missed_rate=_nan_stat(ev["missed"], counts, "mean"),
         premature_rate=_nan_stat(premature, counts, "mean"),
     )

@@ -30,7 +30,8 @@ __all__ = [
 ]
 
 #: The figures a comparison table shows, in order (event metrics first).
-HEADLINE = ("collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "missed_rate",
+HEADLINE = ("collision_rate", "ready_rate", "median_lead_s", "median_delay_s", "greeted_2s_rate",
+            "missed_rate",
             "macro_f1", "accuracy", "listen_recall", "speak_recall")  # fmt: skip
 _NAMES = np.asarray(LABELS, dtype=object)
 
@@ -94,6 +95,8 @@ def compare(datasets: dict[str, Sequence], rules: dict[str, Callable], reference
 def _fmt(iv: dict, figure: str, signed: bool = False) -> str:
     if iv["value"] is None:
         return "–"
+    if isinstance(iv["value"], str) or isinstance(iv["low"], str):  # "never" (a missed greeting)
+        return iv["value"] if isinstance(iv["value"], str) else f"{iv['value']:.1f} [.., never]"
     seconds = figure.endswith("_s")
     f = (lambda x: f"{x:+.1f}" if signed else f"{x:.1f}") if seconds else (
         lambda x: f"{100 * x:+.1f}" if signed else f"{100 * x:.1f}")  # fmt: skip

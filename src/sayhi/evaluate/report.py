@@ -137,7 +137,7 @@ def experiment_tables(fig: dict) -> list[Table]:
 
 
 def _s(x) -> str:
-    return "–" if x is None else f"{x:.1f} s"
+    return "–" if x is None else x if isinstance(x, str) else f"{x:.1f} s"
 
 
 def write_report(result, out: str | os.PathLike) -> Path:
