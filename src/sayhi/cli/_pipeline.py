@@ -88,10 +88,9 @@ def simulate(
 
 from sayhi.evaluate._options import PolicyOptions  # noqa: E402
 from sayhi.models._options import TrainOptions  # noqa: E402
-from sayhi.runtime._launch import LIVE_SMOOTHING  # noqa: E402
-from sayhi.timing import Smoothing  # noqa: E402
+from sayhi.timing import LIVE_SMOOTHING, ConductOptions, Smoothing  # noqa: E402
 
-_T, _S, _P = TrainOptions(), Smoothing(), PolicyOptions()
+_T, _S, _P, _C = TrainOptions(), Smoothing(), PolicyOptions(), ConductOptions()
 
 
 @app.command()
@@ -199,40 +198,99 @@ def evaluate(
     model: Path = typer.Argument(..., help="Model folder from `sayhi train` or `sayhi demo`."),
     dataset: Path = typer.Argument(..., help="Dataset folder."),
     split: str = typer.Option("test", help="Split to evaluate: test, train or all."),
+    protocol: str = typer.Option(
+        "station",
+        help="station: score what `sayhi run` does with the policy (the session opens a few "
+        "frames after the visitor is seen; listening is kept once started; the listen "
+        "timeout; never greeting a talking visitor or nobody; the live smoothing of the "
+        "paper's pipeline). paper: the paper's protocol (every frame from the first, greet "
+        "at the first speak, listen while listen, no smoothing): Tables IV-V as published.",
+    ),
     min_dwell: int = typer.Option(
-        _S.min_dwell,
-        help="Smoothing (paper's model): frames a new action must persist. The default is "
-        f"the paper's protocol; `sayhi run` uses {LIVE_SMOOTHING.min_dwell}: pass that to score "
-        "what the robot does live.",
+        None,
+        help="Smoothing of the paper's pipeline: frames a new action must persist (default: "
+        f"the protocol's, {LIVE_SMOOTHING.min_dwell} for station as `sayhi run`, 1 for paper). "
+        "A window policy's own commit rule decides: ignored there.",
     ),
     hysteresis: float = typer.Option(
-        _S.hysteresis, help="Smoothing (paper's model): score margin to switch action."
+        None, help="Smoothing of the paper's pipeline: score margin to switch action."
+    ),
+    listen_timeout: float = typer.Option(
+        _C.listen_timeout_s,
+        help="Station protocol: seconds of listening without the visitor speaking before the "
+        "robot greets (a policy that does not decide its greeting: `sayhi run --listen-timeout`).",
+    ),
+    lost_after: float = typer.Option(
+        _C.lost_after_s,
+        help="Station protocol: seconds with nobody in view that end the session "
+        "(`sayhi run --lost-after`).",
     ),
     n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
-    out: Path = typer.Option(None, "--out", "-o", help="Write results.json here."),
+    out: Path = typer.Option(
+        None, "--out", "-o",
+        help="Write results.json here (with per_interaction: what each visitor experienced).",
+    ),  # fmt: skip
 ) -> None:
-    """Run a policy (either kind of model folder) as deployed over a dataset.
+    """Run a policy (either kind of model folder) over a dataset and score it.
 
     Prints Tables IV/V, the label 5 frames ahead, and the event metrics with
     95 % bootstrap intervals over interactions beside the Furhat rule (paired).
+    By default (``--protocol station``) every figure is of what the robot
+    does per frame in ``sayhi run``; ``--protocol paper`` scores the
+    policy's decisions as the paper does.
     """
     from sayhi.data import open_dataset
-    from sayhi.errors import DatasetError
-    from sayhi.evaluate import compare, comparison_rows, policy_runs, standard_rules
+    from sayhi.errors import ConfigError, DatasetError
+    from sayhi.evaluate import compare, policy_runs, standard_rules
+    from sayhi.evaluate import station_runs as run_station
+    from sayhi.evaluate._events import interaction_events
     from sayhi.evaluate._experiment import evaluate_actions
-    from sayhi.evaluate._metrics import PAPER_TABLE_IV, PAPER_TABLE_V
-    from sayhi.evaluate.report import confusion_table, metrics_rows
-    from sayhi.evaluate.tables import SIMULATED_NOTE, Table
     from sayhi.timing import load_policy
 
-    pol = load_policy(model, Smoothing(min_dwell, hysteresis))
+    if protocol not in ("station", "paper"):
+        raise ConfigError(f"--protocol must be station or paper, got {protocol!r}")
+    if split not in ("test", "train", "all"):
+        raise ConfigError(f"--split must be test, train or all, got {split!r}")
+    station = None
+    if protocol == "station":
+        station = ConductOptions(listen_timeout_s=listen_timeout, lost_after_s=lost_after)
+    default = LIVE_SMOOTHING if station else _S
+    pol = load_policy(model, Smoothing(default.min_dwell if min_dwell is None else min_dwell,
+                                       default.hysteresis if hysteresis is None else hysteresis))  # fmt: skip
     ds = open_dataset(dataset)
     inters = list(ds.interactions(None if split == "all" else split))
     if not inters:
         raise DatasetError(f"dataset '{dataset}' has no interactions in split {split!r}")
-    acted, _ = policy_runs(pol, inters)
+    acted, _ = policy_runs(pol, inters) if station is None else run_station(pol, inters, station)
     ev = evaluate_actions(acted, inters)
-    note = SIMULATED_NOTE if ds.info.simulated else ""
+    per = [interaction_events(i.interaction_id, i.opener, acted[i.interaction_id], i.labels,
+                              i.utterance_frame).to_json()
+           for i in inters if i.opener != "unknown"]  # fmt: skip
+    name = f"{model.name} (as deployed)"
+    cmp = compare({ds.info.name or "dataset": inters}, standard_rules({name: pol}, None, station),
+                  name, n_boot)  # fmt: skip
+    _print_evaluation(ev, cmp, bool(ds.info.simulated), protocol)
+    if out:
+        from sayhi._atomic import atomic_write_bytes
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(out, json.dumps({"protocol": protocol, "now": ev["now"].to_json(),
+                                            "ahead": ev["ahead"].to_json(),
+                                            "events": ev["events"].to_json(),
+                                            "comparison": cmp, "per_interaction": per},
+                                           indent=1).encode())  # fmt: skip
+        console.print(f"results written to [bold]{out}[/bold]")
+
+
+def _print_evaluation(ev: dict, cmp: dict, simulated: bool, protocol: str) -> None:
+    from sayhi.evaluate import comparison_rows
+    from sayhi.evaluate._metrics import PAPER_TABLE_IV, PAPER_TABLE_V
+    from sayhi.evaluate.report import confusion_table, metrics_rows
+    from sayhi.evaluate.tables import SIMULATED_NOTE, Table
+
+    note = (SIMULATED_NOTE if simulated else "") + (
+        " What the robot does in `sayhi run` (--protocol station)." if protocol == "station"
+        else " The paper's protocol.")  # fmt: skip
     now = ev["now"].to_json()
     console.print(confusion_table("Timing classifier confusion (ours (paper))", now["confusion_pred_by_true"],
                             PAPER_TABLE_IV, note).rich())  # fmt: skip
@@ -240,19 +298,9 @@ def evaluate(
                         metrics_rows(now, PAPER_TABLE_V), note).rich())  # fmt: skip
     console.print(Table("Against the label 5 frames ahead", ["", "precision", "recall", "F1",
                         "accuracy"], metrics_rows(ev["ahead"].to_json(), None), note).rich())  # fmt: skip
-    name = f"{model.name} (as deployed)"
-    cmp = compare({ds.info.name or "dataset": inters}, standard_rules({name: pol}), name, n_boot)
     cols, rows = comparison_rows(cmp)
     console.print(Table("Event and frame metrics, 95 % bootstrap intervals over interactions",
                         cols, rows, note + " Rates in %, times in s.").rich())  # fmt: skip
-    if out:
-        from sayhi._atomic import atomic_write_bytes
-
-        out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(out, json.dumps({"now": now, "ahead": ev["ahead"].to_json(),
-                                            "events": ev["events"].to_json(),
-                                            "comparison": cmp}, indent=1).encode())  # fmt: skip
-        console.print(f"results written to [bold]{out}[/bold]")
 
 
 @app.command()

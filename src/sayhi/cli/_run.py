@@ -35,7 +35,7 @@ def run(
     interaction: list[str] = typer.Option(
         None, help="With --replay: only this interaction (repeatable)."
     ),  # fmt: skip
-    split: str = typer.Option(None, help="With --replay: only this split (e.g. test)."),
+    split: str = typer.Option(None, help="With --replay: only this split (test, train or all)."),
     robot: str = typer.Option(
         _default("robot"),
         help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT].",

@@ -26,6 +26,7 @@ _HOMES = {
     "comparison_rows": "_compare",
     "kfold_comparison": "_compare",
     "policy_runs": "_compare",
+    "station_runs": "_compare",
     "standard_rules": "_compare",
     "EventSummary": "_events",
     "InteractionEvents": "_events",

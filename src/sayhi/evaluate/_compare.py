@@ -19,9 +19,11 @@ from sayhi.evaluate._bootstrap import (
     score_rule,
 )
 from sayhi.schema import LABELS
+from sayhi.timing import ConductOptions, conducted_states, session_start_frame
 
 __all__ = [
     "policy_runs",
+    "station_runs",
     "compare",
     "comparison_rows",
     "standard_rules",
@@ -54,6 +56,49 @@ def policy_runs(policy, interactions: Sequence) -> tuple[dict, dict]:
             scores = np.stack([d.scores for d in decisions])
         acted[inter.interaction_id] = _NAMES[actions]
         raw[inter.interaction_id] = _NAMES[np.argmax(scores, axis=1)]
+    return acted, raw
+
+
+class _Frames:
+    """The frames of an interaction from ``start`` on (what a session's policy sees)."""
+
+    def __init__(self, interaction_id: str, features: np.ndarray):
+        self.interaction_id, self.features = interaction_id, features
+
+
+def _conducted(inter, actions, decides_greeting: bool, options: ConductOptions,
+               start: int | None) -> np.ndarray:  # fmt: skip
+    utterance = inter.utterance_frame if inter.opener == "user" else None
+    return conducted_states(actions, inter.detected.any(axis=1), start=start, options=options,
+                            decides_greeting=decides_greeting, utterance_frame=utterance)  # fmt: skip
+
+
+def station_runs(policy, interactions: Sequence,
+                 options: ConductOptions = ConductOptions()) -> tuple[dict, dict]:  # fmt: skip
+    """What the station (``sayhi run``) does with a policy over each interaction.
+
+    The session opens a few frames after the visitor is seen
+    (:func:`~sayhi.timing.session_start_frame`); the policy is reset there and
+    steps through the rest; the station's rules (:class:`~sayhi.timing.Conduct`)
+    turn its decisions into what the robot does per frame: ``wait``, ``listen``
+    (listening), ``speak`` (greeted). A user-opened interaction's visitor
+    talks from their recorded first word on.
+
+    Returns ``(acted, raw)`` as :func:`policy_runs` does: per interaction id,
+    the robot's states from the policy's own decisions, and from the plain
+    argmax of its scores (under the same rules, no own greeting deadline).
+    """
+    acted, raw = {}, {}
+    decides = bool(getattr(policy, "decides_greeting", False))
+    for inter in interactions:
+        iid, n = inter.interaction_id, len(inter)
+        start = session_start_frame(inter.detected.any(axis=1), options.confirm_frames)
+        a, r = np.full(n, "wait", dtype=object), np.full(n, "wait", dtype=object)
+        if start is not None:
+            ran_a, ran_r = policy_runs(policy, [_Frames(iid, inter.features[start:])])
+            a[start:], r[start:] = ran_a[iid], ran_r[iid]
+        acted[iid] = _conducted(inter, a, decides, options, start)
+        raw[iid] = _conducted(inter, r, False, options, start)
     return acted, raw
 
 
@@ -119,17 +164,32 @@ def comparison_rows(result: dict, figures: Sequence[str] = HEADLINE) -> tuple[li
     return cols, rows
 
 
-def standard_rules(policies: dict, train: Sequence | None = None) -> dict[str, Callable]:
+def standard_rules(policies: dict, train: Sequence | None = None,
+                   station: ConductOptions | None = None) -> dict[str, Callable]:  # fmt: skip
     """Rules for :func:`compare`: each policy as deployed, its classifier's argmax where it
-    differs, the Furhat rule and, given training interactions, the shortcut baselines."""
+    differs, the Furhat rule and, given training interactions, the shortcut baselines.
+
+    ``station``: score what the station does with each (:func:`station_runs`;
+    a baseline's actions go through the same rules); None: the paper's
+    assumption (greet at the first ``speak``, listen while ``listen``).
+    """
     from sayhi.evaluate._baselines import ShortcutBaseline, furhat_rule
 
     cache: dict = {}
 
     def runs(name, d, inters):
         if (name, d) not in cache:
-            cache[(name, d)] = policy_runs(policies[name], inters)
+            run = policy_runs if station is None else (
+                lambda p, i: station_runs(p, i, station))  # fmt: skip
+            cache[(name, d)] = run(policies[name], inters)
         return cache[(name, d)]
+
+    def frame_rule(rule):
+        if station is None:
+            return rule
+        return lambda d, inters: {i.interaction_id: _conducted(i, acts, False, station, None)
+                                  for i, acts in zip(inters, rule(d, inters).values(),
+                                                     strict=True)}  # fmt: skip
 
     rules: dict[str, Callable] = {}
     for name, policy in policies.items():
@@ -137,13 +197,13 @@ def standard_rules(policies: dict, train: Sequence | None = None) -> dict[str, C
         if hasattr(policy, "rule"):  # a commit rule: show its classifier alone too
             rules[f"{name}, no commit rule"] = (
                 lambda d, inters, name=name: runs(name, d, inters)[1])  # fmt: skip
-    rules["Furhat rule (< 1 m)"] = lambda d, inters: {
-        i.interaction_id: furhat_rule(i.features, 1.0) for i in inters}  # fmt: skip
+    rules["Furhat rule (< 1 m)"] = frame_rule(lambda d, inters: {
+        i.interaction_id: furhat_rule(i.features, 1.0) for i in inters})  # fmt: skip
     if train is not None:
         for with_time in (False, True):
             base = ShortcutBaseline(with_time).fit(train)
-            rules[base.name] = lambda d, inters, base=base: {
-                i.interaction_id: base.actions(i.features) for i in inters}  # fmt: skip
+            rules[base.name] = frame_rule(lambda d, inters, base=base: {
+                i.interaction_id: base.actions(i.features) for i in inters})  # fmt: skip
     return rules
 
 

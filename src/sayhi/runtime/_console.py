@@ -14,6 +14,12 @@ said, as a real robot's speech recogniser would; otherwise the line prints
 as missed. Robot speech takes about 1 s per 14 characters (``speech_done``
 then). Times come from the ``clock`` option, the loop's own clock, so a
 file run as fast as possible stays consistent.
+
+A script's times count from the start of the run, or, with the line
+``# times: session`` in it, from the start of each session (every visitor
+of a replay says the same lines). In a replay, plain ``console`` plays the
+recorded visitors: each visitor who opened speaks at their interaction's
+recorded ``utterance_s`` (see ``ReplaySource.visitor_lines``).
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ __all__ = ["ConsoleRobot", "ScriptLine", "open_url", "parse_script"]
 
 WORD_S = 0.35
 CHARS_PER_S = 14.0
+_PER_SESSION = re.compile(r"^\s*#\s*times\s*:\s*session\s*$", re.IGNORECASE | re.MULTILINE)
 _LINE = re.compile(r"^\s*(?P<t>\d+(?:\.\d*)?)\s+(?:\[(?P<lang>[a-z]{2,3})\]\s*)?(?P<text>\S.*)$")
 
 
@@ -85,6 +92,7 @@ class ConsoleRobot:
     def __init__(self, script: list[ScriptLine] | None = None, *, clock=time.monotonic,
                  out=None, stdin=None):  # fmt: skip
         self.script = list(script) if script is not None else None
+        self.per_session: list[ScriptLine] | None = None  # lines to add at each session's start
         self.clock = clock
         self.out = out if out is not None else sys.stdout
         self.stdin = stdin if stdin is not None else sys.stdin
@@ -95,6 +103,16 @@ class ConsoleRobot:
         self._talk: tuple[ScriptLine, bool] | None = None  # the visitor's line, heard?
         self._typed: queue.Queue = queue.Queue()
         self._connected = False
+
+    def add_lines(self, lines: list[ScriptLine], offset_s: float = 0.0) -> None:
+        """Let the visitor also say ``lines``, their times shifted by ``offset_s`` (clock)."""
+        shifted = [ScriptLine(round(x.t + offset_s, 3), x.text, x.language) for x in lines]
+        self.script = sorted([*(self.script or []), *shifted], key=lambda x: x.t)
+
+    def session_started(self, clock_t: float) -> None:
+        """A session opened at ``clock_t``: a per-session script starts now."""
+        if self.per_session:
+            self.add_lines(self.per_session, clock_t)
 
     # -- Robot interface
     def connect(self) -> None:
@@ -204,4 +222,10 @@ def open_url(url: str, **options) -> ConsoleRobot:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"console script '{p}' does not exist")
-    return ConsoleRobot(parse_script(p.read_text(encoding="utf-8"), f"'{p}'"), **options)
+    text = p.read_text(encoding="utf-8")
+    lines = parse_script(text, f"'{p}'")
+    if not _PER_SESSION.search(text):
+        return ConsoleRobot(lines, **options)
+    robot = ConsoleRobot([], **options)
+    robot.per_session = lines
+    return robot

@@ -132,8 +132,8 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     from sayhi.runtime.recording import SessionLog, finish_orphans, prune_sessions
     from sayhi.runtime.sources import Features, open_presence
 
+    source = _source(o)  # first: a bad --replay/--split is told before the models load
     policy = _policy(o, notice)
-    source = _source(o)
     clock = Clock(media=not source.realtime)
     if robot is None:
         options = dict(robot_options or {})
@@ -155,11 +155,26 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     meta = {"station_id": o.station.station_id, "source": str(o.camera or o.video or o.replay),
             "model": str(o.model), "robot": o.robot.split("://")[0],
             "record_video": o.record_video, "blur_faces": o.blur_faces}  # fmt: skip
-    log = SessionLog(log_root, meta, record_video=o.record_video, blur=o.blur_faces)
+    log = SessionLog(log_root, meta, record_video=o.record_video, blur=o.blur_faces,
+                     locate=getattr(source, "locate", None))  # fmt: skip
     needs_detector = o.replay is None
     presence = open_presence(o.presence, yolo_weights=o.yolo_weights) if needs_detector else None
     station = Station(policy, greeter, o.station)
     features = Features(open_now=o.replay is None)
     loop = LiveLoop(source, station, robot, backend, features=features, presence=presence,
                     log=log, clock=clock, options=o.run, notice=notice)  # fmt: skip
+    _script_the_visitors(loop, o)
     return loop
+
+
+def _script_the_visitors(loop: LiveLoop, o: LaunchOptions) -> None:
+    """A console robot's visitor: in a replay the recorded visitors by default; a
+    ``# times: session`` script from each session's start."""
+    robot = loop.robot
+    if not hasattr(robot, "session_started"):
+        return
+    if o.replay is not None and robot.script is None:
+        robot.script = loop.source.visitor_lines()
+    if robot.per_session:
+        loop.sinks.append(lambda rec: rec.type == "session_start"
+                          and robot.session_started(rec.data["clock_t"]))  # fmt: skip

@@ -39,6 +39,9 @@ LOG_FILE, FEATURES_FILE, META_FILE, VIDEO_FILE = "session.jsonl", "features.f32"
 
 
 _DURABLE = ("session_start", "utterance", "greeting", "latency", "session_end")
+#: Records that carry ``interaction_t`` in a replay (what the evaluation scores).
+_REPLAY_TIMED = ("session_start", "commit", "greeting", "heard", "user_speech", "utterance",
+                 "session_end")  # fmt: skip
 
 
 def _now() -> str:
@@ -61,14 +64,21 @@ class SessionLog:
         Written to each session's ``meta.json`` (source, model, station).
     record_video, blur : bool
         Keep the session's frames in ``video.mp4`` (faces blurred).
+    locate : callable, optional
+        ``clock_t -> (interaction_id, clock time of its first frame)`` of a
+        replay (:meth:`ReplaySource.locate`): each session's ``meta.json``
+        then names the ``interaction_id`` it replays, and its records with a
+        ``t`` carry ``interaction_t``, seconds from the interaction's start.
     """
 
     def __init__(self, root: str | os.PathLike, meta: dict | None = None, *,
-                 record_video: bool = False, blur: bool = False):  # fmt: skip
+                 record_video: bool = False, blur: bool = False, locate=None):  # fmt: skip
         self.root = Path(root)
         self.meta = dict(meta or {})
         self.record_video, self.blur = record_video, blur
+        self.locate = locate
         self._open: dict[str, dict] = {}
+        self._replayed: dict[str, tuple[str, float]] = {}  # session -> (interaction, offset s)
 
     def folder(self, session_id: str) -> Path:
         return self.root / session_id
@@ -79,6 +89,9 @@ class SessionLog:
             folder = self.folder(session_id)
             folder.mkdir(parents=True, exist_ok=True)
             meta = {**self.meta, "session_id": session_id, "started_at": _now()}
+            if session_id in self._replayed:
+                iid, offset = self._replayed[session_id]
+                meta.update(interaction_id=iid, interaction_offset_s=offset)
             atomic_write_bytes(folder / META_FILE, json.dumps(meta, indent=2).encode())
             s = {"log": (folder / LOG_FILE).open("a", encoding="utf-8"), "n": 0,
                  "features": (folder / FEATURES_FILE).open("ab"), "video": None}  # fmt: skip
@@ -88,9 +101,18 @@ class SessionLog:
     def __call__(self, record: Record) -> None:
         if record.session_id is None:
             return
+        if record.type == "session_start" and self.locate is not None:
+            found = self.locate(record.data["clock_t"])
+            if found is not None:
+                iid, start = found
+                self._replayed[record.session_id] = (iid, round(record.data["clock_t"] - start, 3))
         s = self._session(record.session_id)
         s["n"] += 1
-        line = {"n": s["n"], "type": record.type, "at": _now(), "data": record.data}
+        data = record.data
+        replayed = self._replayed.get(record.session_id)
+        if replayed is not None and record.type in _REPLAY_TIMED:
+            data = {**data, "interaction_t": round(data["t"] + replayed[1], 3)}
+        line = {"n": s["n"], "type": record.type, "at": _now(), "data": data}
         s["log"].write(json.dumps(line, ensure_ascii=False, allow_nan=False) + "\n")
         s["log"].flush()  # the sender reads the file; a crash of the process loses nothing
         if record.type in _DURABLE:
@@ -110,6 +132,7 @@ class SessionLog:
             s["video"].write(blur_faces(rgb, row) if self.blur else rgb)
 
     def close_session(self, session_id: str) -> None:
+        self._replayed.pop(session_id, None)
         s = self._open.pop(session_id, None)
         if s is None:
             return

@@ -200,7 +200,8 @@ class ReplaySource(_FileSource):
 
     Interactions follow one another, each preceded by ``gap_s`` of nobody, so
     each becomes its own session. :attr:`spans` holds, per interaction, its id,
-    the clock time of its first frame and its manifest row.
+    the clock time of its first frame and its manifest row (known before the
+    first frame: :meth:`locate`, :meth:`visitor_lines`).
 
     Raises
     ------
@@ -214,6 +215,7 @@ class ReplaySource(_FileSource):
         from sayhi.data import open_dataset
 
         self.ds = open_dataset(dataset, require_labels=False)
+        split = None if split == "all" else split  # as `sayhi evaluate --split all`
         self.ids = list(interaction_ids) if interaction_ids else self.ds.split_ids(split)
         if not self.ids:
             from sayhi.errors import DatasetError
@@ -227,20 +229,50 @@ class ReplaySource(_FileSource):
         self.name = f"replay of {dataset}"
         self.realtime = realtime
         self.gap_s = gap_s
-        self.spans: list[tuple[str, float, dict]] = []
+        self.spans = self._spans()
         self._paced = _Paced(self._frames(), "replay") if realtime else None
         self._it = None if realtime else self._frames()
+
+    def _spans(self) -> list[tuple[str, float, dict]]:
+        rows = self.ds.manifest.set_index("interaction_id")
+        gap, k, spans = int(round(self.gap_s * FPS)), 0, []
+        for interaction_id in self.ids:
+            k += gap
+            meta = {"interaction_id": interaction_id, **rows.loc[interaction_id].to_dict()}
+            spans.append((interaction_id, k / FPS, meta))
+            k += int(meta["n_frames"])
+        return spans
+
+    def locate(self, t: float) -> tuple[str, float] | None:
+        """``(interaction_id, clock time of its first frame)`` of the interaction
+        being replayed at clock time ``t`` (its gap before it included), or None."""
+        found = None
+        for interaction_id, start, _ in self.spans:
+            if t >= start - self.gap_s - 1e-9:
+                found = (interaction_id, start)
+        return found
+
+    def visitor_lines(self, text: str = "Hallo!") -> list:
+        """The recorded visitors' first words as a console script: ``text`` at each
+        user-opened interaction's ``utterance_s`` (clock time), what they did."""
+        from sayhi.runtime._console import ScriptLine
+
+        lines = []
+        for _, start, meta in self.spans:
+            at = meta.get("utterance_s")
+            if meta.get("opener") == "user" and at is not None and np.isfinite(float(at)):
+                lines.append(ScriptLine(round(start + float(at), 3), text))
+        return lines
 
     def _frames(self):
         k = 0
         empty = np.zeros(N_FEATURES, dtype=np.float32)
         nobody = np.zeros(4, dtype=bool)
-        for interaction_id in self.ids:
-            for _ in range(int(round(self.gap_s * FPS))):
+        for interaction_id, start, _ in self.spans:
+            while k < round(start * FPS):
                 yield Frame(k / FPS, None, empty, nobody)
                 k += 1
             inter = self.ds.interaction(interaction_id)
-            self.spans.append((interaction_id, k / FPS, dict(inter.meta)))
             for row, det in zip(inter.features, inter.detected, strict=True):
                 yield Frame(k / FPS, None, row, np.asarray(det, dtype=bool))
                 k += 1
