@@ -81,9 +81,9 @@ def test_quick_demo_writes_report_model_and_consistent_json(tmp_path, capsys):
     n_test = res["table_i"]["counts"]["instances"]["test"]
     assert sum(map(sum, cm)) == n_test  # one decision per test frame
     assert res["table_iv"]["accuracy"] == pytest.approx(sum(cm[i][i] for i in range(3)) / n_test)
-    # the saved model evaluates to the same Table IV
+    # the saved model evaluates to the same Table IV under the paper's protocol
     assert main(["evaluate", str(tmp_path / "demo" / "model"),
-                 str(next((tmp_path / "demo").glob("dataset-*"))),
+                 str(next((tmp_path / "demo").glob("dataset-*"))), "--protocol", "paper",
                  "--out", str(tmp_path / "ev.json")]) == 0  # fmt: skip
     ev = json.loads((tmp_path / "ev.json").read_text())
     assert ev["now"]["confusion_pred_by_true"] == cm

@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 from runtime_helpers import train_tiny_model, visitor_script
 
-from sayhi.data import DatasetInfo, write_dataset
+from sayhi.data import DatasetInfo, open_dataset, write_dataset
 from sayhi.simulate import SimulationOptions, simulate
+from sayhi.timing import CommitRule
 
 
 @pytest.fixture(scope="session")
@@ -26,6 +27,19 @@ def sim_dataset(tmp_path_factory):
 def tiny_model(sim_dataset, tmp_path_factory):
     """ZeroVelocityForecaster + a 10-tree random forest trained on the train split."""
     return train_tiny_model(sim_dataset, tmp_path_factory.mktemp("runtime") / "model")
+
+
+@pytest.fixture(scope="session")
+def window_policy(sim_dataset, tmp_path_factory) -> Path:
+    """A small window policy (8 boosting rounds) trained on the train split, a 3 s deadline."""
+    from sayhi.models import WindowOptions, fit_window_classifier
+    from sayhi.timing import WindowPolicy, save_window_policy
+
+    train = list(open_dataset(sim_dataset).interactions("train"))
+    small = WindowOptions(n_components=6, max_iter=8, frame_step=4, pca_frames=500)
+    rule = CommitRule(min_close_s=0.5, evidence_frames=5, threshold=0.7, max_wait_s=3.0)
+    folder = tmp_path_factory.mktemp("window") / "policy"
+    return save_window_policy(WindowPolicy(fit_window_classifier(train, small), rule), folder)
 
 
 @dataclass

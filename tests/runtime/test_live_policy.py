@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from sayhi.cli import main
 from sayhi.data import open_dataset
@@ -15,20 +14,7 @@ from sayhi.evaluate import policy_runs
 from sayhi.runtime import StationOptions, constant_greeter
 from sayhi.runtime._launch import LIVE_SMOOTHING, LaunchOptions, build_loop
 from sayhi.schema import N_FEATURES
-from sayhi.timing import CommitRule, Smoothing, load_policy
-
-
-@pytest.fixture(scope="module")
-def window_policy(sim_dataset, tmp_path_factory) -> Path:
-    """A small window policy (8 boosting rounds) trained on the train split, a 3 s deadline."""
-    from sayhi.models import WindowOptions, fit_window_classifier
-    from sayhi.timing import WindowPolicy, save_window_policy
-
-    train = list(open_dataset(sim_dataset).interactions("train"))
-    small = WindowOptions(n_components=6, max_iter=8, frame_step=4, pca_frames=500)
-    rule = CommitRule(min_close_s=0.5, evidence_frames=5, threshold=0.7, max_wait_s=3.0)
-    folder = tmp_path_factory.mktemp("window") / "policy"
-    return save_window_policy(WindowPolicy(fit_window_classifier(train, small), rule), folder)
+from sayhi.timing import Smoothing, load_policy
 
 
 class _Interaction:

@@ -89,9 +89,6 @@ class SessionLog:
             folder = self.folder(session_id)
             folder.mkdir(parents=True, exist_ok=True)
             meta = {**self.meta, "session_id": session_id, "started_at": _now()}
-            if session_id in self._replayed:
-                iid, offset = self._replayed[session_id]
-                meta.update(interaction_id=iid, interaction_offset_s=offset)
             atomic_write_bytes(folder / META_FILE, json.dumps(meta, indent=2).encode())
             s = {"log": (folder / LOG_FILE).open("a", encoding="utf-8"), "n": 0,
                  "features": (folder / FEATURES_FILE).open("ab"), "video": None}  # fmt: skip
@@ -101,12 +98,9 @@ class SessionLog:
     def __call__(self, record: Record) -> None:
         if record.session_id is None:
             return
-        if record.type == "session_start" and self.locate is not None:
-            found = self.locate(record.data["clock_t"])
-            if found is not None:
-                iid, start = found
-                self._replayed[record.session_id] = (iid, round(record.data["clock_t"] - start, 3))
         s = self._session(record.session_id)
+        if record.type == "session_start" and self.locate is not None:
+            self._name_interaction(record)
         s["n"] += 1
         data = record.data
         replayed = self._replayed.get(record.session_id)
@@ -117,6 +111,19 @@ class SessionLog:
         s["log"].flush()  # the sender reads the file; a crash of the process loses nothing
         if record.type in _DURABLE:
             os.fsync(s["log"].fileno())
+
+    def _name_interaction(self, record: Record) -> None:
+        """A replayed session: its meta.json names the interaction it replays."""
+        found = self.locate(record.data["clock_t"])
+        if found is None:
+            return
+        iid, start = found
+        offset = round(record.data["clock_t"] - start, 3)
+        self._replayed[record.session_id] = (iid, offset)
+        path = self.folder(record.session_id) / META_FILE
+        meta = {**json.loads(path.read_text()), "interaction_id": iid,
+                "interaction_offset_s": offset}  # fmt: skip
+        atomic_write_bytes(path, json.dumps(meta, indent=2).encode())
 
     def frame(self, session_id: str, row: np.ndarray, rgb: np.ndarray | None) -> None:
         """Keep one frame's features (and, with ``record_video``, its image)."""

@@ -203,8 +203,10 @@ def conducted_states(actions, present, *, decides_greeting: bool, utterance_fram
             break  # the session ended: nobody in view
         talking = utterance_frame is not None and k >= utterance_frame
         if talking and conduct.phase != "open":
-            conduct.user_started(t)
-            states[k:] = "listen"  # the visitor opened: the robot listens to them
+            # the robot was ready only if it listened before; from the next frame on it
+            # listens to the visitor who opened
+            states[k] = "listen" if conduct.phase == "listening" else "wait"
+            states[k + 1 :] = "listen"
             break
         conduct.step(t, str(actions[k]), present=bool(present[k]), user_talking=False)
         states[k] = {"timing": "wait", "listening": "listen", "open": "speak"}[conduct.phase]
