@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +18,17 @@ from sayhi.models import (
     load_greeting_classifier,
     train_greeting_classifier,
 )
-from sayhi.models._greeting_data import keyword_greeting, read_greeting_examples, split_of
+from sayhi.models._greeting_data import (
+    keyword_greeting,
+    normalize_utterance,
+    read_first_utterances,
+    read_greeting_examples,
+    split_of,
+)
 from sayhi.models.greeting import shipped_model_path
+
+#: First utterances written for issue 18, never used for training or choosing anything.
+HELD_OUT = Path(__file__).parent / "data" / "first_utterances.csv"
 
 
 def at(hour: int, minute: int = 0) -> dt.datetime:
@@ -150,6 +160,32 @@ def test_missing_or_misshapen_data_files_are_dataset_errors(tmp_path):
     (tmp_path / "cols.csv").write_text("utterance,label\nhallo,hallo\n")
     with pytest.raises(DatasetError, match="columns must be text,greeting,language"):
         read_greeting_examples(tmp_path / "cols.csv")
+
+
+def test_the_held_out_first_utterances_overlap_nothing_in_the_training_data():
+    held_out = read_first_utterances(HELD_OUT)
+    trained_on = {normalize_utterance(e.text) for e in read_greeting_examples()}
+    norm = [normalize_utterance(u.text) for u in held_out]
+    assert len(held_out) == len(set(norm)) >= 120
+    assert not trained_on & set(norm)
+    kinds = {u.kind for u in held_out}
+    assert {"question", "greeting_question", "greeting", "lookalike", "typo", "asr"} <= kinds
+    for kind in ("question", "greeting_question"):
+        assert {u.language for u in held_out if u.kind == kind} == {"de", "en"}
+
+
+def test_bad_first_utterance_rows_are_listed_with_their_line(tmp_path):
+    path = tmp_path / "f.csv"
+    rows = ["text,type,language,kind", "hallo,informal,de,g", "hi,casual,en,g", ",none,de,q"]
+    path.write_text("\n".join([*rows, "moin,regional,nds,g"]) + "\n")
+    with pytest.raises(DatasetError) as err:
+        read_first_utterances(path)
+    message = str(err.value)
+    assert "line 3: type 'casual'" in message and "line 4: empty text" in message
+    assert "line 5: language 'nds' is not de, en or locale" in message
+    (tmp_path / "g.csv").write_text("text,greeting,language\nhallo,hallo,de\n")
+    with pytest.raises(DatasetError, match="columns must be text,type,language,kind"):
+        read_first_utterances(tmp_path / "g.csv")
 
 
 # -- the shipped model ----------------------------------------------------------

@@ -1,6 +1,7 @@
 """The greetings the robot knows, the labelled utterances, their fixed split, the keyword baseline.
 
-Pure computation except :func:`read_greeting_examples`, which reads the CSV.
+Pure computation except :func:`read_greeting_examples` and :func:`read_first_utterances`,
+which read CSV files.
 """
 
 from __future__ import annotations
@@ -17,10 +18,12 @@ from sayhi.errors import DatasetError
 __all__ = [
     "CATALOGUE",
     "GREETING_TYPES",
+    "FirstUtterance",
     "GreetingExample",
     "GreetingForm",
     "keyword_greeting",
     "normalize_utterance",
+    "read_first_utterances",
     "read_greeting_examples",
     "split_of",
 ]
@@ -124,6 +127,45 @@ def shipped_examples_path() -> Path:
     return Path(str(resources.files("sayhi.models") / "data" / "greetings.csv"))
 
 
+def _read_rows(path: Path, columns: tuple[str, ...], what: str) -> list[dict[str, str]]:
+    """The rows of a UTF-8 CSV file whose header must be exactly ``columns``."""
+    try:
+        with path.open(encoding="utf-8", newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except OSError as exc:
+        raise DatasetError(f"{what} {str(path)!r} cannot be read: {exc.strerror}") from exc
+    if rows and set(rows[0]) != set(columns):
+        raise DatasetError(f"{path}: columns must be {','.join(columns)}, got {','.join(rows[0])}")
+    return rows
+
+
+def _checked(path: Path, rows: list[dict[str, str]], check, what: str) -> list:
+    """``check(row)`` for each row: an object, or the problem as a string; all problems at once."""
+    problems, items = [], []
+    for line, row in enumerate(rows, start=2):
+        item = check({k: v or "" for k, v in row.items()})
+        if isinstance(item, str):
+            problems.append(f"line {line}: {item}")
+        else:
+            items.append(item)
+    if problems:
+        raise DatasetError(f"{path}: " + "; ".join(problems))
+    if not items:
+        raise DatasetError(f"{path}: no {what}")
+    return items
+
+
+def _example(row: dict[str, str]) -> GreetingExample | str:
+    text, greeting, language = row["text"], row["greeting"], row["language"]
+    if not text.strip():
+        return "empty text"
+    if greeting not in CATALOGUE:
+        return f"greeting {greeting!r} is not one of {sorted(CATALOGUE)}"
+    if language not in (*LANGUAGES, "any"):
+        return f"language {language!r} is not de, en or any"
+    return GreetingExample(text, greeting, language, split_of(text))
+
+
 def read_greeting_examples(path: str | Path | None = None) -> list[GreetingExample]:
     """The labelled utterances of a CSV with columns ``text,greeting,language``.
 
@@ -139,33 +181,56 @@ def read_greeting_examples(path: str | Path | None = None) -> list[GreetingExamp
         (every such row is listed).
     """
     path = Path(path) if path is not None else shipped_examples_path()
-    try:
-        with path.open(encoding="utf-8", newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except OSError as exc:
-        raise DatasetError(
-            f"greeting examples {str(path)!r} cannot be read: {exc.strerror}"
-        ) from exc
-    if rows and set(rows[0]) != {"text", "greeting", "language"}:
-        raise DatasetError(
-            f"{path}: columns must be text,greeting,language, got {','.join(rows[0])}"
-        )
-    problems, examples = [], []
-    for line, row in enumerate(rows, start=2):
-        text, greeting, language = (row.get(k) or "" for k in ("text", "greeting", "language"))
-        if not text.strip():
-            problems.append(f"line {line}: empty text")
-        elif greeting not in CATALOGUE:
-            problems.append(f"line {line}: greeting {greeting!r} is not one of {sorted(CATALOGUE)}")
-        elif language not in (*LANGUAGES, "any"):
-            problems.append(f"line {line}: language {language!r} is not de, en or any")
-        else:
-            examples.append(GreetingExample(text, greeting, language, split_of(text)))
-    if problems:
-        raise DatasetError(f"{path}: " + "; ".join(problems))
-    if not examples:
-        raise DatasetError(f"{path}: no greeting examples")
-    return examples
+    rows = _read_rows(path, ("text", "greeting", "language"), "greeting examples")
+    return _checked(path, rows, _example, "greeting examples")
+
+
+@dataclass(frozen=True)
+class FirstUtterance:
+    """A visitor's first words with what the robot should make of them.
+
+    Attributes
+    ----------
+    text : str
+        The words as heard.
+    type : str
+        The greeting type in them (one of ``GREETING_TYPES``; ``none``: no greeting).
+    language : str
+        The language of the robot's reply: ``de``, ``en``, or ``locale`` where the
+        words give no clue ("hi!") and the station's locale decides.
+    kind : str
+        A free label for reporting by group ("question", "lookalike", ...).
+    """
+
+    text: str
+    type: str
+    language: str
+    kind: str
+
+
+def _first_utterance(row: dict[str, str]) -> FirstUtterance | str:
+    text, kind = row["text"], row["kind"]
+    if not text.strip():
+        return "empty text"
+    if row["type"] not in GREETING_TYPES:
+        return f"type {row['type']!r} is not one of {list(GREETING_TYPES)}"
+    if row["language"] not in (*LANGUAGES, "locale"):
+        return f"language {row['language']!r} is not de, en or locale"
+    return FirstUtterance(text, row["type"], row["language"], kind.strip() or "-")
+
+
+def read_first_utterances(path: str | Path) -> list[FirstUtterance]:
+    """Labelled first utterances for a held-out check, a CSV ``text,type,language,kind``.
+
+    Raises
+    ------
+    DatasetError
+        If the file is missing, its columns differ, or a row has no text or an unknown
+        type or language (every such row is listed).
+    """
+    path = Path(path)
+    rows = _read_rows(path, ("text", "type", "language", "kind"), "first utterances")
+    return _checked(path, rows, _first_utterance, "first utterances")
 
 
 _KEYWORDS = [

@@ -39,6 +39,7 @@ from sayhi.models._greeting_data import (
     CATALOGUE,
     GREETING_TYPES,
     LANGUAGES,
+    FirstUtterance,
     GreetingExample,
     keyword_greeting,
     normalize_utterance,
@@ -49,8 +50,10 @@ __all__ = [
     "Greeting",
     "GreetingClassifier",
     "GreetingEvaluation",
+    "ReplyEvaluation",
     "choose_greeting",
     "evaluate_greeting_classifier",
+    "evaluate_replies",
     "load_greeting_classifier",
     "save_greeting_classifier",
     "train_greeting_classifier",
@@ -332,6 +335,73 @@ def evaluate_greeting_classifier(
         only_classifier_right=sum(t == p != b for t, p, b in paired),
         only_baseline_right=sum(t == b != p for t, p, b in paired),
         errors=[(t, y, p) for t, y, p in zip(texts, truth, predicted, strict=True) if y != p],
+    )
+
+
+@dataclass(frozen=True)
+class ReplyEvaluation:
+    """How the robot answers labelled first utterances: the type heard and the reply's language.
+
+    An utterance is right (``accuracy``) when both its greeting type and the language of
+    ``choose_greeting``'s reply are. ``by_kind`` maps each ``kind`` to (right, n);
+    ``errors`` lists (text, true type, predicted type, true language, reply language).
+    """
+
+    n: int
+    locale: str
+    accuracy: float
+    type_accuracy: float
+    language_accuracy: float
+    by_kind: dict[str, tuple[int, int]]
+    errors: list[tuple[str, str, str, str, str]]
+
+
+def evaluate_replies(
+    model: GreetingClassifier,
+    utterances: list[FirstUtterance],
+    locale: str = "de-DE",
+    now: datetime.datetime | None = None,
+) -> ReplyEvaluation:
+    """Score ``model`` on first utterances as the station uses it, at ``locale``.
+
+    Parameters
+    ----------
+    model : GreetingClassifier
+    utterances : list of FirstUtterance
+        ``language == "locale"`` rows expect the locale's language.
+    locale : str
+        The station's locale (the reply's language where the words give none).
+    now : datetime.datetime, optional
+        Local time for the reply (default 14:00; the language does not depend on it).
+    """
+    if not utterances:
+        raise ModelError("no first utterances to evaluate")
+    now = now or datetime.datetime(2026, 5, 4, 14, 0)
+    texts = [u.text for u in utterances]
+    types = [CATALOGUE[str(k)].type for k in model.predict(texts)]
+    replies = [choose_greeting(t, now, locale, model).language for t in texts]
+    expected = [
+        parse_locale(locale)[0] if u.language == "locale" else u.language for u in utterances
+    ]
+    type_ok = [u.type == t for u, t in zip(utterances, types, strict=True)]
+    language_ok = [e == r for e, r in zip(expected, replies, strict=True)]
+    right = [a and b for a, b in zip(type_ok, language_ok, strict=True)]
+    by_kind: dict[str, tuple[int, int]] = {}
+    for u, ok in zip(utterances, right, strict=True):
+        hits, n = by_kind.get(u.kind, (0, 0))
+        by_kind[u.kind] = (hits + ok, n + 1)
+    return ReplyEvaluation(
+        n=len(utterances),
+        locale=locale,
+        accuracy=float(np.mean(right)),
+        type_accuracy=float(np.mean(type_ok)),
+        language_accuracy=float(np.mean(language_ok)),
+        by_kind=by_kind,
+        errors=[
+            (u.text, u.type, t, e, r)
+            for u, t, e, r, ok in zip(utterances, types, expected, replies, right, strict=True)
+            if not ok
+        ],
     )
 
 
