@@ -25,7 +25,7 @@ from sayhi.models._greeting_data import (
     read_greeting_examples,
     split_of,
 )
-from sayhi.models.greeting import shipped_model_path
+from sayhi.models.greeting import evaluate_replies, shipped_model_path
 
 #: First utterances written for issue 18, never used for training or choosing anything.
 HELD_OUT = Path(__file__).parent / "data" / "first_utterances.csv"
@@ -119,6 +119,61 @@ def test_hi_and_hey_take_the_language_of_the_sentence_else_the_locale():
     assert said("hi, wo sind die Toiletten?", at(9), "en-GB")[2] == "de"
 
 
+@pytest.mark.parametrize(
+    "heard",
+    [
+        "can i take pictures in here",
+        "where do the guided tours begin",
+        "are there toilets on this floor",
+        "who built you",
+        "is this the way out",
+        "can i leave my stroller here",
+    ],
+)
+def test_an_english_question_without_greeting_is_answered_in_english(heard):
+    # at a German station: the visitor's sentence decides, not the locale
+    assert said(heard, at(9), "de-DE") == ("Good morning!", "time_of_day", "en")
+
+
+@pytest.mark.parametrize(
+    ("heard", "expected"),
+    [
+        ("Hi, where is the exit?", ("Hi!", "informal", "en")),
+        ("hi where is the cloakroom", ("Hi!", "informal", "en")),
+        ("hi where is the nearest toilet", ("Hi!", "informal", "en")),
+        ("hey where can i get a coffee", ("Hey!", "informal", "en")),
+        ("hi is this the way out", ("Hi!", "informal", "en")),
+        ("hi who built you", ("Hi!", "informal", "en")),
+        ("hey is there a café here", ("Hey!", "informal", "en")),
+        ("good evening where can i leave my bag", ("Good evening!", "time_of_day", "en")),
+        ("hi wie alt ist das skelett", ("Hi!", "informal", "de")),
+        ("hey ist das der weg nach draußen", ("Hey!", "informal", "de")),
+        ("moin ist das der ausgang", ("Moin!", "regional", "de")),
+    ],
+)
+def test_a_greeting_that_opens_a_question_is_heard(heard, expected):
+    assert said(heard, at(9), "de-DE") == expected
+
+
+@pytest.mark.parametrize(
+    "heard",
+    [
+        "Heyne hat das Buch verlegt",
+        "heinrich heine war ein dichter",
+        "heydt museum ist schön",
+        "heizkörper sind warm",
+        "hallig hooge liegt im norden",
+        "morgenmantel im schaufenster",
+        "tagung im saal zwei",
+        "heidi guck mal",
+        "high ceilings in this room",
+        "hilary come here",
+    ],
+)
+def test_words_and_names_that_look_like_greetings_are_not_greetings(heard):
+    assert str(load_greeting_classifier().predict([heard])[0]) == "none"
+
+
 def test_a_first_sentence_without_greeting_gets_the_time_greeting_in_its_language():
     assert said("wo sind die Toiletten?", at(9), "en-GB") == ("Guten Morgen!", "time_of_day", "de")
     assert said("where is the exit", at(20), "de-DE") == ("Good evening!", "time_of_day", "en")
@@ -128,8 +183,8 @@ def test_a_first_sentence_without_greeting_gets_the_time_greeting_in_its_languag
 # -- the data, its split, the baseline ----------------------------------------
 def test_the_shipped_data_and_its_fixed_split():
     examples = read_greeting_examples()
-    assert len(examples) == 499
-    assert sum(e.split == "test" for e in examples) == 120
+    assert len(examples) == 727
+    assert sum(e.split == "test" for e in examples) == 173
     assert {e.type for e in examples} == {"informal", "formal", "time_of_day", "regional", "none"}
     assert {e.language for e in examples} == {"de", "en", "any"}
     # the split follows the normalised text, not the row order or punctuation
@@ -189,6 +244,17 @@ def test_bad_first_utterance_rows_are_listed_with_their_line(tmp_path):
 
 
 # -- the shipped model ----------------------------------------------------------
+def test_the_shipped_model_is_right_for_95_percent_of_first_utterances_it_never_saw():
+    evaluation = evaluate_replies(load_greeting_classifier(), read_first_utterances(HELD_OUT))
+    assert evaluation.n == 150
+    assert evaluation.accuracy >= 0.95, evaluation.errors
+
+
+def test_no_first_utterances_is_a_model_error():
+    with pytest.raises(ModelError, match="no first utterances"):
+        evaluate_replies(load_greeting_classifier(), [])
+
+
 def test_the_shipped_model_reproduces_its_stored_evaluation():
     stored = json.loads(shipped_model_path().read_text(encoding="utf-8"))["evaluation"]
     evaluation = evaluate_greeting_classifier(load_greeting_classifier(), read_greeting_examples())
@@ -222,13 +288,21 @@ def test_broken_model_files_are_model_errors(tmp_path):
     with pytest.raises(ModelError, match="is not JSON"):
         load_greeting_classifier(tmp_path / "a.json")
     (tmp_path / "b.json").write_text(json.dumps({"format": "something-else"}))
-    with pytest.raises(ModelError, match="not a sayhi-greeting-classifier/1 model"):
+    with pytest.raises(ModelError, match="not a sayhi-greeting-classifier/2 model"):
         load_greeting_classifier(tmp_path / "b.json")
+    (tmp_path / "v1.json").write_text(json.dumps({"format": "sayhi-greeting-classifier/1"}))
+    with pytest.raises(ModelError, match="format 'sayhi-greeting-classifier/1'.*retrain it"):
+        load_greeting_classifier(tmp_path / "v1.json")
     data = json.loads(shipped_model_path().read_text(encoding="utf-8"))
     data["greeting"]["coef"] = data["greeting"]["coef"][:400]
     (tmp_path / "c.json").write_text(json.dumps(data))
     with pytest.raises(ModelError, match="incomplete or corrupt"):
         load_greeting_classifier(tmp_path / "c.json")
+
+
+def test_an_opening_of_no_words_is_refused_at_fit():
+    with pytest.raises(ModelError, match="opening_words must be at least 1, got 0"):
+        GreetingClassifier(opening_words=0).fit(["hallo", "wo"], ["hallo", "none"], ["de", "de"])
 
 
 def test_an_unfitted_classifier_says_so():

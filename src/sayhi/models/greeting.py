@@ -4,7 +4,10 @@ The paper defines a type classifier but builds none. Here it is a character
 n-gram model (scikit-learn ``TfidfVectorizer(analyzer="char_wb")`` + two
 ``LogisticRegression``: one for the greeting, one for the language), trained
 on the labelled utterances of ``sayhi/models/data/greetings.csv`` and stored
-as JSON (vocabulary, idf and coefficients; no pickle). :func:`choose_greeting`
+as JSON (vocabularies, idf and coefficients; no pickle). The greeting model
+sees the n-grams of the whole utterance and, beside them, those of its first
+words: a visitor greets at the start ("Hi, where is the exit?"), and the rest
+of a long question would otherwise drown the greeting. :func:`choose_greeting`
 turns its answer into what the robot says:
 
 - the visitor opened: mirror the greeting, its register and its language
@@ -27,6 +30,7 @@ import base64
 import datetime
 import functools
 import json
+import re
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -59,7 +63,7 @@ __all__ = [
     "train_greeting_classifier",
 ]
 
-FORMAT = "sayhi-greeting-classifier/1"
+FORMAT = "sayhi-greeting-classifier/2"
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,11 @@ class Greeting:
 class GreetingClassifier:
     """Character n-gram logistic regressions for the greeting and the language of an utterance.
 
+    The text is normalised (:func:`normalize_utterance`) and runs of three or more
+    equal letters are cut to two ("hiiiii" -> "hii"). The greeting regression sees
+    the TF-IDF n-grams of the whole utterance and, as separate features, those of its
+    first ``opening_words`` words; the language regression sees the whole utterance's.
+
     Parameters
     ----------
     ngram_range : tuple of int
@@ -83,32 +92,53 @@ class GreetingClassifier:
     language_threshold : float
         Below this probability the utterance's language counts as unknown
         (``hi`` alone) and the locale's language is used.
+    opening_words : int
+        How many words count as the utterance's opening (at least 1).
 
-    The defaults were set before any evaluation and are not tuned on the held-out split.
+    ``ngram_range`` and ``language_threshold`` were set before any evaluation; ``C``
+    (10 -> 100) and ``opening_words`` (of 1, 2, 3) were chosen by 5-fold
+    cross-validation on the train split (docs/greeting.md). None is tuned on a test set.
     """
 
-    def __init__(self, ngram_range=(1, 4), C=10.0, language_threshold=0.8):
+    def __init__(self, ngram_range=(1, 4), C=100.0, language_threshold=0.8, opening_words=3):
         self.ngram_range = ngram_range
         self.C = C
         self.language_threshold = language_threshold
+        self.opening_words = opening_words
+
+    def _vectorizer(self, vocabulary=None):
+        from sklearn.feature_extraction.text import TfidfVectorizer
+
+        return TfidfVectorizer(
+            analyzer="char_wb",
+            ngram_range=tuple(self.ngram_range),
+            sublinear_tf=True,
+            vocabulary=vocabulary,
+        )
+
+    def _opening(self, norm: list[str]) -> list[str]:
+        return [" ".join(t.split()[: self.opening_words]) for t in norm]
 
     def fit(self, texts, greetings, languages):
         """Fit on utterances, their greeting keys and languages (``any`` rows skip the language model)."""
-        from sklearn.feature_extraction.text import TfidfVectorizer
+        from scipy.sparse import hstack
         from sklearn.linear_model import LogisticRegression
 
         unknown = sorted(set(greetings) - set(CATALOGUE))
         if unknown:
             raise ModelError(f"unknown greeting labels {unknown}")
-        norm = [normalize_utterance(t) for t in texts]
-        self.vectorizer_ = TfidfVectorizer(
-            analyzer="char_wb", ngram_range=tuple(self.ngram_range), sublinear_tf=True
-        )
-        x = self.vectorizer_.fit_transform(norm)
+        if int(self.opening_words) < 1:
+            raise ModelError(f"opening_words must be at least 1, got {self.opening_words!r}")
+        norm = [_squeezed(normalize_utterance(t)) for t in texts]
+        self.vectorizer_ = self._vectorizer()
+        self.opening_vectorizer_ = self._vectorizer()
+        whole = self.vectorizer_.fit_transform(norm)
+        opening = self.opening_vectorizer_.fit_transform(self._opening(norm))
+        x = hstack([whole, opening], format="csr")
         self.greeting_ = LogisticRegression(C=self.C, max_iter=5000).fit(x, list(greetings))
         known = np.array([lang in LANGUAGES for lang in languages])
         self.language_ = LogisticRegression(C=self.C, max_iter=5000).fit(
-            x[known], np.asarray(languages)[known]
+            whole[known], np.asarray(languages)[known]
         )
         return self
 
@@ -117,18 +147,33 @@ class GreetingClassifier:
             raise NotFittedError("GreetingClassifier is not fitted; call fit() or load one")
 
     def _features(self, texts):
+        """(whole-utterance features, those and the opening words' features side by side)."""
+        from scipy.sparse import hstack
+
         self._check_fitted()
-        return self.vectorizer_.transform([normalize_utterance(t) for t in texts])
+        norm = [_squeezed(normalize_utterance(t)) for t in texts]
+        whole = self.vectorizer_.transform(norm)
+        opening = self.opening_vectorizer_.transform(self._opening(norm))
+        return whole, hstack([whole, opening], format="csr")
 
     def predict(self, texts) -> np.ndarray:
         """Greeting keys (``CATALOGUE``), ``none`` where no greeting is heard."""
-        x = self._features(texts)
+        _, x = self._features(texts)
         return self.greeting_.predict(x)
 
     def predict_language(self, texts) -> list[str | None]:
         """``de`` / ``en``, or None where the model is less sure than ``language_threshold``."""
-        x = self._features(texts)
-        proba = self.language_.predict_proba(x)
+        whole, _ = self._features(texts)
+        return self._languages(whole)
+
+    def predict_with_language(self, texts) -> list[tuple[str, str | None]]:
+        """(greeting key, language) per utterance: ``predict`` and ``predict_language`` at once."""
+        whole, x = self._features(texts)
+        keys = [str(k) for k in self.greeting_.predict(x)]
+        return list(zip(keys, self._languages(whole), strict=True))
+
+    def _languages(self, whole) -> list[str | None]:
+        proba = self.language_.predict_proba(whole)
         best = proba.argmax(axis=1)
         classes = self.language_.classes_
         return [
@@ -139,45 +184,63 @@ class GreetingClassifier:
     # -- storage: JSON, floats as base64 little-endian float64 (exact, half the size)
     def to_dict(self) -> dict:
         self._check_fitted()
-        vocab = self.vectorizer_.vocabulary_
         return {
             "format": FORMAT,
             "params": {
                 "ngram_range": list(self.ngram_range),
                 "C": self.C,
                 "language_threshold": self.language_threshold,
+                "opening_words": self.opening_words,
             },
-            "vocabulary": sorted(vocab, key=vocab.get),  # index order
-            "idf": _pack(self.vectorizer_.idf_),
+            "whole": _vectorizer_dict(self.vectorizer_),
+            "opening": _vectorizer_dict(self.opening_vectorizer_),
             "greeting": _regression_dict(self.greeting_),
             "language": _regression_dict(self.language_),
         }
 
     @classmethod
     def from_dict(cls, data: dict) -> GreetingClassifier:
-        from sklearn.feature_extraction.text import TfidfVectorizer
-
         if data.get("format") != FORMAT:
-            raise ModelError(f"not a {FORMAT} model (format {data.get('format')!r})")
-        try:
-            params = data["params"]
-            model = cls(tuple(params["ngram_range"]), params["C"], params["language_threshold"])
-            vocabulary = {term: i for i, term in enumerate(data["vocabulary"])}
-            model.vectorizer_ = TfidfVectorizer(
-                analyzer="char_wb",
-                ngram_range=model.ngram_range,
-                sublinear_tf=True,
-                vocabulary=vocabulary,
+            raise ModelError(
+                f"not a {FORMAT} model (format {data.get('format')!r}); "
+                "retrain it with `sayhi greeting train`"
             )
-            model.vectorizer_.idf_ = _unpack(data["idf"], (len(vocabulary),))
-            model.greeting_ = _regression_from(data["greeting"], len(vocabulary))
-            model.language_ = _regression_from(data["language"], len(vocabulary))
+        try:
+            model = cls(**{**data["params"], "ngram_range": tuple(data["params"]["ngram_range"])})
+            model.vectorizer_ = model._vectorizer_from(data["whole"])
+            model.opening_vectorizer_ = model._vectorizer_from(data["opening"])
+            n_whole = len(model.vectorizer_.vocabulary_)
+            n_features = n_whole + len(model.opening_vectorizer_.vocabulary_)
+            model.greeting_ = _regression_from(data["greeting"], n_features)
+            model.language_ = _regression_from(data["language"], n_whole)
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"greeting model is incomplete or corrupt: {exc}") from exc
         unknown = sorted(set(model.greeting_.classes_) - set(CATALOGUE))
         if unknown:
             raise ModelError(f"greeting model knows greetings this sayhi does not: {unknown}")
         return model
+
+    def _vectorizer_from(self, data: dict):
+        vocabulary = {term: i for i, term in enumerate(data["vocabulary"])}
+        vectorizer = self._vectorizer(vocabulary)
+        vectorizer.idf_ = _unpack(data["idf"], (len(vocabulary),))
+        return vectorizer
+
+
+def _vectorizer_dict(vectorizer) -> dict:
+    vocab = vectorizer.vocabulary_
+    return {
+        "vocabulary": sorted(vocab, key=vocab.get),
+        "idf": _pack(vectorizer.idf_),
+    }  # index order
+
+
+_RUN = re.compile(r"(\w)\1{2,}")
+
+
+def _squeezed(text: str) -> str:
+    """Runs of three or more equal letters cut to two ("hiiii" -> "hii", "moooin" -> "mooin")."""
+    return _RUN.sub(r"\1\1", text)
 
 
 def _pack(array: np.ndarray) -> str:
@@ -481,8 +544,7 @@ def choose_greeting(
     if heard is None or not heard.strip():
         return greeting_for_time(now, language, region)
     classifier = classifier or load_greeting_classifier()
-    key = str(classifier.predict([heard])[0])
-    spoken = classifier.predict_language([heard])[0]
+    key, spoken = classifier.predict_with_language([heard])[0]
     if key == "none":
         # no greeting in the first sentence: greet by the time, in the visitor's language
         return greeting_for_time(
