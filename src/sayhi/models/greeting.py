@@ -100,7 +100,7 @@ class GreetingClassifier:
     cross-validation on the train split (docs/greeting.md). None is tuned on a test set.
     """
 
-    def __init__(self, ngram_range=(1, 4), C=100.0, language_threshold=0.8, opening_words=3):
+    def __init__(self, ngram_range=(1, 4), C=100.0, language_threshold=0.8, opening_words=2):
         self.ngram_range = ngram_range
         self.C = C
         self.language_threshold = language_threshold
