@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +18,20 @@ from sayhi.models import (
     load_greeting_classifier,
     train_greeting_classifier,
 )
-from sayhi.models._greeting_data import keyword_greeting, read_greeting_examples, split_of
-from sayhi.models.greeting import shipped_model_path
+from sayhi.models._greeting_data import (
+    keyword_greeting,
+    normalize_utterance,
+    read_first_utterances,
+    read_greeting_examples,
+    split_of,
+)
+from sayhi.models.greeting import evaluate_replies, shipped_model_path
+
+DATA = Path(__file__).parent / "data"
+#: First utterances written for issue 18, never used for training or choosing anything
+#: (first_utterances_2.csv became development data once its errors were read).
+HELD_OUT = DATA / "first_utterances.csv"
+HELD_OUT_SETS = [HELD_OUT, DATA / "first_utterances_3.csv"]
 
 
 def at(hour: int, minute: int = 0) -> dt.datetime:
@@ -109,6 +122,65 @@ def test_hi_and_hey_take_the_language_of_the_sentence_else_the_locale():
     assert said("hi, wo sind die Toiletten?", at(9), "en-GB")[2] == "de"
 
 
+@pytest.mark.parametrize(
+    "heard",
+    [
+        "can i take pictures in here",
+        "where do the guided tours begin",
+        "are there toilets on this floor",
+        "who built you",
+        "is this the way out",
+        "can i leave my stroller here",
+    ],
+)
+def test_an_english_question_without_greeting_is_answered_in_english(heard):
+    # at a German station: the visitor's sentence decides, not the locale
+    assert said(heard, at(9), "de-DE") == ("Good morning!", "time_of_day", "en")
+
+
+@pytest.mark.parametrize(
+    ("heard", "expected"),
+    [
+        ("Hi, where is the exit?", ("Hi!", "informal", "en")),
+        ("hi where is the cloakroom", ("Hi!", "informal", "en")),
+        ("hi where is the nearest toilet", ("Hi!", "informal", "en")),
+        ("hey where can i get a coffee", ("Hey!", "informal", "en")),
+        ("hi is this the way out", ("Hi!", "informal", "en")),
+        ("hi who built you", ("Hi!", "informal", "en")),
+        ("hey is there a café here", ("Hey!", "informal", "en")),
+        ("good evening where can i leave my bag", ("Good evening!", "time_of_day", "en")),
+        ("hi wie alt ist das skelett", ("Hi!", "informal", "de")),
+        pytest.param(
+            "hey ist das der weg nach draußen",
+            ("Hey!", "informal", "de"),
+            marks=pytest.mark.xfail(strict=True, reason="known miss: taken for none"),
+        ),
+        ("moin ist das der ausgang", ("Moin!", "regional", "de")),
+    ],
+)
+def test_a_greeting_that_opens_a_question_is_heard(heard, expected):
+    assert said(heard, at(9), "de-DE") == expected
+
+
+@pytest.mark.parametrize(
+    "heard",
+    [
+        "Heyne hat das Buch verlegt",
+        "heinrich heine war ein dichter",
+        "heydt museum ist schön",
+        "heizkörper sind warm",
+        "hallig hooge liegt im norden",
+        "morgenmantel im schaufenster",
+        "tagung im saal zwei",
+        "heidi guck mal",
+        "high ceilings in this room",
+        "hilary come here",
+    ],
+)
+def test_words_and_names_that_look_like_greetings_are_not_greetings(heard):
+    assert str(load_greeting_classifier().predict([heard])[0]) == "none"
+
+
 def test_a_first_sentence_without_greeting_gets_the_time_greeting_in_its_language():
     assert said("wo sind die Toiletten?", at(9), "en-GB") == ("Guten Morgen!", "time_of_day", "de")
     assert said("where is the exit", at(20), "de-DE") == ("Good evening!", "time_of_day", "en")
@@ -118,8 +190,8 @@ def test_a_first_sentence_without_greeting_gets_the_time_greeting_in_its_languag
 # -- the data, its split, the baseline ----------------------------------------
 def test_the_shipped_data_and_its_fixed_split():
     examples = read_greeting_examples()
-    assert len(examples) == 499
-    assert sum(e.split == "test" for e in examples) == 120
+    assert len(examples) == 782
+    assert sum(e.split == "test" for e in examples) == 186
     assert {e.type for e in examples} == {"informal", "formal", "time_of_day", "regional", "none"}
     assert {e.language for e in examples} == {"de", "en", "any"}
     # the split follows the normalised text, not the row order or punctuation
@@ -152,7 +224,55 @@ def test_missing_or_misshapen_data_files_are_dataset_errors(tmp_path):
         read_greeting_examples(tmp_path / "cols.csv")
 
 
+@pytest.mark.parametrize("path", [*HELD_OUT_SETS, DATA / "first_utterances_2.csv"])
+def test_first_utterances_overlap_nothing_in_the_training_data_or_each_other(path):
+    trained_on = {normalize_utterance(e.text) for e in read_greeting_examples()}
+    others = {
+        normalize_utterance(u.text)
+        for other in DATA.glob("first_utterances*.csv")
+        if other != path
+        for u in read_first_utterances(other)
+    }
+    norm = [normalize_utterance(u.text) for u in read_first_utterances(path)]
+    assert len(norm) == len(set(norm))
+    assert not (trained_on | others) & set(norm)
+
+
+def test_the_held_out_first_utterances_cover_every_kind():
+    held_out = read_first_utterances(HELD_OUT)
+    assert len(held_out) >= 120
+    kinds = {u.kind for u in held_out}
+    assert {"question", "greeting_question", "greeting", "lookalike", "typo", "asr"} <= kinds
+    for kind in ("question", "greeting_question"):
+        assert {u.language for u in held_out if u.kind == kind} == {"de", "en"}
+
+
+def test_bad_first_utterance_rows_are_listed_with_their_line(tmp_path):
+    path = tmp_path / "f.csv"
+    rows = ["text,type,language,kind", "hallo,informal,de,g", "hi,casual,en,g", ",none,de,q"]
+    path.write_text("\n".join([*rows, "moin,regional,nds,g"]) + "\n")
+    with pytest.raises(DatasetError) as err:
+        read_first_utterances(path)
+    message = str(err.value)
+    assert "line 3: type 'casual'" in message and "line 4: empty text" in message
+    assert "line 5: language 'nds' is not de, en or locale" in message
+    (tmp_path / "g.csv").write_text("text,greeting,language\nhallo,hallo,de\n")
+    with pytest.raises(DatasetError, match="columns must be text,type,language,kind"):
+        read_first_utterances(tmp_path / "g.csv")
+
+
 # -- the shipped model ----------------------------------------------------------
+@pytest.mark.parametrize("path", HELD_OUT_SETS, ids=lambda p: p.name)
+def test_the_shipped_model_is_right_for_95_percent_of_first_utterances_it_never_saw(path):
+    evaluation = evaluate_replies(load_greeting_classifier(), read_first_utterances(path))
+    assert evaluation.accuracy >= 0.95, evaluation.errors
+
+
+def test_no_first_utterances_is_a_model_error():
+    with pytest.raises(ModelError, match="no first utterances"):
+        evaluate_replies(load_greeting_classifier(), [])
+
+
 def test_the_shipped_model_reproduces_its_stored_evaluation():
     stored = json.loads(shipped_model_path().read_text(encoding="utf-8"))["evaluation"]
     evaluation = evaluate_greeting_classifier(load_greeting_classifier(), read_greeting_examples())
@@ -186,13 +306,21 @@ def test_broken_model_files_are_model_errors(tmp_path):
     with pytest.raises(ModelError, match="is not JSON"):
         load_greeting_classifier(tmp_path / "a.json")
     (tmp_path / "b.json").write_text(json.dumps({"format": "something-else"}))
-    with pytest.raises(ModelError, match="not a sayhi-greeting-classifier/1 model"):
+    with pytest.raises(ModelError, match="not a sayhi-greeting-classifier/2 model"):
         load_greeting_classifier(tmp_path / "b.json")
+    (tmp_path / "v1.json").write_text(json.dumps({"format": "sayhi-greeting-classifier/1"}))
+    with pytest.raises(ModelError, match="format 'sayhi-greeting-classifier/1'.*retrain it"):
+        load_greeting_classifier(tmp_path / "v1.json")
     data = json.loads(shipped_model_path().read_text(encoding="utf-8"))
     data["greeting"]["coef"] = data["greeting"]["coef"][:400]
     (tmp_path / "c.json").write_text(json.dumps(data))
     with pytest.raises(ModelError, match="incomplete or corrupt"):
         load_greeting_classifier(tmp_path / "c.json")
+
+
+def test_an_opening_of_no_words_is_refused_at_fit():
+    with pytest.raises(ModelError, match="opening_words must be at least 1, got 0"):
+        GreetingClassifier(opening_words=0).fit(["hallo", "wo"], ["hallo", "none"], ["de", "de"])
 
 
 def test_an_unfitted_classifier_says_so():
