@@ -55,10 +55,8 @@ def test_heard_words_come_back_as_a_heard_event_in_the_asked_language(fake, robo
     heard = [e for e in events if e.kind == "heard"]
     assert [(e.text, e.language) for e in heard] == [("moin moin", "de-DE")]
     assert fake.wait_for("/furhat/listen")[0].query == {"language": "de-DE"}
-    # listening attended the closest user and lit the LED, then turned it off
-    leds = [c.query for c in fake.wait_for("/furhat/led", 2)]
-    assert leds[0] == {"red": "0", "green": "90", "blue": "255"}
-    assert leds[-1] == {"red": "0", "green": "0", "blue": "0"}
+    # listen only listens: the LED and the attention are the station's (one of each per listen)
+    assert fake.paths() == ["/furhat", "/furhat/listen"]
     assert fake.errors == []
 
 

@@ -9,6 +9,7 @@ remembered: the next call raises :class:`~sayhi.errors.RobotError` until
 
 from __future__ import annotations
 
+import itertools
 import queue
 import threading
 from urllib.parse import urlsplit
@@ -53,7 +54,11 @@ def hex_color(rgb: tuple[int, int, int]) -> str:
 
 
 class EventBox:
-    """Thread-safe events plus the link state of one robot connection.
+    """Thread-safe events, the link state and the pending says of one robot connection.
+
+    Every ``say`` the robot accepted is registered with :meth:`begin_say` and
+    ends in exactly one event: ``speech_done`` (said, or stopped) or
+    ``say_failed`` (refused, unanswered, or the link dropped first).
 
     Parameters
     ----------
@@ -66,11 +71,15 @@ class EventBox:
         self._events: queue.SimpleQueue[RobotEvent] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._lost: str | None = "not connected"
+        self._says: dict[int, str] = {}  # token -> text, oldest first
+        self._tokens = itertools.count(1)
 
     def put(self, kind: str, text: str = "", **fields) -> None:
+        """Queue one event for :meth:`drain`."""
         self._events.put(RobotEvent(kind, text, **fields))
 
     def drain(self) -> list[RobotEvent]:
+        """The events queued so far, oldest first; never blocks."""
         out = []
         while True:
             try:
@@ -78,31 +87,77 @@ class EventBox:
             except queue.Empty:
                 return out
 
-    def up(self) -> None:
-        """The link works (again): a ``connected`` event."""
+    def is_up(self) -> bool:
+        """Whether the link works (connected, not dropped, not closed)."""
         with self._lock:
-            self._lost = None
-        self.put("connected", self.where)
+            return self._lost is None
+
+    def up(self) -> None:
+        """The link works (again): one ``connected`` event, only if it was down."""
+        with self._lock:
+            was_down, self._lost = self._lost is not None, None
+        if was_down:
+            self.put("connected", self.where)
 
     def lost(self, why: str) -> None:
-        """The link dropped: one ``disconnected`` event, however many workers notice."""
+        """The link dropped: one ``disconnected`` event, then ``say_failed`` for each pending say.
+
+        However many workers notice, only the first call has an effect.
+        """
         with self._lock:
             first = self._lost is None
             if first:
                 self._lost = why
+                pending, self._says = self._says, {}
         if first:
             self.put("disconnected", f"{self.where}: {why}")
+            for text in pending.values():
+                self.put("say_failed", text, reason=f"disconnected: {why}")
 
     def closed(self) -> None:
-        """Closed on purpose: calls raise, no event."""
+        """Closed on purpose: calls raise, no event, pending says are forgotten."""
         with self._lock:
             self._lost = "closed"
+            self._says = {}
 
     def check(self) -> None:
         """Raise RobotError if the link is down (a caller must ``connect()`` again)."""
         with self._lock:
-            why = self._lost
-        if why is not None:
+            self._raise_if_down()
+
+    def _raise_if_down(self) -> None:
+        if self._lost is not None:
             raise RobotError(
-                f"robot {self.where} is not connected ({why}); call connect() to retry"
+                f"robot {self.where} is not connected ({self._lost}); call connect() to retry"
             )
+
+    def begin_say(self, text: str) -> int:
+        """Register a say the robot is about to get; its token for :meth:`end_say`.
+
+        Raises
+        ------
+        RobotError
+            If the link is down (the say is not registered).
+        """
+        with self._lock:
+            self._raise_if_down()
+            token = next(self._tokens)
+            self._says[token] = text
+            return token
+
+    def end_say(self, token: int, failure: str | None = None) -> None:
+        """``speech_done`` (``failure`` None) or ``say_failed``; nothing if the say already ended."""
+        with self._lock:
+            text = self._says.pop(token, None)
+        if text is None:
+            return
+        if failure is None:
+            self.put("speech_done", text)
+        else:
+            self.put("say_failed", text, reason=failure)
+
+    def pending_say(self, text: str) -> int | None:
+        """Token of the oldest pending say of ``text``, else of the oldest pending say."""
+        with self._lock:
+            same = [token for token, said in self._says.items() if said == text]
+            return same[0] if same else next(iter(self._says), None)

@@ -12,21 +12,24 @@ client's events become :class:`~sayhi.runtime.RobotEvent`:
 ``response.users.data``   :meth:`FurhatRealtimeRobot.users` (ids, closest first)
 ========================  ======================================
 
-The socket closing (robot off, network gone) ends in one ``disconnected``
-event; later calls raise :class:`~sayhi.errors.RobotError` until ``connect()``.
+A ``request.speak.text`` that no ``response.speak.start`` answers within
+``timeout_s`` ends in ``say_failed``. Every ``heartbeat_s`` a
+``request.users.once`` must be answered within ``timeout_s``; a robot that
+does not (hung), or the socket closing (robot off, network gone), ends in one
+``disconnected`` event, and later calls raise
+:class:`~sayhi.errors.RobotError` until ``connect()``.
 """
 
 from __future__ import annotations
 
 import asyncio
-import concurrent.futures
 import logging
 import threading
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 
-import websockets
 from furhat_realtime_api import AsyncFurhatClient, Events
+from websockets.exceptions import WebSocketException
 
 from sayhi.errors import ConfigError, RobotError
 from sayhi.runtime._furhat_common import EventBox, hex_color, locale_of, split_url
@@ -39,7 +42,9 @@ log = logging.getLogger(__name__)
 DEFAULT_PORT = 9000
 PATH = "/v1/events"
 #: Errors that mean the socket is gone, not that a request was refused.
-LINK_ERRORS = (OSError, websockets.exceptions.WebSocketException, RuntimeError)
+LINK_ERRORS = (OSError, WebSocketException, RuntimeError)
+#: Longest wait for a socket to close (a hung robot never finishes the closing handshake).
+CLOSE_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -55,11 +60,12 @@ class FurhatRealtimeOptions:
     language : str
         ASR language when ``listen`` is given none.
     timeout_s : float
-        Limit of connecting (socket and ``request.auth``).
+        Limit of connecting (socket, ``request.auth``), of an answer to a
+        request (``response.speak.start``, the heartbeat's ``response.users.data``).
     no_speech_timeout_s, end_speech_timeout_s : float
         ``request.listen.start``: silence before giving up; pause that ends an utterance.
-    listen_led : tuple of int or None
-        LED colour while listening (None: leave the LED alone).
+    heartbeat_s : float or None
+        How often to send ``request.users.once`` to notice a hung robot (None: never).
     """
 
     host: str = "localhost"
@@ -69,7 +75,7 @@ class FurhatRealtimeOptions:
     timeout_s: float = 5.0
     no_speech_timeout_s: float = 8.0
     end_speech_timeout_s: float = 1.0
-    listen_led: tuple[int, int, int] | None = (0, 90, 255)
+    heartbeat_s: float | None = 1.0
 
     def __post_init__(self):
         if not 0 < self.port < 65536:
@@ -97,16 +103,20 @@ class FurhatRealtimeRobot:
         self._voice_language: str | None = None
         self._listen_language: str | None = None
         self._order: asyncio.Lock | None = None  # created on the loop
+        self._unstarted: dict[int, str] = {}  # says sent, not yet started (loop thread only)
 
     # -- connection ---------------------------------------------------------
     def connect(self) -> None:
-        """Open the socket, authenticate, start the users stream.
+        """Open the socket, authenticate, start the users stream; a no-op while connected.
 
         Raises
         ------
         RobotError
-            If the socket cannot be opened or ``request.auth`` is refused or unanswered.
+            If the socket cannot be opened or ``request.auth`` is refused, or
+            either takes longer than ``timeout_s``.
         """
+        if self._box.is_up():
+            return
         if self._loop is None:
             self._loop = asyncio.new_event_loop()
             threading.Thread(
@@ -114,8 +124,8 @@ class FurhatRealtimeRobot:
             ).start()
         future = asyncio.run_coroutine_threadsafe(self._connect(), self._loop)
         try:
-            future.result(timeout=self.options.timeout_s + 1)
-        except (*LINK_ERRORS, TimeoutError, concurrent.futures.TimeoutError) as exc:
+            future.result(timeout=self.options.timeout_s + CLOSE_S + 0.25)
+        except (*LINK_ERRORS, TimeoutError) as exc:
             future.cancel()
             why = "no answer" if isinstance(exc, TimeoutError) else (str(exc) or type(exc).__name__)
             raise RobotError(
@@ -129,90 +139,150 @@ class FurhatRealtimeRobot:
         client = AsyncFurhatClient(self.options.host, self.options.auth_key)
         client.ws_url = f"ws://{self.options.host}:{self.options.port}{PATH}"
         client.set_logging_level(logging.WARNING)  # its debug log would print the visitor's words
-        client.add_handler(Events.response_hear_start, self._on_hear_start)
-        client.add_handler(Events.response_hear_end, self._on_hear_end)
-        client.add_handler(Events.response_listen_end, self._on_listen_end)
-        client.add_handler(Events.response_speak_end, self._on_speak_end)
-        client.add_handler(Events.response_users_data, self._on_users)
+        for kind, handler in self._handlers().items():
+            client.add_handler(kind, handler)
         try:
-            await asyncio.wait_for(client.connect(), self.options.timeout_s)
+            # one deadline for the socket, request.auth and request.users.start
+            await asyncio.wait_for(_open(client), self.options.timeout_s)
         except BaseException:
-            await _quietly(client.disconnect())
+            await _abandon(client)
             raise
         self._client = client
         self._order = asyncio.Lock()
         self._voice_language = self._listen_language = None
-        asyncio.get_running_loop().create_task(self._watch(client))
-        await client.request_users_start()
+        self._unstarted = {}
+        loop = asyncio.get_running_loop()
+        loop.create_task(self._watch(client))
+        if self.options.heartbeat_s is not None:
+            loop.create_task(self._heartbeat(client))
+
+    def _handlers(self) -> dict[str, Callable[[dict], Awaitable[None]]]:
+        return {
+            Events.response_hear_start: self._on_hear_start,
+            Events.response_hear_end: self._on_hear_end,
+            Events.response_listen_end: self._on_listen_end,
+            Events.response_speak_start: self._on_speak_start,
+            Events.response_speak_end: self._on_speak_end,
+            Events.response_users_data: self._on_users,
+        }
 
     async def _watch(self, client: AsyncFurhatClient) -> None:
         await client.ws.wait_closed()
-        if client is self._client:  # not closed on purpose
-            code = getattr(client.ws, "close_code", None)
-            self._box.lost(f"connection closed (code {code})" if code else "connection closed")
+        code = getattr(client.ws, "close_code", None)
+        self._lose(client, f"connection closed (code {code})" if code else "connection closed")
+
+    async def _heartbeat(self, client: AsyncFurhatClient) -> None:
+        """``request.users.once`` every ``heartbeat_s``; no answer in ``timeout_s``: a hung robot."""
+        while client is self._client:
+            await asyncio.sleep(self.options.heartbeat_s)
+            if client is not self._client:
+                return
+            try:
+                await asyncio.wait_for(client.request_users_once(), self.options.timeout_s)
+            except TimeoutError:
+                self._lose(client, f"no answer within {self.options.timeout_s:g} s")
+            except LINK_ERRORS as exc:
+                self._lose(client, str(exc) or type(exc).__name__)
+
+    def _lose(self, client: AsyncFurhatClient, why: str) -> None:
+        """The link of ``client`` is gone (unless it was closed or replaced on purpose)."""
+        if client is not self._client:
+            return
+        self._client = None
+        self._box.lost(why)
+        if client.ws is not None:
+            client.ws.transport.abort()
 
     async def _drop_client(self) -> None:
         client, self._client = self._client, None
         if client is not None:
-            await _quietly(client.disconnect())
+            await _abandon(client)
 
     def close(self) -> None:
         """Stop speech and listening (best effort), close the socket, end the loop thread."""
         if self._loop is None:
             return
-        if self._client is not None and self._client.is_connected:
-            for stop in (self._client.request_speak_stop, self._client.request_listen_stop):
-                asyncio.run_coroutine_threadsafe(_quietly(stop()), self._loop)
-        future = asyncio.run_coroutine_threadsafe(self._drop_client(), self._loop)
-        try:
-            future.result(timeout=self.options.timeout_s)
-        except (concurrent.futures.TimeoutError, TimeoutError):
-            log.warning("%s: closing the socket took over %s s", self.where, self.options.timeout_s)
         self._box.closed()
+        future = asyncio.run_coroutine_threadsafe(self._shut_down(), self._loop)
+        try:
+            future.result(timeout=3 * CLOSE_S)
+        except TimeoutError:
+            log.warning("%s: closing the socket took over %s s", self.where, 3 * CLOSE_S)
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._loop = None
+
+    async def _shut_down(self) -> None:
+        client = self._client
+        if client is not None and client.is_connected:
+            for stop in (client.request_speak_stop, client.request_listen_stop):
+                await _quietly(asyncio.wait_for(stop(), CLOSE_S))
+        await self._drop_client()
+        for task in asyncio.all_tasks():
+            if task is not asyncio.current_task():
+                task.cancel()
 
     def _send(self, request: Callable[[AsyncFurhatClient], Awaitable[object]]) -> None:
         """Schedule ``request(client)`` on the loop; a lost link becomes ``disconnected``."""
         self._box.check()
-        client = self._client
+        self._schedule(request)
+
+    def _schedule(self, request: Callable[[AsyncFurhatClient], Awaitable[object]]) -> None:
+        client, order = self._client, self._order
 
         async def run():
             try:
                 # In call order: a say before a listen must not arrive after it
                 # (``stop_robot_start`` would end the listening at once).
-                async with self._order:
-                    await request(client)
+                async with order:
+                    if client is self._client:  # else: dropped since, nothing to send to
+                        await request(client)
             except LINK_ERRORS as exc:
-                self._box.lost(str(exc) or type(exc).__name__)
-            except TimeoutError:
-                log.warning("%s did not answer a request in time", self.where)
+                self._lose(client, str(exc) or type(exc).__name__)
 
         asyncio.run_coroutine_threadsafe(run(), self._loop)
 
     # -- the Robot interface ------------------------------------------------
     def say(self, text: str, language: str | None = None) -> None:
-        """``request.speak.text`` (after ``request.voice.config`` when the language changes)."""
+        """``request.speak.text`` (after ``request.voice.config`` when the language changes).
+
+        ``speech_done`` follows with ``response.speak.end``; ``say_failed`` when
+        no ``response.speak.start`` comes within ``timeout_s``.
+        """
+        token = self._box.begin_say(text)
         voice = locale_of(language) if language else None
 
         async def speak(client):
-            if voice is not None and voice != self._voice_language:
-                await client.request_voice_config(language=voice)
-                self._voice_language = voice
+            await self._set_voice(client, voice)
+            self._unstarted[token] = text
             await client.request_speak_text(text, abort=False, wait=False)
+            asyncio.get_running_loop().create_task(self._expect_start(token))
 
-        self._send(speak)
+        self._schedule(speak)
+
+    async def _set_voice(self, client: AsyncFurhatClient, voice: str | None) -> None:
+        """``request.voice.config`` for a new language; unanswered: say it in the old voice."""
+        if voice is None or voice == self._voice_language:
+            return
+        try:
+            await asyncio.wait_for(
+                client.request_voice_config(language=voice), self.options.timeout_s
+            )
+            self._voice_language = voice
+        except TimeoutError:
+            log.warning("%s did not answer request.voice.config in time", self.where)
+
+    async def _expect_start(self, token: int) -> None:
+        await asyncio.sleep(self.options.timeout_s)
+        if self._unstarted.pop(token, None) is not None:
+            self._box.end_say(token, f"no response.speak.start within {self.options.timeout_s:g} s")
 
     def stop_speaking(self) -> None:
         """``request.speak.stop``."""
         self._send(lambda client: client.request_speak_stop())
 
     def listen(self, language: str | None = None) -> None:
-        """Attend the closest user, light the LED, ``request.listen.start`` (config first if new)."""
+        """``request.listen.start`` (config first if new); only that: LED and attention are the caller's."""
         lang = locale_of(language or self.options.language)
-        self.attend(None)
-        if self.options.listen_led is not None:
-            self.led(self.options.listen_led)
 
         async def start(client):
             if lang != self._listen_language:
@@ -270,15 +340,39 @@ class FurhatRealtimeRobot:
     async def _on_listen_end(self, event: dict) -> None:
         if event.get("cause") == "silence_timeout":
             self._box.put("user_silent", "silence_timeout")
-        if self.options.listen_led is not None and self._client is not None:
-            await _quietly(self._client.request_led_set(hex_color((0, 0, 0))))
+
+    async def _on_speak_start(self, event: dict) -> None:
+        text = str(event.get("text") or "")
+        same = [token for token, said in self._unstarted.items() if said == text]
+        if same or self._unstarted:
+            self._unstarted.pop(same[0] if same else next(iter(self._unstarted)))
 
     async def _on_speak_end(self, event: dict) -> None:
-        self._box.put("speech_done", str(event.get("text") or ""))
+        token = self._box.pending_say(str(event.get("text") or ""))
+        if token is not None:
+            self._unstarted.pop(token, None)
+            self._box.end_say(token)
 
     async def _on_users(self, event: dict) -> None:
         users = event.get("users") or []
         self._users = tuple(str(u["id"]) for u in users if isinstance(u, dict) and "id" in u)
+
+
+async def _open(client: AsyncFurhatClient) -> None:
+    await client.connect()
+    await client.request_users_start()
+
+
+async def _abandon(client: AsyncFurhatClient) -> None:
+    """Close ``client``'s socket within ``CLOSE_S``, else cut it (a hung robot)."""
+    try:
+        await asyncio.wait_for(client.disconnect(), CLOSE_S)
+    except (*LINK_ERRORS, TimeoutError):
+        pass
+    finally:
+        if client.ws is not None:
+            client.ws.transport.abort()
+        client.is_connected = False
 
 
 async def _quietly(awaitable: Awaitable[object]) -> None:

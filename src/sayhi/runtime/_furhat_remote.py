@@ -6,27 +6,34 @@ no path that reports whether the robot is still talking. So every request runs
 on one of three worker threads and the caller returns at once:
 
 - *speech*: ``POST /furhat/say?text=..&blocking=true``; when it returns, the
-  speech is over (or was stopped by ``/furhat/say/stop``): ``speech_done``.
+  speech is over (or was stopped by ``/furhat/say/stop``): ``speech_done``;
+  refused (an HTTP error status): ``say_failed``.
 - *listen*: ``GET /furhat/listen?language=..``, whose ``Status.message`` is
   the words heard, ``SILENCE``, ``INTERRUPTED`` (``/furhat/listen/stop``) or
   ``FAILED``: ``heard`` or ``user_silent``.
 - *command*: attend, LED, gesture, the two stops, and every
   ``users_interval_s`` ``GET /furhat/users`` (the users in view, and a
-  heartbeat that notices a dropped link while the robot is idle).
+  heartbeat that notices a dropped or hung robot while it is idle).
 
-A request that cannot reach the robot ends in one ``disconnected`` event and
-the next call raises :class:`~sayhi.errors.RobotError` until ``connect()``.
+Every request has a timeout (the client takes only an ``int`` or a
+``(connect, read)`` tuple; a ``float`` would mean none) and is not retried. A
+request that cannot reach the robot, or gets no answer in time, ends in one
+``disconnected`` event; the next call raises :class:`~sayhi.errors.RobotError`
+until ``connect()``, which starts a fresh client and fresh workers (a worker
+still stuck in a request to the old link is left to finish and is ignored).
 """
 
 from __future__ import annotations
 
 import logging
 import queue
+import re
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
-import urllib3
+import urllib3.exceptions
 from furhat_remote_api import FurhatRemoteAPI
 from swagger_client.rest import ApiException
 
@@ -41,6 +48,8 @@ log = logging.getLogger(__name__)
 DEFAULT_PORT = 54321
 #: ``Status.message`` values of ``/furhat/listen`` that are not words.
 NOT_WORDS = ("SILENCE", "INTERRUPTED", "FAILED", "")
+#: Errors that mean the robot cannot be reached or did not answer in time.
+LINK_ERRORS = (urllib3.exceptions.HTTPError, OSError)
 
 
 @dataclass(frozen=True)
@@ -54,14 +63,16 @@ class FurhatRemoteOptions:
     language : str
         ASR language when ``listen`` is given none (the Remote API's codes, ``de-DE``).
     timeout_s : float
-        Limit of one command request (connect, attend, LED, gesture, users).
+        Limit of connecting, and of one command request (connect, attend, LED,
+        gesture, users): no answer within it is a dropped link.
     listen_timeout_s, speech_timeout_s : float
         Limits of a blocking listen / say request (the robot ends a listen
-        with ``SILENCE`` itself; these only catch a robot that hangs).
+        with ``SILENCE`` itself; these only catch a robot that hangs; the
+        users heartbeat notices a hung robot sooner).
     users_interval_s : float or None
-        How often to ask ``/furhat/users`` (None: never).
-    listen_led : tuple of int or None
-        LED colour while listening (None: leave the LED alone).
+        How often to ask ``/furhat/users`` while no command is sent (None:
+        never; then a robot that hangs during a say or a listen is noticed
+        only after ``speech_timeout_s`` / ``listen_timeout_s``).
     voices : dict of str to str
         Voice name per language (``{"en": "Matthew"}``): ``say(text, language)``
         first sets that voice (``POST /furhat/voice``) when it is not the current one.
@@ -74,7 +85,6 @@ class FurhatRemoteOptions:
     listen_timeout_s: float = 60.0
     speech_timeout_s: float = 120.0
     users_interval_s: float | None = 1.0
-    listen_led: tuple[int, int, int] | None = (0, 90, 255)
     voices: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -132,78 +142,94 @@ class FurhatRemoteRobot:
         self._box = EventBox(self.where)
         self._api: FurhatRemoteAPI | None = None
         self._workers: dict[str, _Worker] = {}
+        self._generation = 0  # one per connection: workers of an older one are ignored
         self._users: tuple[str, ...] = ()
         self._speech_epoch = 0  # stop_speaking drops says not yet sent
         self._voice: str | None = None
 
     # -- connection ---------------------------------------------------------
     def connect(self) -> None:
-        """Check that the Remote API answers (``GET /furhat``) and start the workers.
+        """Check that the Remote API answers (``GET /furhat``) and start fresh workers.
+
+        A no-op while connected.
 
         Raises
         ------
         RobotError
             If nothing answers at ``host:port`` within ``timeout_s``.
         """
-        if self._api is None:
-            self._api = FurhatRemoteAPI(self.options.host)
-            config = self._api.api_client.configuration
-            # Its Configuration hangs a stderr handler on the urllib3 logger; the
-            # loop reports the link through events, not urllib3's retry chatter.
-            for logger in config.logger.values():
-                logger.removeHandler(config.logger_stream_handler)
-            # The client hard-codes port 54321; a robot (or test) elsewhere is set here.
-            self._api.api_client.configuration.host = (
-                f"http://{self.options.host}:{self.options.port}"
-            )
+        if self._box.is_up():
+            return
+        api = self._new_api()
         try:
-            self._api.furhat_get(_request_timeout=self.options.timeout_s)
-        except (urllib3.exceptions.HTTPError, OSError, ApiException) as exc:
+            api.furhat_get(_request_timeout=self._limit(self.options.timeout_s))
+        except (*LINK_ERRORS, ApiException) as exc:
             raise RobotError(
                 f"Furhat Remote API at http://{self.options.host}:{self.options.port} is not "
                 f"reachable ({_reason(exc)}); is the robot on and its Remote API skill running?"
             ) from exc
-        if not self._workers:
-            self._start_workers()
+        self._retire_workers()
+        self._api = api
+        self._voice = None
+        self._generation += 1
+        self._start_workers(self._generation)
         self._box.up()
 
-    def _start_workers(self) -> None:
+    def _new_api(self) -> FurhatRemoteAPI:
+        """A client of its own for each connection, with no retries (a hang is one timeout)."""
+        api = FurhatRemoteAPI(self.options.host)
+        config = api.api_client.configuration
+        # Its Configuration hangs a stderr handler on the urllib3 logger; the
+        # loop reports the link through events, not urllib3's retry chatter.
+        for logger in config.logger.values():
+            logger.removeHandler(config.logger_stream_handler)
+        # The client hard-codes port 54321; a robot (or test) elsewhere is set here.
+        config.host = f"http://{self.options.host}:{self.options.port}"
+        # urllib3 retries a GET that timed out three times (4x the limit): never here.
+        api.api_client.rest_client.pool_manager.connection_pool_kw["retries"] = False
+        return api
+
+    def _limit(self, read_s: float) -> tuple[float, float]:
+        """``_request_timeout`` as the client takes it: ``(connect, read)`` seconds."""
+        return (self.options.timeout_s, read_s)
+
+    def _start_workers(self, generation: int) -> None:
         every = self.options.users_interval_s
+        run = partial(self._guarded, generation)
         self._workers = {
-            "speech": _Worker("furhat-speech", self._guarded),
-            "listen": _Worker("furhat-listen", self._guarded),
-            "command": _Worker(
-                "furhat-command", self._guarded, self._poll_users if every else None, every
-            ),
+            "speech": _Worker("furhat-speech", run),
+            "listen": _Worker("furhat-listen", run),
+            "command": _Worker("furhat-command", run, self._fetch_users if every else None, every),
         }
 
-    def close(self) -> None:
-        """Stop speech and listening (best effort) and end the workers."""
-        if self._workers and self._box_ok():
-            self._command(lambda: self._api.say_stop(_request_timeout=self.options.timeout_s))
-            self._command(lambda: self._api.listen_stop(_request_timeout=self.options.timeout_s))
+    def _retire_workers(self) -> None:
         for worker in self._workers.values():
             worker.stop()
         self._workers = {}
+
+    def close(self) -> None:
+        """Stop speech and listening (best effort) and end the workers."""
+        if self._workers and self._box.is_up():
+            self._command(
+                lambda: self._api.say_stop(_request_timeout=self._limit(self.options.timeout_s))
+            )
+            self._command(
+                lambda: self._api.listen_stop(_request_timeout=self._limit(self.options.timeout_s))
+            )
+        self._retire_workers()
         self._box.closed()
 
-    def _box_ok(self) -> bool:
-        try:
-            self._box.check()
-        except RobotError:
-            return False
-        return True
-
-    def _guarded(self, job: Callable[[], None]) -> None:
+    def _guarded(self, generation: int, job: Callable[[], None]) -> None:
         """Run one request on a worker; a lost link becomes a ``disconnected`` event."""
-        if not self._box_ok():
-            return  # down: drop queued requests until connect()
+        if generation != self._generation or not self._box.is_up():
+            return  # down or reconnected since: drop requests queued for the old link
         try:
             job()
         except ApiException as exc:  # the robot answered, but refused the request
-            log.warning("%s refused a request: HTTP %s %s", self.where, exc.status, exc.reason)
-        except (urllib3.exceptions.HTTPError, OSError) as exc:
-            self._box.lost(_reason(exc))
+            log.warning("%s refused a request: %s", self.where, _reason(exc))
+        except LINK_ERRORS as exc:
+            if generation == self._generation:
+                self._box.lost(_reason(exc))
 
     def _command(self, job: Callable[[], None]) -> None:
         self._box.check()
@@ -211,59 +237,80 @@ class FurhatRemoteRobot:
 
     # -- the Robot interface ------------------------------------------------
     def say(self, text: str, language: str | None = None) -> None:
-        """``POST /furhat/say`` (blocking on the speech worker); ``speech_done`` follows."""
-        self._box.check()
+        """``POST /furhat/say`` (blocking on the speech worker); ``speech_done`` or ``say_failed``."""
+        token = self._box.begin_say(text)
         epoch = self._speech_epoch
         voice = self.options.voices.get(language or "")
 
         def job():
             if epoch != self._speech_epoch:  # stopped before it was sent: never said
-                self._box.put("speech_done", text)
+                self._box.end_say(token)
                 return
-            if voice is not None and voice != self._voice:
-                self._api.set_voice(name=voice, _request_timeout=self.options.timeout_s)
-                self._voice = voice
-            self._api.say(text=text, blocking=True, _request_timeout=self.options.speech_timeout_s)
-            self._box.put("speech_done", text)
+            self._set_voice(voice)
+            try:
+                self._api.say(text=text, blocking=True,
+                              _request_timeout=self._limit(self.options.speech_timeout_s))  # fmt: skip
+            except ApiException as exc:
+                log.warning("%s refused a say: %s", self.where, _reason(exc))
+                self._box.end_say(token, _reason(exc))
+                return
+            self._box.end_say(token)
 
         self._workers["speech"].submit(job)
+
+    def _set_voice(self, voice: str | None) -> None:
+        """``POST /furhat/voice`` when ``voice`` is not the current one; refused: keep the old."""
+        if voice is None or voice == self._voice:
+            return
+        try:
+            self._api.set_voice(name=voice, _request_timeout=self._limit(self.options.timeout_s))
+            self._voice = voice
+        except ApiException as exc:
+            log.warning("%s refused voice %r: %s", self.where, voice, _reason(exc))
 
     def stop_speaking(self) -> None:
         """``POST /furhat/say/stop``; the pending say then returns (``speech_done``)."""
         self._speech_epoch += 1
-        self._command(lambda: self._api.say_stop(_request_timeout=self.options.timeout_s))
+        self._command(
+            lambda: self._api.say_stop(_request_timeout=self._limit(self.options.timeout_s))
+        )
 
     def listen(self, language: str | None = None) -> None:
-        """Attend the closest user, light the LED, and ``GET /furhat/listen`` on the listen worker."""
+        """``GET /furhat/listen`` on the listen worker (only that: LED and attention are the caller's)."""
+        self._box.check()
         lang = locale_of(language or self.options.language)
-        self.attend(None)
-        if self.options.listen_led is not None:
-            self.led(self.options.listen_led)
-        self._workers["listen"].submit(lambda: self._listen_once(lang))
+        generation = self._generation
+        self._workers["listen"].submit(lambda: self._listen_once(lang, generation))
 
-    def _listen_once(self, lang: str) -> None:
-        status = self._api.listen(language=lang, _request_timeout=self.options.listen_timeout_s)
-        message = (status.message or "").strip() if status is not None else ""
-        if message not in NOT_WORDS:
-            self._box.put("heard", message, language=lang)
-        elif message in ("SILENCE", "FAILED"):
-            self._box.put("user_silent", message)
-        if self.options.listen_led is not None and "command" in self._workers:
-            # through the command worker, so it cannot overtake the "on" queued there
-            self._workers["command"].submit(
-                lambda: self._api.set_led(
-                    red=0, green=0, blue=0, _request_timeout=self.options.timeout_s
-                )
+    def _listen_once(self, lang: str, generation: int) -> None:
+        try:
+            status = self._api.listen(
+                language=lang, _request_timeout=self._limit(self.options.listen_timeout_s)
             )
+        except ApiException as exc:
+            log.warning("%s refused a listen: %s", self.where, _reason(exc))
+            message = f"FAILED ({_reason(exc)})"
+        else:
+            message = (status.message or "").strip() if status is not None else ""
+        if generation != self._generation:
+            return  # answered on a link that has been replaced since
+        if message not in NOT_WORDS and not message.startswith("FAILED ("):
+            self._box.put("heard", message, language=lang)
+        elif message == "SILENCE" or message.startswith("FAILED"):
+            self._box.put("user_silent", message)
 
     def stop_listening(self) -> None:
-        """``POST /furhat/listen/stop``; the pending listen returns ``INTERRUPTED``."""
-        self._command(lambda: self._api.listen_stop(_request_timeout=self.options.timeout_s))
+        """``POST /furhat/listen/stop``; the pending listen returns ``INTERRUPTED`` (no event)."""
+        self._command(
+            lambda: self._api.listen_stop(_request_timeout=self._limit(self.options.timeout_s))
+        )
 
     def attend(self, target: str | None = None) -> None:
         """``POST /furhat/attend?user=CLOSEST`` or ``?userid=ID``."""
         where = {"user": "CLOSEST"} if target is None else {"userid": target}
-        self._command(lambda: self._api.attend(**where, _request_timeout=self.options.timeout_s))
+        self._command(
+            lambda: self._api.attend(**where, _request_timeout=self._limit(self.options.timeout_s))
+        )
 
     def led(self, rgb: tuple[int, int, int]) -> None:
         """``POST /furhat/led?red=..&green=..&blue=..``."""
@@ -271,7 +318,10 @@ class FurhatRemoteRobot:
         red, green, blue = rgb
         self._command(
             lambda: self._api.set_led(
-                red=red, green=green, blue=blue, _request_timeout=self.options.timeout_s
+                red=red,
+                green=green,
+                blue=blue,
+                _request_timeout=self._limit(self.options.timeout_s),
             )
         )
 
@@ -279,7 +329,7 @@ class FurhatRemoteRobot:
         """``POST /furhat/gesture?name=..&blocking=false``."""
         self._command(
             lambda: self._api.gesture(
-                name=name, blocking=False, _request_timeout=self.options.timeout_s
+                name=name, blocking=False, _request_timeout=self._limit(self.options.timeout_s)
             )
         )
 
@@ -291,12 +341,13 @@ class FurhatRemoteRobot:
         """Ids of the users the robot saw at its last ``/furhat/users`` answer (closest first)."""
         return self._users
 
-    def _poll_users(self) -> None:
-        self._guarded(self._fetch_users)
-
     def _fetch_users(self) -> None:
-        users = self._api.get_users(_request_timeout=self.options.timeout_s) or []
+        users = self._api.get_users(_request_timeout=self._limit(self.options.timeout_s)) or []
         self._users = tuple(str(u.id) for u in users if u.id is not None)
+
+
+#: urllib3's prefix of a failed request: the pool's or the connection's repr.
+_PREFIX = re.compile(r"^(?:HTTPConnection\w*\(.*?\)|<[^>]*>): ")
 
 
 def _reason(exc: BaseException) -> str:
@@ -304,9 +355,7 @@ def _reason(exc: BaseException) -> str:
     if isinstance(exc, ApiException):
         return f"HTTP {exc.status} {exc.reason}"
     inner = getattr(exc, "reason", None)
-    text = str(inner if isinstance(inner, BaseException) else exc)
-    # urllib3 prefixes the connection's repr: "HTTPConnection(host=.., port=..): why"
-    return text.split("): ", 1)[-1] if text.startswith("HTTPConnection(") else text
+    return _PREFIX.sub("", str(inner if isinstance(inner, BaseException) else exc))
 
 
 def open_url(url: str, **options) -> FurhatRemoteRobot:

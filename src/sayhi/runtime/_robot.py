@@ -23,10 +23,11 @@ __all__ = ["ROBOT_KINDS", "Robot", "RobotEvent", "open_robot"]
 EVENT_KINDS = (
     "heard",  # the visitor's words (ASR result): text, language, confidence
     "user_speaking",  # the visitor started talking (before the words are known)
-    "user_silent",  # the visitor stopped talking
+    "user_silent",  # the visitor stopped talking, or a listen ended without words: text says how
     "speech_done",  # the robot finished (or stopped) saying something: text
+    "say_failed",  # the robot did not say it (refused, unanswered, link dropped): text, reason
     "disconnected",  # the connection dropped: text says why
-    "connected",  # (re)connected
+    "connected",  # connect() succeeded after the link was down (once per reconnection)
 )
 
 
@@ -44,12 +45,16 @@ class RobotEvent:
         ISO code of heard words when the robot's ASR says.
     confidence : float or None
         ASR confidence of heard words, 0..1.
+    reason : str or None
+        Why a ``say_failed`` say was not said (``"HTTP 500 Server Error"``,
+        ``"no response.speak.start within 5 s"``, ``"disconnected: ..."``).
     """
 
     kind: str
     text: str = ""
     language: str | None = None
     confidence: float | None = None
+    reason: str | None = None
 
     def __post_init__(self):
         if self.kind not in EVENT_KINDS:
@@ -61,20 +66,32 @@ class Robot(Protocol):
     """What the live loop needs of a robot. Every call returns at once.
 
     ``connect`` raises :class:`~sayhi.errors.RobotError` when the robot cannot
-    be reached; the other calls raise it when the connection is lost.
+    be reached (within the robot's configured timeout); the other calls raise
+    it when the connection is lost, until ``connect`` succeeds again.
+
+    Every ``say`` that returned ends in exactly one ``speech_done`` or
+    ``say_failed`` event. ``listen`` only listens: the LED and the attention
+    are the caller's (``led``, ``attend``). A listen ends in ``heard``, in
+    ``user_silent`` (nobody spoke; listen again to go on listening), or in
+    nothing after ``stop_listening`` or a ``disconnected``.
     """
 
-    def connect(self) -> None: ...
+    def connect(self) -> None:
+        """Connect, or reconnect after a drop; a no-op while connected.
+
+        A successful connection after the link was down (the first one too)
+        gives one ``connected`` event.
+        """
 
     def close(self) -> None: ...
 
     def say(self, text: str, language: str | None = None) -> None:
-        """Start saying ``text``; a ``speech_done`` event follows when done."""
+        """Start saying ``text``; a ``speech_done`` (or ``say_failed``) event follows."""
 
     def stop_speaking(self) -> None: ...
 
     def listen(self, language: str | None = None) -> None:
-        """Start listening now (LED, attention); heard words come as ``heard`` events."""
+        """Start listening now; ``heard`` or ``user_silent`` follows."""
 
     def stop_listening(self) -> None: ...
 
