@@ -11,7 +11,10 @@
 
 Both record what they received, can hold speech and listening until the test
 releases them (so a test can show that the caller did not wait), and can drop
-every connection and come back on the same port.
+every connection and come back on the same port. They misbehave on command:
+refuse a say (:meth:`FakeRemoteFurhat.refuse`, ``FakeRealtimeFurhat.refuse_speech``),
+hang (``hold()``: no answer at all), drop and restart, never answer
+``request.auth`` (``answer_auth``).
 """
 
 from __future__ import annotations
@@ -113,6 +116,8 @@ class FakeRemoteFurhat:
         self.hold_speech = hold_speech
         self.released = threading.Event()  # cleared by hold(): requests wait for release()
         self.released.set()
+        self.refused: dict[str, int] = {}  # path -> HTTP status it answers with
+        self._cut_held = False  # release(cut=True): held requests get no answer
         self._heard: queue.Queue[str] = queue.Queue()
         self._speech_done = threading.Event()
         self._lock = threading.Lock()
@@ -160,8 +165,12 @@ class FakeRemoteFurhat:
             self._arrived.notify_all()
         if error:
             return self._reply(req, 400, {"success": False, "message": error})
+        held = not self.released.is_set()
         self.released.wait(WAIT_S)
-        body = self._answer(method, parts.path, query)
+        if parts.path in self.refused:
+            status = self.refused[parts.path]
+            return self._reply(req, status, {"success": False, "message": "refused"})
+        body = None if held and self._cut_held else self._answer(method, parts.path, query)
         if self._dropped or body is None:
             req.close_connection = True
             req.connection.shutdown(2)  # the link drops: no answer at all
@@ -224,14 +233,26 @@ class FakeRemoteFurhat:
         """The pending (or next) listen returns these words (or ``SILENCE``)."""
         self._heard.put(words)
 
+    def silence(self) -> None:
+        """The pending (or next) listen returns ``SILENCE`` (nobody spoke)."""
+        self._heard.put("SILENCE")
+
     def finish_speech(self) -> None:
         self._speech_done.set()
 
+    def refuse(self, path: str, status: int = 500) -> None:
+        """From now on ``path`` is answered with HTTP ``status`` (``/furhat/say``: a refused say)."""
+        self.refused[path] = status
+
     def hold(self) -> None:
         """From now on every request waits for :meth:`release` (a robot that answers slowly)."""
+        self._cut_held = False
         self.released.clear()
 
-    def release(self) -> None:
+    def release(self, cut: bool = False) -> None:
+        """Answer the held requests (``cut``: drop their connections unanswered, a robot that
+        hung and came back)."""
+        self._cut_held = cut
         self.released.set()
 
     def wait_for(self, path: str, count: int = 1, timeout: float = WAIT_S) -> list[Call]:
@@ -326,6 +347,8 @@ class FakeRealtimeFurhat:
         self.released.set()
         self.errors: list[str] = []
         self.auth_key, self.hold_speech, self.answer_auth = auth_key, hold_speech, answer_auth
+        self.refuse_speech = False  # True: request.speak.text gets no answer at all
+        self.users: list[dict] = []  # the answer to request.users.once
         self._lock = threading.Lock()
         self._arrived = threading.Condition(self._lock)
         self._loop = asyncio.new_event_loop()
@@ -380,7 +403,7 @@ class FakeRealtimeFurhat:
         if kind == "request.auth" and self.answer_auth:
             access = self.auth_key is None or event.get("key") == self.auth_key
             await self._send(ws, "response.auth", access=access, scope="full", **rid)
-        elif kind == "request.speak.text":
+        elif kind == "request.speak.text" and not self.refuse_speech:
             await self._send(ws, "response.speak.start", text=event["text"], gen_time=5)
             self._speaking[ws] = event["text"]
             if not self.hold_speech:
@@ -395,6 +418,8 @@ class FakeRealtimeFurhat:
             await self._send(ws, "response.listen.end", cause="stopped")
         elif kind == "request.users.start":
             self._watching.add(ws)
+        elif kind == "request.users.once":
+            await self._send(ws, "response.users.data", users=self.users, **rid)
         elif kind == "request.users.stop":
             self._watching.discard(ws)
         elif kind in ("request.voice.config", "request.voice.status"):
@@ -430,11 +455,21 @@ class FakeRealtimeFurhat:
             text = self._speaking.pop(ws)
             await self._send(ws, "response.speak.end", text=text, aborted=aborted)
 
+    @staticmethod
+    async def _until(ready, timeout: float = WAIT_S / 2) -> None:
+        deadline = time.monotonic() + timeout
+        while not ready() and time.monotonic() < deadline:
+            await asyncio.sleep(0.005)
+
     # -- what a test does ---------------------------------------------------
     def user_says(self, words: str) -> None:
-        """Every listening connection hears ``words`` (hear.start, hear.end, listen.end)."""
+        """Every listening connection hears ``words`` (hear.start, hear.end, listen.end).
+
+        Waits until a connection listens (the request may still be on its way).
+        """
 
         async def say():
+            await self._until(lambda: self._listening)
             for ws in list(self._listening):
                 await self._send(ws, "response.hear.start")
                 await self._send(ws, "response.hear.end", text=words)
@@ -447,6 +482,7 @@ class FakeRealtimeFurhat:
         """Every listening connection times out (``cause: silence_timeout``)."""
 
         async def quiet():
+            await self._until(lambda: self._listening)
             for ws in list(self._listening):
                 await self._send(ws, "response.listen.end", cause="silence_timeout")
                 self._listening.discard(ws)
@@ -454,7 +490,10 @@ class FakeRealtimeFurhat:
         self._call(quiet())
 
     def finish_speech(self) -> None:
+        """End the speech going on (waiting until one has started)."""
+
         async def finish():
+            await self._until(lambda: self._speaking)
             for ws in list(self._speaking):
                 await self._end_speech(ws, aborted=False)
 

@@ -11,8 +11,11 @@ A scripted visitor starts talking at the given second (``user_speaking``),
 for about 0.35 s a word, then stops (``user_silent``). The robot hears the
 words (``heard``) only if it was listening at some moment while they were
 said, as a real robot's speech recogniser would; otherwise the line prints
-as missed. Robot speech takes about 1 s per 14 characters (``speech_done``
-then). Times come from the ``clock`` option, the loop's own clock, so a
+as missed. Like a Furhat's, a listen ends after ``no_speech_timeout_s`` in
+which nobody started talking (``user_silent``, text ``silence_timeout``);
+the caller listens again to go on listening. Robot speech takes about 1 s
+per 14 characters (``speech_done`` with its text then; says follow one
+another). Times come from the ``clock`` option, the loop's own clock, so a
 file run as fast as possible stays consistent.
 """
 
@@ -33,6 +36,8 @@ __all__ = ["ConsoleRobot", "ScriptLine", "open_url", "parse_script"]
 
 WORD_S = 0.35
 CHARS_PER_S = 14.0
+#: Silence that ends a listen (Furhat's ``no_speech_timeout`` default).
+NO_SPEECH_TIMEOUT_S = 8.0
 _LINE = re.compile(r"^\s*(?P<t>\d+(?:\.\d*)?)\s+(?:\[(?P<lang>[a-z]{2,3})\]\s*)?(?P<text>\S.*)$")
 
 
@@ -80,26 +85,39 @@ class ConsoleRobot:
     out : file
         Where the robot's actions are printed.
     stdin : file
+    no_speech_timeout_s : float or None
+        A listen in which nobody starts talking ends after this long
+        (``user_silent``); None: it lasts until words are heard.
     """
 
     def __init__(self, script: list[ScriptLine] | None = None, *, clock=time.monotonic,
-                 out=None, stdin=None):  # fmt: skip
+                 out=None, stdin=None,
+                 no_speech_timeout_s: float | None = NO_SPEECH_TIMEOUT_S):  # fmt: skip
+        if no_speech_timeout_s is not None and not no_speech_timeout_s > 0:
+            raise ConfigError(
+                f"no_speech_timeout_s must be a positive number or None, got {no_speech_timeout_s}"
+            )
         self.script = list(script) if script is not None else None
         self.clock = clock
         self.out = out if out is not None else sys.stdout
         self.stdin = stdin if stdin is not None else sys.stdin
+        self.no_speech_timeout_s = no_speech_timeout_s
         self.listening = False
         self.actions: list[tuple[float, str, tuple]] = []  # what it was asked to do
         self._events: list[tuple[float, RobotEvent]] = []
-        self._speech_end: float | None = None
+        self._speech: list[tuple[float, str]] = []  # (end time, text) of each say, in order
+        self._listen_since = 0.0
         self._talk: tuple[ScriptLine, bool] | None = None  # the visitor's line, heard?
         self._typed: queue.Queue = queue.Queue()
         self._connected = False
+        self._reading = False
 
     # -- Robot interface
     def connect(self) -> None:
+        """Start reading stdin (once). No ``connected`` event: a console never drops."""
         self._connected = True
-        if self.script is None:
+        if self.script is None and not self._reading:
+            self._reading = True
             threading.Thread(target=self._read_stdin, name="console-stdin", daemon=True).start()
 
     def close(self) -> None:
@@ -112,18 +130,23 @@ class ConsoleRobot:
         print(f"[robot {t:7.2f} s] {what} {shown}".rstrip(), file=self.out, flush=True)
 
     def say(self, text: str, language: str | None = None) -> None:
+        """Print the say; ``speech_done`` when it is over (after any say before it)."""
         self._act("say", text, language)
-        self._speech_end = self.clock() + max(0.5, len(text) / CHARS_PER_S)
+        start = max([self.clock()] + [end for end, _ in self._speech[-1:]])
+        self._speech.append((start + max(0.5, len(text) / CHARS_PER_S), text))
 
     def stop_speaking(self) -> None:
+        """Every say still going or queued ends now (``speech_done``)."""
         self._act("stop_speaking")
-        if self._speech_end is not None:
-            self._speech_end = self.clock()
+        now = self.clock()
+        self._speech = [(min(end, now), text) for end, text in self._speech]
 
     def listen(self, language: str | None = None) -> None:
+        """Listen from now; silence for ``no_speech_timeout_s`` ends it (``user_silent``)."""
         if not self.listening:
             self._act("listen", language)
         self.listening = True
+        self._listen_since = self.clock()
         if self._talk is not None:
             self._talk = (self._talk[0], True)
 
@@ -142,14 +165,27 @@ class ConsoleRobot:
         self._act("gesture", name)
 
     def poll(self) -> list[RobotEvent]:
+        """Events since the last call, oldest first; never blocks."""
         now = self.clock()
-        if self._speech_end is not None and now >= self._speech_end:
-            self._speech_end = None
-            self._events.append((now, RobotEvent("speech_done")))
+        while self._speech and now >= self._speech[0][0]:
+            _, text = self._speech.pop(0)
+            self._events.append((now, RobotEvent("speech_done", text)))
         self._poll_visitor(now)
+        self._poll_silence(now)
         out = [e for _, e in self._events]
         self._events.clear()
         return out
+
+    def _poll_silence(self, now: float) -> None:
+        """A listen in which nobody started talking ends after ``no_speech_timeout_s``."""
+        limit = self.no_speech_timeout_s
+        if not self.listening or limit is None or self._talk is not None:
+            return
+        if now - self._listen_since >= limit:
+            self.listening = False
+            print(f"[robot {now:7.2f} s] heard nobody for {limit:g} s: stopped listening",
+                  file=self.out, flush=True)  # fmt: skip
+            self._events.append((now, RobotEvent("user_silent", "silence_timeout")))
 
     # -- the visitor
     def _poll_visitor(self, now: float) -> None:
@@ -191,7 +227,7 @@ class ConsoleRobot:
 def open_url(url: str, **options) -> ConsoleRobot:
     """``console`` (words from stdin) or ``console:FILE`` (a timed script).
 
-    Options: ``clock``, ``out``, ``stdin`` (see :class:`ConsoleRobot`).
+    Options: ``clock``, ``out``, ``stdin``, ``no_speech_timeout_s`` (see :class:`ConsoleRobot`).
 
     Raises
     ------

@@ -124,7 +124,7 @@ class FurhatRealtimeRobot:
             ).start()
         future = asyncio.run_coroutine_threadsafe(self._connect(), self._loop)
         try:
-            future.result(timeout=self.options.timeout_s + CLOSE_S + 0.25)
+            future.result(timeout=self.options.timeout_s + CLOSE_S)  # _connect keeps the limit
         except (*LINK_ERRORS, TimeoutError) as exc:
             future.cancel()
             why = "no answer" if isinstance(exc, TimeoutError) else (str(exc) or type(exc).__name__)
@@ -145,7 +145,7 @@ class FurhatRealtimeRobot:
             # one deadline for the socket, request.auth and request.users.start
             await asyncio.wait_for(_open(client), self.options.timeout_s)
         except BaseException:
-            await _abandon(client)
+            await _abandon(client, graceful=False)
             raise
         self._client = client
         self._order = asyncio.Lock()
@@ -196,7 +196,7 @@ class FurhatRealtimeRobot:
     async def _drop_client(self) -> None:
         client, self._client = self._client, None
         if client is not None:
-            await _abandon(client)
+            await _abandon(client, graceful=True)
 
     def close(self) -> None:
         """Stop speech and listening (best effort), close the socket, end the loop thread."""
@@ -363,10 +363,13 @@ async def _open(client: AsyncFurhatClient) -> None:
     await client.request_users_start()
 
 
-async def _abandon(client: AsyncFurhatClient) -> None:
-    """Close ``client``'s socket within ``CLOSE_S``, else cut it (a hung robot)."""
+async def _abandon(client: AsyncFurhatClient, graceful: bool) -> None:
+    """Close ``client``'s socket (``graceful``: try the closing handshake for ``CLOSE_S``)."""
     try:
-        await asyncio.wait_for(client.disconnect(), CLOSE_S)
+        if graceful:
+            await asyncio.wait_for(client.disconnect(), CLOSE_S)
+        elif client._listen_task is not None:  # the client's reader would outlive the socket
+            client._listen_task.cancel()
     except (*LINK_ERRORS, TimeoutError):
         pass
     finally:
