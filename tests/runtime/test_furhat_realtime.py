@@ -186,3 +186,5 @@ def test_a_bad_robot_url_or_option_is_a_config_error():
         open_robot("furhat-realtime://localhost", volume=3)
     with pytest.raises(ConfigError, match="timeout_s must be a positive number"):
         open_robot("furhat-realtime://localhost", timeout_s=0)
+    with pytest.raises(ConfigError, match="heartbeat_s must be a positive number or None"):
+        open_robot("furhat-realtime://localhost", heartbeat_s=0)

@@ -235,6 +235,46 @@ def test_an_unknown_option_is_a_config_error():
         open_robot("furhat-remote://localhost", volume=3)
 
 
+def test_a_bad_users_interval_is_a_config_error():
+    with pytest.raises(ConfigError, match="users_interval_s must be a positive number or None"):
+        open_robot("furhat-remote://localhost", users_interval_s=-1)
+
+
+def test_a_refused_listen_is_user_silent_and_the_next_listen_hears(fake, robot):
+    fake.refuse("/furhat/listen", 503)
+    robot.listen("de")
+    silent = [e for e in wait_event(robot, "user_silent") if e.kind == "user_silent"]
+    assert [e.text for e in silent] == ["FAILED (HTTP 503 Service Unavailable)"]
+    fake.refused.clear()
+    robot.listen("de")
+    fake.user_says("Hallo")
+    assert [e.text for e in wait_event(robot, "heard") if e.kind == "heard"] == ["Hallo"]
+    assert robot.poll() == []  # no disconnected: the robot answered, it only refused
+
+
+def test_every_request_has_a_timeout_the_client_honours(fake, robot):
+    """The swagger client drops a float ``_request_timeout``; a (connect, read) tuple it keeps."""
+    seen = []
+    rest = robot._api.api_client.rest_client
+    request = rest.pool_manager.request
+
+    def spy(method, url, **kwargs):
+        seen.append((url.split("?")[0].rsplit(":", 1)[-1], kwargs.get("timeout")))
+        return request(method, url, **kwargs)
+
+    rest.pool_manager.request = spy
+    robot.say("Hallo")
+    wait_event(robot, "speech_done")
+    robot.attend(None)
+    robot.listen()
+    fake.user_says("Moin")
+    wait_event(robot, "heard")
+    fake.wait_for("/furhat/attend")
+    paths = sorted(path.split("/", 1)[1] for path, _ in seen)
+    assert paths == ["furhat/attend", "furhat/listen", "furhat/say"]
+    assert all(t is not None and t.connect_timeout == 3.0 and t.read_timeout for _, t in seen)
+
+
 def test_a_bad_led_colour_is_a_config_error(robot):
     with pytest.raises(ConfigError, match="LED colour"):
         robot.led((0, 300, 0))

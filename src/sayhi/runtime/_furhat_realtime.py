@@ -83,6 +83,10 @@ class FurhatRealtimeOptions:
         for name in ("timeout_s", "no_speech_timeout_s", "end_speech_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be a positive number, got {getattr(self, name)}")
+        if self.heartbeat_s is not None and not self.heartbeat_s > 0:
+            raise ConfigError(
+                f"heartbeat_s must be a positive number or None, got {self.heartbeat_s}"
+            )
 
 
 class FurhatRealtimeRobot:
@@ -132,7 +136,6 @@ class FurhatRealtimeRobot:
                 f"Furhat Realtime API at ws://{self.options.host}:{self.options.port}{PATH} is not "
                 f"reachable ({why}); is the robot on and its Realtime API enabled?"
             ) from exc
-        self._box.up()
 
     async def _connect(self) -> None:
         await self._drop_client()
@@ -155,6 +158,7 @@ class FurhatRealtimeRobot:
         loop.create_task(self._watch(client))
         if self.options.heartbeat_s is not None:
             loop.create_task(self._heartbeat(client))
+        self._box.up()  # on the loop, so that a drop noticed there comes after it
 
     def _handlers(self) -> dict[str, Callable[[dict], Awaitable[None]]]:
         return {
@@ -188,8 +192,8 @@ class FurhatRealtimeRobot:
         """The link of ``client`` is gone (unless it was closed or replaced on purpose)."""
         if client is not self._client:
             return
+        self._box.lost(why)  # first: a call from now on raises instead of scheduling
         self._client = None
-        self._box.lost(why)
         if client.ws is not None:
             client.ws.transport.abort()
 
@@ -234,7 +238,7 @@ class FurhatRealtimeRobot:
                 # In call order: a say before a listen must not arrive after it
                 # (``stop_robot_start`` would end the listening at once).
                 async with order:
-                    if client is self._client:  # else: dropped since, nothing to send to
+                    if client is not None and client is self._client:  # else: dropped since
                         await request(client)
             except LINK_ERRORS as exc:
                 self._lose(client, str(exc) or type(exc).__name__)

@@ -93,6 +93,10 @@ class FurhatRemoteOptions:
         for name in ("timeout_s", "listen_timeout_s", "speech_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be a positive number, got {getattr(self, name)}")
+        if self.users_interval_s is not None and not self.users_interval_s > 0:
+            raise ConfigError(
+                f"users_interval_s must be a positive number or None, got {self.users_interval_s}"
+            )
 
 
 class _Worker:
