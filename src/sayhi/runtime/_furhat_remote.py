@@ -166,7 +166,7 @@ class FurhatRemoteRobot:
             return
         api = self._new_api()
         try:
-            api.furhat_get(_request_timeout=self._limit(self.options.timeout_s))
+            api.furhat_get(_request_timeout=(self.options.timeout_s, self.options.timeout_s))
         except (*LINK_ERRORS, ApiException) as exc:
             raise RobotError(
                 f"Furhat Remote API at http://{self.options.host}:{self.options.port} is not "
@@ -193,9 +193,13 @@ class FurhatRemoteRobot:
         api.api_client.rest_client.pool_manager.connection_pool_kw["retries"] = False
         return api
 
-    def _limit(self, read_s: float) -> tuple[float, float]:
-        """``_request_timeout`` as the client takes it: ``(connect, read)`` seconds."""
-        return (self.options.timeout_s, read_s)
+    def _request(self, method: str, read_s: float | None = None, **params):
+        """``self._api.<method>(**params)`` with ``(timeout_s, read_s or timeout_s)`` limits.
+
+        The client takes a ``(connect, read)`` tuple or an ``int``; a ``float`` it ignores.
+        """
+        limit = (self.options.timeout_s, read_s or self.options.timeout_s)
+        return getattr(self._api, method)(**params, _request_timeout=limit)
 
     def _start_workers(self, generation: int) -> None:
         every = self.options.users_interval_s
@@ -214,12 +218,8 @@ class FurhatRemoteRobot:
     def close(self) -> None:
         """Stop speech and listening (best effort) and end the workers."""
         if self._workers and self._box.is_up():
-            self._command(
-                lambda: self._api.say_stop(_request_timeout=self._limit(self.options.timeout_s))
-            )
-            self._command(
-                lambda: self._api.listen_stop(_request_timeout=self._limit(self.options.timeout_s))
-            )
+            self._command("say_stop")
+            self._command("listen_stop")
         self._retire_workers()
         self._box.closed()
 
@@ -235,9 +235,10 @@ class FurhatRemoteRobot:
             if generation == self._generation:
                 self._box.lost(_reason(exc))
 
-    def _command(self, job: Callable[[], None]) -> None:
+    def _command(self, method: str, **params) -> None:
+        """``self._api.<method>(**params)`` on the command worker."""
         self._box.check()
-        self._workers["command"].submit(job)
+        self._workers["command"].submit(lambda: self._request(method, **params))
 
     # -- the Robot interface ------------------------------------------------
     def say(self, text: str, language: str | None = None) -> None:
@@ -252,8 +253,7 @@ class FurhatRemoteRobot:
                 return
             self._set_voice(voice)
             try:
-                self._api.say(text=text, blocking=True,
-                              _request_timeout=self._limit(self.options.speech_timeout_s))  # fmt: skip
+                self._request("say", self.options.speech_timeout_s, text=text, blocking=True)
             except ApiException as exc:
                 log.warning("%s refused a say: %s", self.where, _reason(exc))
                 self._box.end_say(token, _reason(exc))
@@ -267,7 +267,7 @@ class FurhatRemoteRobot:
         if voice is None or voice == self._voice:
             return
         try:
-            self._api.set_voice(name=voice, _request_timeout=self._limit(self.options.timeout_s))
+            self._request("set_voice", name=voice)
             self._voice = voice
         except ApiException as exc:
             log.warning("%s refused voice %r: %s", self.where, voice, _reason(exc))
@@ -275,9 +275,7 @@ class FurhatRemoteRobot:
     def stop_speaking(self) -> None:
         """``POST /furhat/say/stop``; the pending say then returns (``speech_done``)."""
         self._speech_epoch += 1
-        self._command(
-            lambda: self._api.say_stop(_request_timeout=self._limit(self.options.timeout_s))
-        )
+        self._command("say_stop")
 
     def listen(self, language: str | None = None) -> None:
         """``GET /furhat/listen`` on the listen worker (only that: LED and attention are the caller's)."""
@@ -288,54 +286,34 @@ class FurhatRemoteRobot:
 
     def _listen_once(self, lang: str, generation: int) -> None:
         try:
-            status = self._api.listen(
-                language=lang, _request_timeout=self._limit(self.options.listen_timeout_s)
-            )
-        except ApiException as exc:
+            status = self._request("listen", self.options.listen_timeout_s, language=lang)
+        except ApiException as exc:  # refused: the listen is over, as after FAILED
             log.warning("%s refused a listen: %s", self.where, _reason(exc))
-            message = f"FAILED ({_reason(exc)})"
+            kind, text = "user_silent", f"FAILED ({_reason(exc)})"
         else:
-            message = (status.message or "").strip() if status is not None else ""
-        if generation != self._generation:
-            return  # answered on a link that has been replaced since
-        if message not in NOT_WORDS and not message.startswith("FAILED ("):
-            self._box.put("heard", message, language=lang)
-        elif message == "SILENCE" or message.startswith("FAILED"):
-            self._box.put("user_silent", message)
+            text = (status.message or "").strip() if status is not None else ""
+            kind = _listen_event(text)
+        if kind is not None and generation == self._generation:  # else: a replaced link
+            self._box.put(kind, text, language=lang if kind == "heard" else None)
 
     def stop_listening(self) -> None:
         """``POST /furhat/listen/stop``; the pending listen returns ``INTERRUPTED`` (no event)."""
-        self._command(
-            lambda: self._api.listen_stop(_request_timeout=self._limit(self.options.timeout_s))
-        )
+        self._command("listen_stop")
 
     def attend(self, target: str | None = None) -> None:
         """``POST /furhat/attend?user=CLOSEST`` or ``?userid=ID``."""
         where = {"user": "CLOSEST"} if target is None else {"userid": target}
-        self._command(
-            lambda: self._api.attend(**where, _request_timeout=self._limit(self.options.timeout_s))
-        )
+        self._command("attend", **where)
 
     def led(self, rgb: tuple[int, int, int]) -> None:
         """``POST /furhat/led?red=..&green=..&blue=..``."""
         hex_color(rgb)  # validates
         red, green, blue = rgb
-        self._command(
-            lambda: self._api.set_led(
-                red=red,
-                green=green,
-                blue=blue,
-                _request_timeout=self._limit(self.options.timeout_s),
-            )
-        )
+        self._command("set_led", red=red, green=green, blue=blue)
 
     def gesture(self, name: str) -> None:
         """``POST /furhat/gesture?name=..&blocking=false``."""
-        self._command(
-            lambda: self._api.gesture(
-                name=name, blocking=False, _request_timeout=self._limit(self.options.timeout_s)
-            )
-        )
+        self._command("gesture", name=name, blocking=False)
 
     def poll(self):
         """Events since the last call, oldest first; never blocks."""
@@ -346,8 +324,15 @@ class FurhatRemoteRobot:
         return self._users
 
     def _fetch_users(self) -> None:
-        users = self._api.get_users(_request_timeout=self._limit(self.options.timeout_s)) or []
+        users = self._request("get_users") or []
         self._users = tuple(str(u.id) for u in users if u.id is not None)
+
+
+def _listen_event(message: str) -> str | None:
+    """The event a listen's ``Status.message`` gives: words, silence, or none (interrupted)."""
+    if message in ("SILENCE", "FAILED"):
+        return "user_silent"
+    return None if message in NOT_WORDS else "heard"
 
 
 #: urllib3's prefix of a failed request: the pool's or the connection's repr.
