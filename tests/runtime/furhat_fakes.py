@@ -548,6 +548,9 @@ class FakeRealtimeFurhat:
             self._server.close()
             for ws in list(self._connections):
                 ws.transport.abort()
+            # the server's closing task must end before the loop stops (else: "Task was
+            # destroyed but it is pending" at exit)
+            await asyncio.wait_for(self._server.wait_closed(), 2.0)
 
         self._call(down())
         self._loop.call_soon_threadsafe(self._loop.stop)
