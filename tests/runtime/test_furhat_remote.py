@@ -55,10 +55,8 @@ def test_heard_words_come_back_as_a_heard_event_in_the_asked_language(fake, robo
     heard = [e for e in events if e.kind == "heard"]
     assert [(e.text, e.language) for e in heard] == [("moin moin", "de-DE")]
     assert fake.wait_for("/furhat/listen")[0].query == {"language": "de-DE"}
-    # listening attended the closest user and lit the LED, then turned it off
-    leds = [c.query for c in fake.wait_for("/furhat/led", 2)]
-    assert leds[0] == {"red": "0", "green": "90", "blue": "255"}
-    assert leds[-1] == {"red": "0", "green": "0", "blue": "0"}
+    # listen only listens: the LED and the attention are the station's (one of each per listen)
+    assert fake.paths() == ["/furhat", "/furhat/listen"]
     assert fake.errors == []
 
 
@@ -235,6 +233,46 @@ def test_a_bad_robot_url_is_a_config_error(url):
 def test_an_unknown_option_is_a_config_error():
     with pytest.raises(ConfigError, match="furhat-remote robot: .*volume"):
         open_robot("furhat-remote://localhost", volume=3)
+
+
+def test_a_bad_users_interval_is_a_config_error():
+    with pytest.raises(ConfigError, match="users_interval_s must be a positive number or None"):
+        open_robot("furhat-remote://localhost", users_interval_s=-1)
+
+
+def test_a_refused_listen_is_user_silent_and_the_next_listen_hears(fake, robot):
+    fake.refuse("/furhat/listen", 503)
+    robot.listen("de")
+    silent = [e for e in wait_event(robot, "user_silent") if e.kind == "user_silent"]
+    assert [e.text for e in silent] == ["FAILED (HTTP 503 Service Unavailable)"]
+    fake.refused.clear()
+    robot.listen("de")
+    fake.user_says("Hallo")
+    assert [e.text for e in wait_event(robot, "heard") if e.kind == "heard"] == ["Hallo"]
+    assert robot.poll() == []  # no disconnected: the robot answered, it only refused
+
+
+def test_every_request_has_a_timeout_the_client_honours(fake, robot):
+    """The swagger client drops a float ``_request_timeout``; a (connect, read) tuple it keeps."""
+    seen = []
+    rest = robot._api.api_client.rest_client
+    request = rest.pool_manager.request
+
+    def spy(method, url, **kwargs):
+        seen.append((url.split("?")[0].rsplit(":", 1)[-1], kwargs.get("timeout")))
+        return request(method, url, **kwargs)
+
+    rest.pool_manager.request = spy
+    robot.say("Hallo")
+    wait_event(robot, "speech_done")
+    robot.attend(None)
+    robot.listen()
+    fake.user_says("Moin")
+    wait_event(robot, "heard")
+    fake.wait_for("/furhat/attend")
+    paths = sorted(path.split("/", 1)[1] for path, _ in seen)
+    assert paths == ["furhat/attend", "furhat/listen", "furhat/say"]
+    assert all(t is not None and t.connect_timeout == 3.0 and t.read_timeout for _, t in seen)
 
 
 def test_a_bad_led_colour_is_a_config_error(robot):
