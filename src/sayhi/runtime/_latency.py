@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import defaultdict, deque
 
 import numpy as np
 
 __all__ = ["STAGES", "StageTimes", "summarize"]
 
-STAGES = ("capture", "extract", "policy", "robot", "record", "total")
+#: ``wait`` (a real-time source waiting for the next frame) is not part of ``total``.
+STAGES = ("wait", "capture", "extract", "policy", "robot", "record", "total")
+
+#: Frames the live status line's p99 is taken over (10 s at 10 fps).
+RECENT = 100
 
 
 def summarize(values_ms) -> dict:
@@ -26,10 +30,16 @@ class StageTimes:
     def __init__(self):
         self.all: dict[str, list[float]] = defaultdict(list)
         self.window: dict[str, list[float]] = defaultdict(list)
+        self.recent: dict[str, deque] = defaultdict(lambda: deque(maxlen=RECENT))
 
     def add(self, stage: str, ms: float) -> None:
         self.all[stage].append(ms)
         self.window[stage].append(ms)
+        self.recent[stage].append(ms)
+
+    def recent_p99(self, stage: str) -> float:
+        """p99 of the last :data:`RECENT` values of ``stage`` (0 for none)."""
+        return summarize(self.recent[stage])["p99_ms"]
 
     def take_window(self) -> dict:
         """Summaries of the window since the last call, then a fresh window."""

@@ -8,10 +8,22 @@ dropped, never queued). A file run as fast as possible takes every frame of
 the 10 fps grid and uses its media time as the clock. Timestamps are
 monotonic.
 
-The loop carries out the :class:`~sayhi.runtime.Station`'s effects. A robot
-call that fails (:class:`~sayhi.errors.RobotError`) marks the robot down:
-the station gets a ``disconnected`` event (it stops issuing speech: the safe
-state) and the loop reconnects every ``robot_retry_s`` until it answers.
+The loop carries out the :class:`~sayhi.runtime.Station`'s effects. The
+robot's calls, polls and reconnections run on the robot's own thread
+(:class:`~sayhi.runtime._dispatch.RobotWorker`), the back-end's on its
+threads, so a real-time loop never waits on either. A robot call that fails
+(:class:`~sayhi.errors.RobotError`) marks the robot down: the station gets
+a ``disconnected`` event (it stops issuing speech: the safe state) and the
+worker reconnects every ``robot_retry_s`` until it answers. A file run as
+fast as possible waits for the robot's calls at each frame instead, as if
+the robot answered within the frame: the same replay gives the same run.
+
+Per-stage times (``latency`` records, :attr:`RunSummary.stages`, in ms):
+``wait`` (a real-time source's read, waiting for the next frame; not in
+``total``), ``capture`` (a file's read: decoding), ``extract`` (presence or
+features), ``policy`` (the station's step), ``robot`` (handing calls to the
+robot's thread; a file run as fast as possible: waiting for them),
+``record`` (logs, back-end queue, sinks) and ``total`` (the frame's compute).
 """
 
 from __future__ import annotations
@@ -21,13 +33,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from sayhi.errors import RobotError, SayhiError
+from sayhi.errors import SayhiError
+from sayhi.runtime._dispatch import RobotWorker
 from sayhi.runtime._latency import StageTimes
 from sayhi.runtime._machine import BackendCall, Record, RobotCall, Station, Tick
-from sayhi.runtime._robot import RobotEvent
 from sayhi.schema import FPS
 
 __all__ = ["Clock", "LiveLoop", "RunOptions", "RunSummary"]
+
+_timer = time.perf_counter  # the stages' clock (a test replaces it)
 
 
 class Clock:
@@ -61,8 +75,11 @@ class RunOptions:
         Stop after this many frames (benchmarks, tests).
     sync_timeout_s : float
         A file run as fast as possible waits up to this long (wall clock) for
-        an outstanding back-end answer before the next frame, as if the
-        back-end answered within a frame, as it does in real time.
+        an outstanding back-end answer, and for the robot's calls, before the
+        next frame, as if they answered within a frame, as in real time.
+    robot_close_s : float
+        At the end, seconds the robot's thread gets for its last calls (the
+        safe state: stop speaking, LED off) and ``close()``.
     """
 
     fps: float = FPS
@@ -70,6 +87,7 @@ class RunOptions:
     latency_every_s: float = 1.0
     max_frames: int | None = None
     sync_timeout_s: float = 15.0
+    robot_close_s: float = 10.0
 
 
 @dataclass
@@ -107,6 +125,9 @@ class LiveLoop:
     clock : Clock
     notice : callable
         Lines for the operator (nothing about a person).
+    status : StatusLine, optional
+        Gets :meth:`status_fields` after each frame (``update(fields)``), a
+        terminal's live line; set as ``loop.status``.
     """
 
     def __init__(self, source, station: Station, robot, backend, *, features, presence, log,
@@ -120,16 +141,30 @@ class LiveLoop:
         self.notice = notice
         self.times = StageTimes()
         self.summary = RunSummary()
-        self._robot_down_since: float | None = None
-        self._pending_events: list[RobotEvent] = []
+        self.status = None
+        self._worker: RobotWorker | None = None
         self._last_latency = 0.0
         self._overruns_reported = 0
-        self._robot_s = self._poll_s = 0.0
+        self._robot_s = 0.0
+
+    @property
+    def robot_up(self) -> bool:
+        """Whether the robot answered its last call (False while it is down)."""
+        return self._worker is not None and self._worker.up
+
+    def status_fields(self) -> dict:
+        """What the live status line shows (nothing about a person)."""
+        return {"state": self.station.state, "sessions": len(self.summary.sessions),
+                "frames": self.summary.frames, "dropped": self.summary.dropped,
+                "p99_ms": self.times.recent_p99("total"), "robot_up": self.robot_up,
+                "t": None if self.source.realtime else self.clock.t}  # fmt: skip
 
     # ------------------------------------------------------------------ run
     def run(self) -> RunSummary:
         """Run until the input ends (or ``max_frames``); always leaves the robot safe."""
-        self._connect_robot()
+        self._worker = RobotWorker(self.robot, retry_s=self.options.robot_retry_s,
+                                   notice=self.notice)  # fmt: skip
+        self._worker.start()
         self.source.start()
         self.clock.start()
         period = 1.0 / self.options.fps
@@ -163,57 +198,75 @@ class LiveLoop:
         return k + 1
 
     def _one_frame(self) -> bool:
-        t0 = time.perf_counter()
+        t0 = _timer()
         frame = self.source.read()
-        t1 = time.perf_counter()
+        t1 = _timer()
         if frame is None:
             return False
         self.clock.t = frame.t
         now = self.clock()
-        features, present, detector, t2 = self._observe(frame)
-        events = self._robot_events(now)
-        self._poll_s = time.perf_counter() - t2
-        tick = Tick(
-            now,
-            dt.datetime.now(dt.UTC),
-            present,
-            features,
-            tuple(events),
-            tuple(self.backend.replies()),
-            detector,
-        )
-        t3 = time.perf_counter()
-        effects = self.station.step(tick)
-        t4 = time.perf_counter()
         self._robot_s = 0.0
+        self._on_robot(self._worker.tick)
+        self._sync_robot()
+        features, present, detector = self._observe(frame)
+        events = self._on_robot(self._worker.events)
+        tick = Tick(now, dt.datetime.now(dt.UTC), present, features, tuple(events),
+                    tuple(self.backend.replies()), detector)  # fmt: skip
+        t2, before = _timer(), self._robot_s
+        effects = self.station.step(tick)
+        t3 = _timer()
         self._carry_out(effects, features, frame)
-        t5 = time.perf_counter()
+        self._sync_robot()
+        t4 = _timer()
         if not self.source.realtime and self.station.waiting_on_backend:
             self.backend.wait(self.options.sync_timeout_s)
         self.summary.frames += 1
-        robot = self._robot_s + self._poll_s
-        for stage, ms in (("capture", t1 - t0), ("extract", t2 - t1), ("policy", t4 - t3),
-                          ("robot", robot), ("record", t5 - t4 - self._robot_s),
-                          ("total", t5 - t0)):  # fmt: skip
-            self.times.add(stage, ms * 1000.0)
+        self._add_times((t0, t1, t2, t3, t4), before)
         self._maybe_latency(now)
+        if self.status is not None:
+            self.status.update(self.status_fields)
         return True
+
+    def _add_times(self, marks: tuple, robot_before: float) -> None:
+        """Per stage, in ms. A real-time source's read waits for the next frame: that is
+        ``wait``, left out of ``total`` (a file's read decodes the frame: ``capture``)."""
+        t0, t1, t2, t3, t4 = marks
+        robot_after = self._robot_s - robot_before
+        read, start = ("wait", t1) if self.source.realtime else ("capture", t0)
+        for stage, s in ((read, t1 - t0), ("extract", t2 - t1 - robot_before),
+                         ("policy", t3 - t2), ("robot", self._robot_s),
+                         ("record", t4 - t3 - robot_after), ("total", t4 - start)):  # fmt: skip
+            self.times.add(stage, s * 1000.0)
+
+    def _on_robot(self, fn, *args):
+        """``fn(*args)`` of the robot worker, its time counted as the ``robot`` stage."""
+        t = _timer()
+        try:
+            return fn(*args)
+        finally:
+            self._robot_s += _timer() - t
+
+    def _sync_robot(self) -> None:
+        """A file run as fast as possible waits for the robot's calls to be done, as if the
+        robot answered within the frame (as in real time); a real-time run never waits."""
+        if not self.source.realtime:
+            self._on_robot(self._worker.drain, self.options.sync_timeout_s)
 
     def _observe(self, frame):
         if self.station.needs_features:
             row, present = self.features(frame)
-            return row, present, "features", time.perf_counter()
+            return row, present, "features"
         if frame.rgb is None:
-            return None, bool(frame.detected.any()), "replay", time.perf_counter()
+            return None, bool(frame.detected.any()), "replay"
         present = self.presence(frame.rgb, frame.t)
         name = getattr(self.presence, "last", getattr(self.presence, "name", "presence"))
-        return None, present, name, time.perf_counter()
+        return None, present, name
 
     # -------------------------------------------------------------- effects
     def _carry_out(self, effects: list, features, frame) -> None:
         for effect in effects:
             if isinstance(effect, RobotCall):
-                self._call_robot(effect)
+                self._on_robot(self._worker.call, effect.method, effect.args)
             elif isinstance(effect, BackendCall):
                 self.backend.call(effect)
             elif isinstance(effect, Record):
@@ -250,55 +303,6 @@ class LiveLoop:
                         "frame(s) dropped")  # fmt: skip
             self._overruns_reported = self.summary.overruns
 
-    # ---------------------------------------------------------------- robot
-    def _connect_robot(self) -> None:
-        try:
-            self.robot.connect()
-        except RobotError as exc:
-            self._robot_lost(exc)
-
-    def _robot_lost(self, exc: Exception, *, tell_station: bool = True) -> None:
-        if self._robot_down_since is None:
-            self.notice(f"robot unreachable ({exc}); staying idle and retrying every "
-                        f"{self.options.robot_retry_s:g} s")  # fmt: skip
-            if tell_station:
-                self._pending_events.append(RobotEvent("disconnected", str(exc)))
-        self._robot_down_since = time.monotonic()
-
-    def _call_robot(self, call: RobotCall) -> None:
-        if self._robot_down_since is not None:
-            return
-        t = time.perf_counter()
-        try:
-            getattr(self.robot, call.method)(*call.args)
-        except RobotError as exc:
-            self._robot_lost(exc)
-        finally:
-            self._robot_s += time.perf_counter() - t
-
-    def _robot_events(self, now: float) -> list[RobotEvent]:
-        events, self._pending_events = self._pending_events, []
-        if self._robot_down_since is not None:
-            if time.monotonic() - self._robot_down_since >= self.options.robot_retry_s:
-                try:
-                    self.robot.connect()
-                    self._robot_down_since = None
-                    self.notice("robot reachable again")
-                    events.append(RobotEvent("connected"))
-                except RobotError:
-                    self._robot_down_since = time.monotonic()
-            return events
-        try:
-            polled = self.robot.poll()
-        except RobotError as exc:
-            self._robot_lost(exc)
-            events, self._pending_events = events + self._pending_events, []
-            return events
-        for e in polled:
-            if e.kind == "disconnected":
-                self._robot_lost(RobotError(e.text or "connection dropped"), tell_station=False)
-        return events + polled
-
     # ------------------------------------------------------------- shutdown
     def _shutdown(self) -> None:
         t = self.clock()
@@ -307,10 +311,12 @@ class LiveLoop:
             self._carry_out(effects, None, None)
         finally:
             self.summary.stages = self.times.totals()
+            if self.status is not None:
+                self.status.close()
             closers = [
                 self.source.close,
                 self.log.close,
-                self.robot.close,
+                self._close_robot,
                 self.features.close,
                 self.backend.close,
             ]
@@ -321,3 +327,6 @@ class LiveLoop:
                     closer()
                 except Exception as exc:  # closing must not hide why the run ended
                     self.notice(f"while closing: {exc}")
+
+    def _close_robot(self) -> None:
+        self._worker.close(self.options.robot_close_s)
