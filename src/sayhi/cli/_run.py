@@ -100,10 +100,14 @@ def run(
     viewer_key: str = typer.Option(
         None, envvar="SAYHI_VIEWER_KEY", help="With --view: the page's key (default: generated)."
     ),  # fmt: skip
+    threads: int = typer.Option(
+        _default("threads"), help="Threads of torch, OpenMP, BLAS and OpenCV (said at start)."
+    ),  # fmt: skip
 ) -> None:
     """Run the robot: camera or file -> presence -> consent -> timing -> greeting -> dialogue."""
     from sayhi.runtime import constant_greeter, default_greeter
     from sayhi.runtime._launch import build_loop
+    from sayhi.runtime._status import StatusLine
     from sayhi.timing import Smoothing
 
     consent = consent or ("server" if server else "always")
@@ -126,7 +130,7 @@ def run(
                          presence=presence,
                          yolo_weights=yolo_weights, record_video=record_video,
                          blur_faces=blur_faces, retention_days=retention_days,
-                         station=st)  # fmt: skip
+                         threads=threads, station=st)  # fmt: skip
     greeter = constant_greeter(greeting) if greeting else default_greeter()
     if view and server:
         from sayhi.errors import ConfigError
@@ -139,8 +143,10 @@ def run(
 
         view_server, sink = open_view(st.station_id, ViewOptions(view_host, view_port, viewer_key),
                                       notice=_notice)  # fmt: skip
+    status = StatusLine(sys.stderr)  # on a terminal only
     try:
-        loop = build_loop(opts, greeter, notice=_notice)
+        loop = build_loop(opts, greeter, notice=status.notice)
+        loop.status = status
         if sink is not None:
             loop.sinks.append(sink)
         summary = loop.run()

@@ -7,18 +7,23 @@ are one ``loop.sinks.append(sink)`` away.
 
 from __future__ import annotations
 
+import datetime as dt
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._machine import Station, StationOptions
+from sayhi.runtime._process import check_threads, ignore_sigprof, limit_threads
 from sayhi.runtime._robot import open_robot
 from sayhi.runtime._runner import Clock, LiveLoop, RunOptions
+from sayhi.schema import N_FEATURES
 from sayhi.timing import Smoothing
 
-__all__ = ["LIVE_SMOOTHING", "LaunchOptions", "build_loop"]
+__all__ = ["LIVE_SMOOTHING", "LaunchOptions", "build_loop", "warm_up"]
 
 #: The live smoothing of the paper's pipeline (``sayhi run``'s default): a new
 #: action must win 8 frames in a row (0.8 s). On the demo's simulated test set a
@@ -60,6 +65,9 @@ class LaunchOptions:
         ``auto``, ``hog``, ``mediapipe``, ``yolo`` (with ``yolo_weights``).
     retention_days : float
         Local session folders older than this are deleted at start.
+    threads : int
+        Threads of torch, OpenMP, BLAS and OpenCV (``--threads``; 1: the
+        loop's frame is fastest at the p99 with one).
     station : StationOptions
     run : RunOptions
     """
@@ -81,6 +89,7 @@ class LaunchOptions:
     presence: str = "auto"
     yolo_weights: Path | None = None
     retention_days: float = 30.0
+    threads: int = 1
     station: StationOptions = field(default_factory=StationOptions)
     run: RunOptions = field(default_factory=RunOptions)
 
@@ -99,6 +108,7 @@ class LaunchOptions:
                               "in a lab)")  # fmt: skip
         if self.blur_faces and not self.record_video:
             raise ConfigError("--blur-faces only goes with --record-video")
+        check_threads(self.threads)
 
 
 def _source(o: LaunchOptions):
@@ -125,6 +135,20 @@ def _policy(o: LaunchOptions, notice):
     return policy
 
 
+def warm_up(policy, greeter: Greeter, locale: str) -> None:
+    """Run every model once, so that none loads or compiles while a visitor waits.
+
+    The policy steps on a zero row and is reset; the greeter chooses a
+    greeting for heard words (the type classifier loads its model then) and
+    for none.
+    """
+    policy.step(np.zeros(N_FEATURES, dtype=np.float32))
+    policy.reset()
+    now = dt.datetime.now()
+    greeter("Hallo", now, locale)
+    greeter(None, now, locale)
+
+
 def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
                robot_options: dict | None = None) -> LiveLoop:  # fmt: skip
     """A :class:`LiveLoop` for ``o`` (robot: an already built one, e.g. in tests).
@@ -139,6 +163,8 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     from sayhi.runtime.recording import SessionLog, finish_orphans, prune_sessions
     from sayhi.runtime.sources import Features, open_presence
 
+    ignore_sigprof()
+    limit_threads(o.threads)  # the variables for OpenMP / BLAS loaded with the models
     policy = _policy(o, notice)
     source = _source(o)
     clock = Clock(media=not source.realtime)
@@ -167,6 +193,9 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     presence = open_presence(o.presence, yolo_weights=o.yolo_weights) if needs_detector else None
     station = Station(policy, greeter, o.station)
     features = Features(open_now=o.replay is None)
+    threads = limit_threads(o.threads)  # what the models loaded
+    warm_up(policy, greeter, o.station.locale)
+    notice(threads.notice())
     loop = LiveLoop(source, station, robot, backend, features=features, presence=presence,
                     log=log, clock=clock, options=o.run, notice=notice)  # fmt: skip
     return loop
