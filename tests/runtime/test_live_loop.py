@@ -320,3 +320,29 @@ def _python(code: str, *args) -> str:
                           text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-3000:])
     return proc.stdout
+
+
+def test_the_run_s_stage_figures_hold_in_constant_memory_for_any_length_of_run():
+    import tracemalloc
+
+    from sayhi.runtime import StageTimes
+
+    rng = np.random.default_rng(0)
+    values = np.concatenate([[0.0] * 50, rng.lognormal(1.0, 1.0, 100_000)])  # ms
+    times = StageTimes()
+    times.add("total", 1.0)
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for v in values:
+        times.add("total", float(v))
+        if len(times.window["total"]) == 10:  # the loop takes the window once a second
+            times.take_window()
+    grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(before, "filename"))
+    tracemalloc.stop()
+    # 100,000 frames (2.8 h at 10 fps) kept as a list: 3.2 MB; now a few KB of bins
+    assert grown < 100_000, grown
+    got = times.totals()["total"]
+    exact = np.concatenate([[1.0], values])
+    assert got["n"] == 100_051
+    assert abs(got["median_ms"] / np.median(exact) - 1) < 0.01
+    assert abs(got["p99_ms"] / np.percentile(exact, 99) - 1) < 0.01

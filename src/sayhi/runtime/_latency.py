@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict, deque
 
 import numpy as np
 
-__all__ = ["STAGES", "StageTimes", "summarize"]
+__all__ = ["STAGES", "RunningQuantiles", "StageTimes", "summarize"]
 
 #: ``wait`` (a real-time source waiting for the next frame) is not part of ``total``.
 STAGES = ("wait", "capture", "extract", "policy", "robot", "record", "total")
@@ -24,16 +25,54 @@ def summarize(values_ms) -> dict:
             "p99_ms": round(float(np.percentile(a, 99)), 3), "n": int(a.size)}  # fmt: skip
 
 
-class StageTimes:
-    """Milliseconds per stage, kept for the whole run and for the current window."""
+class RunningQuantiles:
+    """Median and p99 of any number of milliseconds in constant memory.
+
+    Counts in log-spaced bins 1 % wide from 1 µs (below: one bin, zeros
+    included), and the exact smallest and largest value: a quantile is its
+    bin's middle, within 0.5 % of the exact one and never outside the values
+    seen. A station runs for hours: 10 fps × 8 h kept as a list per stage
+    grew by over 50 MB.
+    """
+
+    LOW_MS, RATIO, BINS = 1e-3, 1.01, 2400  # the last bin: 1e-3 * 1.01**2400 ms = 6 h and more
 
     def __init__(self):
-        self.all: dict[str, list[float]] = defaultdict(list)
+        self.counts = np.zeros(self.BINS + 1, dtype=np.int64)
+        self.n, self.lo, self.hi = 0, math.inf, -math.inf
+
+    def add(self, ms: float) -> None:
+        self.n += 1
+        self.lo, self.hi = min(self.lo, ms), max(self.hi, ms)
+        k = 0 if ms < self.LOW_MS else int(math.log(ms / self.LOW_MS) / math.log(self.RATIO)) + 1
+        self.counts[min(k, self.BINS)] += 1
+
+    def quantile(self, q: float) -> float:
+        """The ``q`` quantile (0..1); 0 for no values."""
+        if self.n == 0:
+            return 0.0
+        rank = int(round(q * (self.n - 1)))  # 0-based index of the value
+        k = int(np.searchsorted(np.cumsum(self.counts), rank + 1))
+        middle = 0.0 if k == 0 else self.LOW_MS * self.RATIO ** (k - 0.5)
+        return min(max(middle, self.lo), self.hi)
+
+    def summary(self) -> dict:
+        """``{median_ms, p99_ms, n}``, as :func:`summarize` gives for a list."""
+        return {"median_ms": round(self.quantile(0.5), 3), "p99_ms": round(self.quantile(0.99), 3),
+                "n": self.n}  # fmt: skip
+
+
+class StageTimes:
+    """Milliseconds per stage: for the whole run (:class:`RunningQuantiles`), the current
+    window (``latency`` records) and the last :data:`RECENT` frames (the status line)."""
+
+    def __init__(self):
+        self.all: dict[str, RunningQuantiles] = defaultdict(RunningQuantiles)
         self.window: dict[str, list[float]] = defaultdict(list)
         self.recent: dict[str, deque] = defaultdict(lambda: deque(maxlen=RECENT))
 
     def add(self, stage: str, ms: float) -> None:
-        self.all[stage].append(ms)
+        self.all[stage].add(ms)
         self.window[stage].append(ms)
         self.recent[stage].append(ms)
 
@@ -48,4 +87,5 @@ class StageTimes:
         return out
 
     def totals(self) -> dict:
-        return {s: summarize(v) for s, v in self.all.items()}
+        """Summaries of the whole run."""
+        return {s: v.summary() for s, v in self.all.items()}

@@ -43,7 +43,7 @@ class ThreadSettings:
     threads: int
     torch_intra: int | None
     torch_interop: int | None
-    pools: tuple[tuple[str, int], ...]  # threadpoolctl: (library, threads)
+    pools: tuple[tuple[str, int], ...]  # threadpoolctl: (openblas / openmp / ..., threads)
     opencv: int | None
 
     def notice(self) -> str:
@@ -101,7 +101,10 @@ def _pools(n: int) -> tuple[tuple[str, int], ...]:
     except ImportError:
         return ()
     threadpool_limits(limits=n)  # stays in force: not used as a context manager
-    return tuple((p["internal_api"], p["num_threads"]) for p in threadpool_info())
+    pools: dict[str, set[int]] = {}
+    for pool in threadpool_info():  # numpy's, scipy's, torch's ... each its own copy
+        pools.setdefault(pool["internal_api"], set()).add(pool["num_threads"])
+    return tuple((api, n) for api, counts in sorted(pools.items()) for n in sorted(counts))
 
 
 def _opencv(n: int) -> int | None:

@@ -287,21 +287,23 @@ class LiveLoop:
             sink(record)
 
     def _maybe_latency(self, now: float) -> None:
-        sid = self.station.session_id
-        if sid is None or now - self._last_latency < self.options.latency_every_s:
+        if now - self._last_latency < self.options.latency_every_s:
             return
         self._last_latency = now
-        window = self.times.take_window()
+        window = self.times.take_window()  # also outside a session: the window stays short
+        if self.summary.overruns > self._overruns_reported:
+            self.notice(f"{self.summary.overruns} overrun(s) so far, {self.summary.dropped} "
+                        "frame(s) dropped")  # fmt: skip
+            self._overruns_reported = self.summary.overruns
+        sid = self.station.session_id
+        if sid is None:
+            return
         rec = Record("latency", {"t": self.station.session_time(now),
                                  "n_frames": window.get("total", {}).get("n", 0),
                                  "overruns": self.summary.overruns,
                                  "stages": {k: {"median_ms": v["median_ms"], "p99_ms": v["p99_ms"]}
                                             for k, v in window.items()}}, sid)  # fmt: skip
         self._record(rec, None, None)
-        if self.summary.overruns > self._overruns_reported:
-            self.notice(f"{self.summary.overruns} overrun(s) so far, {self.summary.dropped} "
-                        "frame(s) dropped")  # fmt: skip
-            self._overruns_reported = self.summary.overruns
 
     # ------------------------------------------------------------- shutdown
     def _shutdown(self) -> None:
