@@ -125,9 +125,13 @@ class LiveLoop:
     clock : Clock
     notice : callable
         Lines for the operator (nothing about a person).
-    status : StatusLine, optional
-        Gets :meth:`status_fields` after each frame (``update(fields)``), a
-        terminal's live line; set as ``loop.status``.
+
+    Attributes
+    ----------
+    status : StatusLine or None
+        Set it (``loop.status = StatusLine(sys.stderr)``) to have
+        ``status.update(loop.status_fields)`` called after each frame: a
+        terminal's live line.
     """
 
     def __init__(self, source, station: Station, robot, backend, *, features, presence, log,
