@@ -346,3 +346,73 @@ def test_the_run_s_stage_figures_hold_in_constant_memory_for_any_length_of_run()
     assert got["n"] == 100_051
     assert abs(got["median_ms"] / np.median(exact) - 1) < 0.01
     assert abs(got["p99_ms"] / np.percentile(exact, 99) - 1) < 0.01
+
+
+class _Recorder:
+    """A robot that records its calls; ``say`` raises what ``fail`` holds (then clears it)."""
+
+    def __init__(self):
+        self.calls, self.fail, self.polled = [], None, []
+
+    def connect(self):
+        self.calls.append("connect")
+
+    def close(self):
+        self.calls.append("close")
+
+    def poll(self):
+        out, self.polled = self.polled, []
+        return out
+
+    def say(self, text, language=None):
+        if self.fail is not None:
+            exc, self.fail = self.fail, None
+            raise exc
+        self.calls.append(f"say {text}")
+
+    def led(self, rgb):
+        self.calls.append(f"led {rgb}")
+
+
+def test_the_robot_worker_turns_a_failed_call_into_disconnected_then_connected():
+    from sayhi.runtime._dispatch import RobotWorker
+    from sayhi.runtime._robot import RobotEvent
+
+    robot, notices = _Recorder(), []
+    worker = RobotWorker(robot, retry_s=0.0, notice=notices.append)
+    worker.start()
+    robot.polled = [RobotEvent("heard", "Hallo")]
+    worker.tick()
+    worker.call("say", ("eins",))
+    assert worker.drain(10.0)
+    robot.fail = RobotError("HTTP 500 (test)")
+    worker.call("say", ("zwei",))
+    worker.call("led", ((0, 0, 0),))  # the robot is down: dropped
+    assert worker.drain(10.0)
+    assert [(e.kind, e.text) for e in worker.events()] == [
+        ("heard", "Hallo"), ("disconnected", "HTTP 500 (test)")]  # fmt: skip
+    assert not worker.up and worker.dropped == 1
+    worker.tick()  # the retry is due at once: reconnected on the worker
+    assert worker.drain(10.0)
+    assert [e.kind for e in worker.events()] == ["connected"] and worker.up
+    worker.call("led", ((0, 0, 0),))
+    worker.close(10.0)
+    assert robot.calls == ["connect", "say eins", "connect", "led (0, 0, 0)", "close"]
+    assert notices[0].startswith("robot unreachable (HTTP 500 (test))")
+    assert notices[1] == "robot reachable again"
+
+
+def test_a_robot_s_bug_is_raised_on_the_loop_not_lost_on_its_thread():
+    from sayhi.runtime._dispatch import RobotWorker
+
+    robot = _Recorder()
+    worker = RobotWorker(robot, retry_s=1.0, notice=lambda _: None)
+    worker.start()
+    robot.fail = KeyError("a bug")
+    worker.call("say", ("eins",))
+    assert worker.drain(10.0)
+    with pytest.raises(KeyError, match="a bug"):
+        worker.events()
+    worker.call("say", ("zwei",))  # the worker goes on
+    worker.close(10.0)
+    assert robot.calls == ["connect", "say zwei", "close"]
