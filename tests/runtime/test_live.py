@@ -92,7 +92,9 @@ def test_replayed_interactions_become_one_recorded_session_each(sim_dataset, rep
 
 def test_the_carphone_clip_runs_end_to_end_from_the_command_line(tiny_model, tmp_path):
     # A process of its own, as a user runs it. (In one pytest process, MediaPipe used
-    # again after another test trained darts' BlockRNN was seen to be killed by SIGPROF.)
+    # again after another test trained darts' BlockRNN was killed by SIGPROF: MediaPipe's
+    # SIGPROF timers and Lightning's signal restore, see runtime/_process.py; a station
+    # ignores SIGPROF, a test process only once something calls ignore_sigprof.)
     import subprocess
     import sys
 
