@@ -153,9 +153,9 @@ def test_listen_commits_at_once_to_listen_led_attend_and_the_visitor_gets_greete
                    RobotEvent("user_silent")])  # fmt: skip
     utt = d.records("utterance")
     assert [(u.data["speaker"], u.data["text"]) for u in utt] == [
-        ("user", "Hallo, wo ist das Café?"),
-        ("robot", "Hallo!"),
+        ("user", "Hallo, wo ist das Café?")
     ]
+    assert [e.args[0] for _, e in d.robot("say")] == ["Hallo!"]  # said; recorded once it is over
     assert d.records("greeting")[0].data["opener"] == "user"
     ref = utt[0].data["client_ref"]
     d.tick(replies=[Reply("answer", True, {"text": "Das Café ist im Erdgeschoss.",
@@ -166,6 +166,11 @@ def test_listen_commits_at_once_to_listen_led_attend_and_the_visitor_gets_greete
     d.run(1)
     says = [e.args[0] for _, e in d.robot("say")]
     assert says == ["Hallo!", "Das Café ist im Erdgeschoss."]
+    utt = d.records("utterance")
+    assert [(u.data["speaker"], u.data["text"]) for u in utt] == [
+        ("user", "Hallo, wo ist das Café?"),
+        ("robot", "Hallo!"),
+    ]
 
 
 def test_the_robot_never_starts_talking_while_the_visitor_talks():
@@ -363,7 +368,7 @@ def test_after_a_silence_the_robot_listens_again_and_hears_a_visitor_who_speaks_
     assert len(d.robot("listen")) == 3
     d.tick(events=[RobotEvent("user_speaking")])
     d.tick(events=[RobotEvent("heard", "Wo ist der Ausgang?", "de", 0.9)])
-    assert [u.data["speaker"] for u in d.records("utterance")] == ["user", "robot"]
+    assert [u.data["speaker"] for u in d.records("utterance")] == ["user"]
     assert d.records("greeting")[0].data["opener"] == "user"
 
 
@@ -388,3 +393,35 @@ def test_nobody_in_view_is_never_greeted_by_the_policy_or_the_listen_timeout():
     d.run(5)
     d.run(31, present=False)
     assert d.records("greeting") == [] and d.st.ended == [("s-1", "person_lost")]
+
+
+def test_a_refused_say_is_not_recorded_as_said_and_the_session_goes_on():
+    # issue 18: a say refused with HTTP 500 was recorded as said, no speech_done came,
+    # and the robot made no further request for the rest of the session
+    d = _in_session(["speak"])
+    d.run(2)
+    assert [e.args[0] for _, e in d.robot("say")] == ["Hallo!"]
+    d.tick(events=[RobotEvent("say_failed", "Hallo!", reason="HTTP 500 Server Error")])
+    assert d.records("utterance") == []
+    assert [r.data["reason"] for r in d.records("say_failed")] == ["HTTP 500 Server Error"]
+    assert len(d.robot("listen")) == 1  # it goes on: listens to the visitor
+    d.tick(events=[RobotEvent("user_speaking")])
+    d.tick(events=[RobotEvent("heard", "Hallo, wo ist der Ausgang?", "de", 0.9)])
+    assert [u.data["speaker"] for u in d.records("utterance")] == ["user"]
+    d.tick(replies=[Reply("answer", True, {"text": "Links.", "intent": "exit", "language": "de",
+                                           "client_ref": d.records("utterance")[0].data["client_ref"]})])  # fmt: skip
+    d.run(1)
+    assert [e.args[0] for _, e in d.robot("say")] == ["Hallo!", "Links."]
+    d.tick(events=[RobotEvent("speech_done", "Links.")])
+    said = [(u.data["speaker"], u.data["text"]) for u in d.records("utterance")]
+    assert said == [("user", "Hallo, wo ist der Ausgang?"), ("robot", "Links.")]
+
+
+def test_a_say_still_under_way_when_the_session_ends_is_recorded_interrupted():
+    d = _in_session(["speak"], lost_after_s=1.0)
+    d.run(3)
+    d.run(11, present=False)
+    (u,) = d.records("utterance")
+    assert u.data["text"] == "Hallo!" and u.data["interrupted"] is True
+    types = [r.type for r in d.records() if r.type != "state"]
+    assert types.index("utterance") < types.index("session_end")

@@ -477,18 +477,29 @@ class Station:
         if self._listening:
             self._listening = False
             self._robot("stop_listening")
+        self._said(interrupted=True)  # a say whose end never came (a drop)
         self._robot_speaking = True
         self._robot("say", text, language)
-        self._utterance("robot", text, language, answer=answer)
+        self._saying = (text, language, answer, self._rel(), self._wall.isoformat())
+
+    def _said(self, **extra) -> None:
+        """The robot's say is over: its utterance is recorded (``t``, ``at``: when it began)."""
+        if self._saying is None:
+            return
+        text, language, answer, t, at = self._saying
+        self._saying = None
+        self._utterance("robot", text, language, answer=answer, t=t, at=at, **extra)
 
     def _utterance(self, speaker: str, text: str, language: str | None, confidence=None,
-                   answer: bool = False) -> str:  # fmt: skip
+                   answer: bool = False, t: float | None = None, at: str | None = None,
+                   **extra) -> str:  # fmt: skip
         self._n_utt += 1
         ref = f"{self.session_id}:u{self._n_utt}"
         # answer: the back-end's own answer, which it stored itself (not sent again)
         self._record("utterance", speaker=speaker, text=text, language=language,
-                     asr_confidence=confidence, t=self._rel(), client_ref=ref,
-                     at=self._wall.isoformat(), answer=answer)  # fmt: skip
+                     asr_confidence=confidence, t=self._rel() if t is None else t,
+                     client_ref=ref, at=at or self._wall.isoformat(), answer=answer,
+                     **extra)  # fmt: skip
         self._last_activity = self._t
         return ref
 
@@ -537,6 +548,12 @@ class Station:
         elif event.kind == "heard":
             self._on_heard(event)
         elif event.kind == "speech_done":
+            self._said()
+            self._on_speech_done()
+        elif event.kind == "say_failed" and self._saying is not None:
+            # refused or unanswered: never said, so never recorded as said; the session goes on
+            self._saying = None
+            self._record("say_failed", t=self._rel(), reason=event.reason)
             self._on_speech_done()
 
     def _on_heard(self, event: RobotEvent) -> None:
@@ -571,6 +588,7 @@ class Station:
 
     _last_language: str | None = None
     _first_answer = False
+    _saying: tuple | None = None  # (text, language, answer, t, at) of the say under way
 
     def _end(self, reason: str) -> None:
         assert reason in END_REASONS
@@ -579,6 +597,7 @@ class Station:
         if self._listening:
             self._robot("stop_listening")
         self._robot("led", (0, 0, 0))
+        self._said(interrupted=True)
         self._set_state("departing")
         self._record("session_end", reason=reason, t=self._rel())  # the session's last record
         self.ended.append((self.session_id, reason))
