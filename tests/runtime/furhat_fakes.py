@@ -267,6 +267,11 @@ class FakeRemoteFurhat:
         with self._lock:
             return [c.path for c in self.calls if c.path != "/furhat/users"]
 
+    def received(self) -> list[Call]:
+        """Every call so far, in arrival order (a copy)."""
+        with self._lock:
+            return list(self.calls)
+
     def drop(self) -> None:
         """Every connection drops and nothing listens on the port any more."""
         self._dropped = True
@@ -377,26 +382,39 @@ class FakeRealtimeFurhat:
             await ws.close(1008)
             return
         self._connections.add(ws)
+        pending: asyncio.Queue = asyncio.Queue()
+        # Requests are recorded as they arrive and answered in order by another task, so
+        # a held request does not stop the ones behind it from being recorded.
+        answering = asyncio.get_running_loop().create_task(self._answer_in_order(ws, pending))
         try:
             async for message in ws:
-                await self._on_request(ws, json.loads(message))
+                event = json.loads(message)
+                if self._record(event):
+                    pending.put_nowait(event)
         except websockets.exceptions.ConnectionClosed:
             pass
         finally:
+            answering.cancel()
             self._connections.discard(ws)
             self._listening.discard(ws)
             self._watching.discard(ws)
 
-    async def _on_request(self, ws, event: dict) -> None:
-        kind = event.get("type")
+    def _record(self, event: dict) -> bool:
+        """Record an arrived request; whether it is valid (an invalid one is not answered)."""
         error = self._validate(event)
         with self._lock:
             self.requests.append(event)
             if error:
                 self.errors.append(error)
             self._arrived.notify_all()
-        if error:
-            return
+        return error is None
+
+    async def _answer_in_order(self, ws, pending: asyncio.Queue) -> None:
+        while True:
+            await self._on_request(ws, await pending.get())
+
+    async def _on_request(self, ws, event: dict) -> None:
+        kind = event.get("type")
         if kind != "request.auth" and not self.released.is_set():
             await asyncio.to_thread(self.released.wait, WAIT_S)
         rid = {"request_id": event["request_id"]} if "request_id" in event else {}
@@ -526,6 +544,11 @@ class FakeRealtimeFurhat:
         with self._lock:
             return [r["type"] for r in self.requests]
 
+    def received(self) -> list[dict]:
+        """Every request so far, in arrival order (a copy)."""
+        with self._lock:
+            return list(self.requests)
+
     def drop(self) -> None:
         """Every connection drops abruptly and the port stops listening."""
 
@@ -550,7 +573,11 @@ class FakeRealtimeFurhat:
                 ws.transport.abort()
             # the server's closing task must end before the loop stops (else: "Task was
             # destroyed but it is pending" at exit)
-            await asyncio.wait_for(self._server.wait_closed(), 2.0)
+            try:
+                await asyncio.wait_for(self._server.wait_closed(), 2.0)
+            except TimeoutError:
+                pass
 
+        self.released.set()  # a held request would keep its connection's handler alive
         self._call(down())
         self._loop.call_soon_threadsafe(self._loop.stop)

@@ -93,8 +93,8 @@ def test_speech_done_comes_with_response_speak_end():
 
 
 def test_no_call_waits_for_a_slow_robot(fake, robot):
-    # The connection's own users.start first: held, it would stall the fake's reading
-    # of every later request (a race seen on a loaded machine).
+    # The connection's own users.start first: held, it would hold the answers
+    # to every later request (a race seen on a loaded machine).
     fake.wait_for("request.users.start")
     fake.hold()
     finished = threading.Event()

@@ -27,6 +27,7 @@ import sayhi
 from sayhi.errors import RobotError
 from sayhi.runtime import open_robot
 from sayhi.runtime._console import ConsoleRobot, ScriptLine
+from sayhi.runtime._furhat_common import hex_color
 
 TIMEOUT_S = 0.5  # every adapter's configured timeout here
 MARGIN_S = 0.75  # scheduling slack on a loaded 2-core machine
@@ -68,26 +69,25 @@ class ConsoleRig:
         """Console speech lasts its length in ticks anyway."""
 
     def actions(self) -> list[tuple[str, object]]:
-        names = {"attend": lambda a: "closest" if a == "nearest user" else a,
-                 "led": lambda a: "#{:02X}{:02X}{:02X}".format(*a)}  # fmt: skip
-        return [(what, names.get(what, lambda a: a)(args[0] if args else None))
-                for _, what, args in self.robot.actions]  # fmt: skip
+        def arg(what, args):
+            if what == "led":
+                return hex_color(args[0])
+            if what == "attend":
+                return "closest" if args[0] == "nearest user" else args[0]
+            return args[0] if args else None
+
+        return [(what, arg(what, args)) for _, what, args in self.robot.actions]
 
     def close(self) -> None:
         self.robot.close()
 
 
-class RemoteRig:
-    """The Remote API robot against a fake Remote API; heartbeat every 0.1 s."""
+class FakeRig:
+    """A Furhat adapter against its fake; what both Furhat rigs share."""
 
-    kind = "furhat-remote"
-    PATHS = {"/furhat/say": "say", "/furhat/listen": "listen", "/furhat/attend": "attend",
-             "/furhat/led": "led", "/furhat/gesture": "gesture",
-             "/furhat/say/stop": "stop_speaking", "/furhat/listen/stop": "stop_listening"}  # fmt: skip
-
-    def __init__(self):
-        self.fake = FakeRemoteFurhat()
-        self.robot = open_robot(self.fake.url, timeout_s=TIMEOUT_S, users_interval_s=0.1)
+    def __init__(self, fake, **options):
+        self.fake = fake
+        self.robot = open_robot(fake.url, timeout_s=TIMEOUT_S, **options)
 
     def tick(self) -> None:
         pass
@@ -101,10 +101,31 @@ class RemoteRig:
     def hold_speech(self) -> None:
         self.fake.hold_speech = True
 
+    def drop(self) -> None:
+        self.fake.drop()
+
+    def restart(self) -> None:
+        self.fake.restart()
+
+    def close(self) -> None:
+        self.robot.close()
+        self.fake.close()
+
+
+class RemoteRig(FakeRig):
+    """The Remote API robot against a fake Remote API; heartbeat every 0.1 s."""
+
+    kind = "furhat-remote"
+    PATHS = {"/furhat/say": "say", "/furhat/listen": "listen", "/furhat/attend": "attend",
+             "/furhat/led": "led", "/furhat/gesture": "gesture",
+             "/furhat/say/stop": "stop_speaking", "/furhat/listen/stop": "stop_listening"}  # fmt: skip
+
+    def __init__(self):
+        super().__init__(FakeRemoteFurhat(), users_interval_s=0.1)
+
     def actions(self) -> list[tuple[str, object]]:
-        with self.fake._lock:
-            calls = list(self.fake.calls)
-        return [(self.PATHS[c.path], _remote_arg(c.query)) for c in calls if c.path in self.PATHS]
+        return [(self.PATHS[c.path], _remote_arg(c.query)) for c in self.fake.received()
+                if c.path in self.PATHS]  # fmt: skip
 
     def refuse_say(self, refuse: bool = True) -> None:
         if refuse:
@@ -121,26 +142,16 @@ class RemoteRig:
     def never_answer_connect(self) -> None:
         self.fake.hold()
 
-    def drop(self) -> None:
-        self.fake.drop()
-
-    def restart(self) -> None:
-        self.fake.restart()
-
-    def close(self) -> None:
-        self.robot.close()
-        self.fake.close()
-
 
 def _remote_arg(query: dict) -> object:
     if "red" in query:
-        return "#{:02X}{:02X}{:02X}".format(*(int(query[c]) for c in ("red", "green", "blue")))
+        return hex_color(tuple(int(query[c]) for c in ("red", "green", "blue")))
     if "user" in query:
         return query["user"].lower()
     return query.get("text") or query.get("name") or query.get("userid")
 
 
-class RealtimeRig:
+class RealtimeRig(FakeRig):
     """The Realtime API robot against a fake Realtime API; heartbeat every 0.1 s."""
 
     kind = "furhat-realtime"
@@ -150,26 +161,11 @@ class RealtimeRig:
              "request.listen.stop": "stop_listening"}  # fmt: skip
 
     def __init__(self):
-        self.fake = FakeRealtimeFurhat()
-        self.robot = open_robot(self.fake.url, timeout_s=TIMEOUT_S, heartbeat_s=0.1)
-
-    def tick(self) -> None:
-        pass
-
-    def visitor_says(self, words: str) -> None:
-        self.fake.user_says(words)
-
-    def silence(self) -> None:
-        self.fake.silence()
-
-    def hold_speech(self) -> None:
-        self.fake.hold_speech = True
+        super().__init__(FakeRealtimeFurhat(), heartbeat_s=0.1)
 
     def actions(self) -> list[tuple[str, object]]:
-        with self.fake._lock:
-            requests = list(self.fake.requests)
         return [(self.TYPES[r["type"]], r.get("text") or r.get("color") or r.get("user_id")
-                 or r.get("name")) for r in requests if r["type"] in self.TYPES]  # fmt: skip
+                 or r.get("name")) for r in self.fake.received() if r["type"] in self.TYPES]  # fmt: skip
 
     def refuse_say(self, refuse: bool = True) -> None:
         self.fake.refuse_speech = refuse
@@ -184,16 +180,6 @@ class RealtimeRig:
 
     def never_answer_connect(self) -> None:
         self.fake.answer_auth = False
-
-    def drop(self) -> None:
-        self.fake.drop()
-
-    def restart(self) -> None:
-        self.fake.restart()
-
-    def close(self) -> None:
-        self.robot.close()
-        self.fake.close()
 
 
 RIGS = {"console": ConsoleRig, "furhat-remote": RemoteRig, "furhat-realtime": RealtimeRig}
@@ -220,9 +206,10 @@ def linked(request):
     rig.close()
 
 
-def events_until(rig, kind: str, count: int = 1) -> list:
-    """Poll (ticking the rig) until ``count`` events of ``kind`` came; every event polled."""
-    seen, deadline = [], time.monotonic() + WAIT_S
+def events_until(rig, kind: str, count: int = 1, seen: tuple = ()) -> list:
+    """Poll (ticking the rig) until ``count`` events of ``kind`` came (those in ``seen``
+    count); ``seen`` and every event polled after it."""
+    seen, deadline = list(seen), time.monotonic() + WAIT_S
     while time.monotonic() < deadline:
         seen += rig.robot.poll()
         if sum(e.kind == kind for e in seen) >= count:
@@ -259,8 +246,11 @@ def timed(call, *args) -> float:
     return time.perf_counter() - t
 
 
-def all_calls_take(robot, skip: tuple[str, ...] = ()) -> dict[str, float]:
-    """Seconds each call of the interface took (a RobotError counts as returning)."""
+def all_calls_take(robot, polled: list, skip: tuple[str, ...] = ()) -> dict[str, float]:
+    """Seconds each call of the interface took (a RobotError counts as returning).
+
+    What its ``poll`` returns is added to ``polled``.
+    """
     took = {}
     for name, args in CALLS.items():
         if name in skip:
@@ -271,7 +261,9 @@ def all_calls_take(robot, skip: tuple[str, ...] = ()) -> dict[str, float]:
         except RobotError:
             pass
         took[name] = time.perf_counter() - t
-    took["poll"] = timed(robot.poll)
+    t = time.perf_counter()
+    polled += robot.poll()
+    took["poll"] = time.perf_counter() - t
     return took
 
 
@@ -366,9 +358,10 @@ def test_a_hung_robot_is_given_up_after_the_timeout_as_one_disconnected(linked):
     t0 = time.monotonic()
     assert timed(robot.say, "Hallo!") < FAST_S
     actions_until(linked, 1)  # the say reached the hung robot
-    took = all_calls_take(robot, skip=("say",))  # these reach it too, or queue behind
+    events = []
+    took = all_calls_take(robot, events, skip=("say",))  # these reach it too, or queue behind
     assert max(took.values()) < FAST_S, took
-    events = events_until(linked, "disconnected")
+    events = events_until(linked, "disconnected", seen=events)
     noticed = time.monotonic() - t0
     assert TIMEOUT_S * 0.9 <= noticed <= TIMEOUT_S + MARGIN_S
     events += events_for(linked, 0.3)
@@ -377,7 +370,7 @@ def test_a_hung_robot_is_given_up_after_the_timeout_as_one_disconnected(linked):
         "say_failed",
     ]
     assert [e.text for e in events if e.kind == "say_failed"] == ["Hallo!"]
-    took = all_calls_take(robot)  # down now: each raises RobotError at once
+    took = all_calls_take(robot, events)  # down now: each raises RobotError at once
     assert max(took.values()) < FAST_S, took
     with pytest.raises(RobotError, match="call connect\\(\\) to retry"):
         robot.attend(None)
