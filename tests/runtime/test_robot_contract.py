@@ -24,7 +24,7 @@ import pytest
 from furhat_fakes import FakeRealtimeFurhat, FakeRemoteFurhat
 
 import sayhi
-from sayhi.errors import RobotError
+from sayhi.errors import ConfigError, RobotError
 from sayhi.runtime import open_robot
 from sayhi.runtime._console import ConsoleRobot, ScriptLine
 from sayhi.runtime._furhat_common import hex_color
@@ -462,3 +462,8 @@ def test_each_adapter_works_imported_alone_in_a_fresh_interpreter(kind, tmp_path
             server.close()
     assert done.returncode == 0, done.stderr[-2000:]
     assert "speech_done" in done.stdout.split()
+
+
+def test_a_bad_console_silence_limit_is_a_config_error():
+    with pytest.raises(ConfigError, match="no_speech_timeout_s must be a positive number or None"):
+        open_robot("console", no_speech_timeout_s=0)

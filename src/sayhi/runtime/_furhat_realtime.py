@@ -108,6 +108,7 @@ class FurhatRealtimeRobot:
         self._listen_language: str | None = None
         self._order: asyncio.Lock | None = None  # created on the loop
         self._unstarted: dict[int, str] = {}  # says sent, not yet started (loop thread only)
+        self._tasks: set[asyncio.Task] = set()
 
     # -- connection ---------------------------------------------------------
     def connect(self) -> None:
@@ -154,11 +155,16 @@ class FurhatRealtimeRobot:
         self._order = asyncio.Lock()
         self._voice_language = self._listen_language = None
         self._unstarted = {}
-        loop = asyncio.get_running_loop()
-        loop.create_task(self._watch(client))
+        self._spawn(self._watch(client))
         if self.options.heartbeat_s is not None:
-            loop.create_task(self._heartbeat(client))
+            self._spawn(self._heartbeat(client))
         self._box.up()  # on the loop, so that a drop noticed there comes after it
+
+    def _spawn(self, coro: Awaitable[None]) -> None:
+        """A task on the loop, kept until done (the loop itself holds tasks only weakly)."""
+        task = asyncio.get_running_loop().create_task(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
 
     def _handlers(self) -> dict[str, Callable[[dict], Awaitable[None]]]:
         return {
@@ -230,7 +236,10 @@ class FurhatRealtimeRobot:
         self._box.check()
         self._schedule(request)
 
-    def _schedule(self, request: Callable[[AsyncFurhatClient], Awaitable[object]]) -> None:
+    def _schedule(
+        self, request: Callable[[AsyncFurhatClient], Awaitable[object]], say: int | None = None
+    ) -> None:
+        """Run ``request(client)`` on the loop, in call order; ``say``: the say it sends."""
         client, order = self._client, self._order
 
         async def run():
@@ -242,6 +251,10 @@ class FurhatRealtimeRobot:
                         await request(client)
             except LINK_ERRORS as exc:
                 self._lose(client, str(exc) or type(exc).__name__)
+            except Exception as exc:  # a bug must not leave a say without its end
+                log.exception("%s: a request failed", self.where)
+                if say is not None:
+                    self._box.end_say(say, type(exc).__name__)
 
         asyncio.run_coroutine_threadsafe(run(), self._loop)
 
@@ -259,9 +272,9 @@ class FurhatRealtimeRobot:
             await self._set_voice(client, voice)
             self._unstarted[token] = text
             await client.request_speak_text(text, abort=False, wait=False)
-            asyncio.get_running_loop().create_task(self._expect_start(token))
+            self._spawn(self._expect_start(token))
 
-        self._schedule(speak)
+        self._schedule(speak, say=token)
 
     async def _set_voice(self, client: AsyncFurhatClient, voice: str | None) -> None:
         """``request.voice.config`` for a new language; unanswered: say it in the old voice."""
