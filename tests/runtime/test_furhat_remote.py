@@ -192,6 +192,15 @@ def test_a_voice_is_chosen_per_language_when_configured():
         fake.close()
 
 
+def test_close_stops_the_speech_and_the_listening(fake):
+    robot = open_robot(fake.url, users_interval_s=None)
+    robot.connect()
+    robot.close()
+    assert fake.paths() == ["/furhat", "/furhat/say/stop", "/furhat/listen/stop"]
+    with pytest.raises(RobotError, match="not connected \\(closed\\)"):
+        robot.say("Hallo")
+
+
 def test_an_unreachable_robot_is_a_clear_robot_error(fake):
     port = fake.port
     fake.close()

@@ -216,12 +216,21 @@ class FurhatRemoteRobot:
         self._workers = {}
 
     def close(self) -> None:
-        """Stop speech and listening (best effort) and end the workers."""
+        """Stop speech and listening (best effort, within ``timeout_s``) and end the workers."""
         if self._workers and self._box.is_up():
-            self._command("say_stop")
-            self._command("listen_stop")
+            # not through the command worker: it may be busy, and the box is closed below
+            stops = threading.Thread(target=self._stop_all, name="furhat-close", daemon=True)
+            stops.start()
+            stops.join(self.options.timeout_s)
         self._retire_workers()
         self._box.closed()
+
+    def _stop_all(self) -> None:
+        for method in ("say_stop", "listen_stop"):
+            try:
+                self._request(method)
+            except (*LINK_ERRORS, ApiException):
+                return
 
     def _guarded(self, generation: int, job: Callable[[], None]) -> None:
         """Run one request on a worker; a lost link becomes a ``disconnected`` event."""
