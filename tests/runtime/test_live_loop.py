@@ -394,7 +394,10 @@ def test_the_robot_worker_turns_a_failed_call_into_disconnected_then_connected()
     assert not worker.up and worker.dropped == 1
     worker.tick()  # the retry is due at once: reconnected on the worker
     assert worker.drain(10.0)
-    assert [e.kind for e in worker.events()] == ["connected"] and worker.up
+    robot.polled = [RobotEvent("connected")]  # a Furhat adapter reports its own as well
+    worker.tick()
+    assert worker.drain(10.0)
+    assert [e.kind for e in worker.events()] == ["connected"] and worker.up  # one, not two
     worker.call("led", ((0, 0, 0),))
     worker.close(10.0)
     assert robot.calls == ["connect", "say eins", "connect", "led (0, 0, 0)", "close"]

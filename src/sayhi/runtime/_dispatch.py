@@ -174,7 +174,9 @@ class RobotWorker:
         for event in polled:
             if event.kind == "disconnected":
                 self._lost(RobotError(event.text or "connection dropped"), tell_loop=False)
-        self._emit(*polled)
+        # the worker says "connected" itself, once per reconnection (the Furhat adapters
+        # report their own too: the station got two)
+        self._emit(*(e for e in polled if e.kind != "connected"))
 
     def _reconnect(self) -> None:
         try:
