@@ -196,12 +196,31 @@ def _tiny_model(dataset: Path, out: Path) -> Path:
     return save_bundle(ModelBundle(forecaster, action, "rf", "all"), out)
 
 
-class _Outage:
-    """Stops the back-end ``at_s`` wall seconds into a run and starts it ``down_s`` later."""
+class _Gated:
+    """A source whose ``read`` waits while the gate is closed (the back-end restarting)."""
 
-    def __init__(self, serve: Serve, at_s: float, down_s: float):
-        self.serve, self.at_s, self.down_s = serve, at_s, down_s
-        self.outages = 0
+    def __init__(self, source, gate: threading.Event):
+        self._source, self._gate = source, gate
+
+    def read(self):
+        self._gate.wait()
+        return self._source.read()
+
+    def __getattr__(self, name):
+        return getattr(self._source, name)
+
+
+class _Outages:
+    """Stops the back-end every ``every_s`` seconds of the loop's clock for ``down_s`` of it.
+
+    The loop's clock is media time for a run as fast as possible: the loop is
+    held (:class:`_Gated`) while the back-end starts again, so an outage lasts
+    ``down_s`` of the visitors' time, not the seconds a restart takes.
+    """
+
+    def __init__(self, serve: Serve, clock, every_s: float, down_s: float, gate):
+        self.serve, self.clock, self.every_s, self.down_s = serve, clock, every_s, down_s
+        self.gate, self.outages = gate, 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -210,16 +229,26 @@ class _Outage:
         return self
 
     def _run(self):
-        if self._stop.wait(self.at_s):
-            return
-        self.serve.stop()
-        self.outages += 1
-        self._stop.wait(self.down_s)
-        self.serve.start()
+        next_at = self.every_s
+        while not self._stop.wait(0.02):
+            if self.clock() < next_at:
+                continue
+            self.serve.stop()
+            self.outages += 1
+            while not self._stop.wait(0.02) and self.clock() < next_at + self.down_s:
+                pass
+            self.gate.clear()
+            try:
+                self.serve.start()
+            finally:
+                self.gate.set()
+            next_at += self.every_s
 
     def stop(self):
         self._stop.set()
         self._thread.join()
+        if self.serve.proc is None:
+            self.serve.start()
 
 
 def _run(args, dataset, model, log, serve, ids, *, realtime, chaos, seed):
@@ -234,19 +263,28 @@ def _run(args, dataset, model, log, serve, ids, *, realtime, chaos, seed):
     robot = ChaosRobot(seed=seed, chaos=chaos, clock=lambda: clock["loop"](), out=io.StringIO())
     loop = build_loop(o, constant_greeter("Hallo!"), notice=notices.append, robot=robot)
     clock["loop"] = loop.clock
+    gate = threading.Event()
+    gate.set()
+    loop.source = _Gated(loop.source, gate)
     memory = {"warm": None, "end": None}
     t0 = time.monotonic()
 
-    def sample(stop=threading.Event()):
+    def sample(stop):
+        k = 0
         while not stop.wait(5.0):
+            k += 1
             if memory["warm"] is None and time.monotonic() - t0 >= args.warmup_s:
                 memory["warm"] = _rss_mb()
-        return stop
+            if k % 12 == 0:  # progress once a minute
+                done = loop.clock() / 3600.0
+                print(f"  {time.monotonic() - t0:6.0f} s wall: {done:.2f} clock h, "
+                      f"{loop.summary.frames} frames, {len(loop.summary.sessions)} sessions, "
+                      f"{_rss_mb():.0f} MB", flush=True)  # fmt: skip
 
     sampler_stop = threading.Event()
     sampler = threading.Thread(target=sample, args=(sampler_stop,), daemon=True)
     sampler.start()
-    outage = _Outage(serve, args.outage_after_s, args.outage_s).start()
+    outage = _Outages(serve, loop.clock, args.outage_every_s, args.outage_s, gate).start()
     tracebacks = []
     try:
         summary = loop.run()
@@ -258,6 +296,7 @@ def _run(args, dataset, model, log, serve, ids, *, realtime, chaos, seed):
     memory["end"] = _rss_mb()
     if memory["warm"] is None:
         memory["warm"] = memory["end"]
+    robot.faults["back-end outage"] = outage.outages
     return summary, robot, notices, tracebacks, memory, time.monotonic() - t0
 
 
@@ -390,12 +429,14 @@ def main() -> int:
         help="wall seconds of warm-up before the memory baseline",
     )
     p.add_argument(
-        "--outage-after-s",
+        "--outage-every-s",
         type=float,
-        default=90.0,
-        help="wall seconds into each run at which the back-end is stopped",
+        default=3600.0,
+        help="the back-end is stopped every this many seconds of the loop's clock",
     )
-    p.add_argument("--outage-s", type=float, default=20.0, help="wall seconds it stays down")
+    p.add_argument(
+        "--outage-s", type=float, default=60.0, help="seconds of the loop's clock it stays down"
+    )
     p.add_argument("--keep", type=Path, help="keep the run's folders here")
     args = p.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="sayhi-soak-"))
@@ -417,6 +458,7 @@ def main() -> int:
             summary, robot, notices, tbs, memory, wall = _run(
                 args, dataset, model, log, serve, ids, realtime=realtime, chaos=chaos,
                 seed=args.seed + k)  # fmt: skip
+            (tmp / f"notices-{k}.txt").write_text("\n".join(notices) + "\n")
             left = _drain(log, serve.url, 600.0)
             records = {**_backend_check(log, serve.url), "left": left}
             _print(title, summary, robot, notices, tbs, memory, wall,
