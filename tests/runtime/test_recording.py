@@ -50,7 +50,7 @@ def test_the_label_rule_waits_while_far_then_labels_by_who_spoke_first(tmp_path)
     ])  # fmt: skip
     inter = session_interaction(folder)
     assert inter.meta["opener"] == "user"
-    assert inter.meta["utterance_s"] == pytest.approx(2.05 - 0.1)
+    assert inter.meta["utterance_s"] == 1.95  # rounded to the ms (it was 1.9499999999999997)
     # frames up to the speech onset only (t <= 2.05: 20 frames), wait while far
     assert list(inter.labels) == ["wait"] * 8 + ["listen"] * 12
     robot = _write_session(

@@ -292,7 +292,7 @@ def session_interaction(folder: str | os.PathLike, rule: LabelRule = LabelRule()
         interaction_id=f"session-{folder.name}",
         features=x, labels=labels, timestamps=times[:keep] - times[0],
         meta={"split": "train", "gender": "unknown", "opener": opener, "source": "sayhi-run",
-              "utterance_s": float(at - times[0])},
+              "utterance_s": round(float(at - times[0]), 3)},
     )  # fmt: skip
 
 
