@@ -199,11 +199,13 @@ def _tiny_model(dataset: Path, out: Path) -> Path:
 class _Gated:
     """A source whose ``read`` waits while the gate is closed (the back-end restarting)."""
 
-    def __init__(self, source, gate: threading.Event):
-        self._source, self._gate = source, gate
+    def __init__(self, source, gate: threading.Event, deadline: float):
+        self._source, self._gate, self._deadline = source, gate, deadline
 
     def read(self):
         self._gate.wait()
+        if time.monotonic() > self._deadline:
+            return None  # --max-wall-s: the run ends here, its figures are of what ran
         return self._source.read()
 
     def __getattr__(self, name):
@@ -265,7 +267,7 @@ def _run(args, dataset, model, log, serve, ids, *, realtime, chaos, seed):
     clock["loop"] = loop.clock
     gate = threading.Event()
     gate.set()
-    loop.source = _Gated(loop.source, gate)
+    loop.source = _Gated(loop.source, gate, time.monotonic() + args.max_wall_s)
     memory = {"warm": None, "end": None}
     t0 = time.monotonic()
 
@@ -386,7 +388,8 @@ def _ids_for(dataset: Path, seconds: float) -> list[str]:
 def _print(title: str, summary, robot, notices, tracebacks, memory, wall, sessions, records):
     stages = summary.stages or {}
     print(f"\n## {title} (simulated visitors)")
-    print(f"wall {wall:.0f} s; frames {summary.frames}; overruns {summary.overruns}; "
+    print(f"clock {summary.frames / 36000:.2f} h of visitors; wall {wall:.0f} s; "
+          f"frames {summary.frames}; overruns {summary.overruns}; "
           f"frames dropped {summary.dropped}")  # fmt: skip
     print(f"sessions {sessions['sessions']}; visitor-opened {sessions['visitor-opened']}; "
           f"collisions {sessions['collisions']}; deaf sessions {robot.unheard_up}; "
@@ -438,13 +441,19 @@ def main() -> int:
         "--outage-s", type=float, default=60.0, help="seconds of the loop's clock it stays down"
     )
     p.add_argument("--keep", type=Path, help="keep the run's folders here")
+    p.add_argument(
+        "--max-wall-s",
+        type=float,
+        default=float("inf"),
+        help="end each run after this many wall seconds (its figures are of what ran)",
+    )
     args = p.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="sayhi-soak-"))
     tmp.mkdir(parents=True, exist_ok=True)
     dataset = _dataset(tmp, args.interactions, args.seed)
     model = args.model or _tiny_model(dataset, tmp / "model")
     serve = Serve(tmp / "serve").start()
-    runs = [("as fast as possible", False, True, args.hours * 3600.0)]
+    runs = [("as fast as possible", False, True, args.hours * 3600.0)] if args.hours > 0 else []
     if args.realtime_minutes > 0:
         runs += [("real time, misbehaving robot", True, True, args.realtime_minutes * 60.0),
                  ("real time, robot that answers at once", True, False,
