@@ -41,15 +41,16 @@ def _log(folder: Path) -> list[dict]:
 def _states_from_log(entries: list[dict], n: int) -> np.ndarray:
     """What the robot did per frame of the interaction, from the run's own records."""
     states = np.full(n, "wait", dtype=object)
-    frame = {e["type"]: None for e in entries}
+    greeted = False
     for e in entries:
         d = e["data"]
         if e["type"] == "commit" and d["action"] == "listen":
+            # a listen the visitor's first words started is no readiness: from the next frame
             k = round(d["interaction_t"] * FPS) + (d["why"] == "user_speaking")
             states[k:] = np.where(states[k:] == "speak", "speak", "listen")
-        elif e["type"] == "greeting" and d["opener"] == "robot" and frame.get("greet") is None:
-            frame["greet"] = k = round(d["interaction_t"] * FPS)
-            states[k:] = "speak"
+        elif e["type"] == "greeting" and d["opener"] == "robot" and not greeted:
+            greeted = True
+            states[round(d["interaction_t"] * FPS) :] = "speak"
     return states
 
 
