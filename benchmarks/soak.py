@@ -48,6 +48,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # serve_helpers: a real `sayhi serve` process
+sys.path.insert(0, str(ROOT / "tests" / "runtime"))  # runtime_helpers: the tiny model
+
+from runtime_helpers import train_tiny_model  # noqa: E402
 
 from sayhi.errors import RobotError  # noqa: E402
 from sayhi.runtime._console import ConsoleRobot  # noqa: E402
@@ -178,22 +181,6 @@ def _dataset(folder: Path, n: int, seed: int) -> Path:
                                                    seed=seed)),
                   DatasetInfo(name=root.name, simulated=True))  # fmt: skip
     return root
-
-
-def _tiny_model(dataset: Path, out: Path) -> Path:
-    from sayhi.data import open_dataset
-    from sayhi.models import (
-        ModelBundle,
-        ZeroVelocityForecaster,
-        make_action_classifier,
-        save_bundle,
-    )
-
-    ds = open_dataset(dataset)
-    X, y, _ = ds.arrays("train")
-    action = make_action_classifier("rf", "all", n_estimators=10).fit(X, y)
-    forecaster = ZeroVelocityForecaster().fit([i.features for i in ds.interactions("train")])
-    return save_bundle(ModelBundle(forecaster, action, "rf", "all"), out)
 
 
 class _Gated:
@@ -451,7 +438,7 @@ def main() -> int:
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="sayhi-soak-"))
     tmp.mkdir(parents=True, exist_ok=True)
     dataset = _dataset(tmp, args.interactions, args.seed)
-    model = args.model or _tiny_model(dataset, tmp / "model")
+    model = args.model or train_tiny_model(dataset, tmp / "model")
     serve = Serve(tmp / "serve").start()
     runs = [("as fast as possible", False, True, args.hours * 3600.0)] if args.hours > 0 else []
     if args.realtime_minutes > 0:
