@@ -165,7 +165,7 @@ def _given(**values):
 
 
 def _extract_options(
-    *, models, download, start, end, people, max_people, mirrored, interaction_area,
+    *, models, download, start, end, people, topic, max_people, mirrored, interaction_area,
     check, max_multi_person, min_fully_visible, entrance_min_m, start_window, workers,
     scheduler, name,
 ):  # fmt: skip
@@ -184,7 +184,7 @@ def _extract_options(
     video = VideoOptions(
         extractor=extractor,
         choice=PeopleOptions(**_given(interaction_area_m=interaction_area)),
-        **_given(start_s=start, end_s=end, people=people),
+        **_given(start_s=start, end_s=end, people=people, topic=topic),
     )
     checks = None
     if check:
@@ -203,8 +203,16 @@ def _extract_options(
 
 @app.command("extract")
 def extract_cmd(
-    inputs: list[Path] = typer.Argument(..., help="Video files and/or folders (recursive)."),
+    inputs: list[Path] = typer.Argument(
+        ..., help="Video files, rosbags (.bag files, ROS 2 bag folders) and/or folders (recursive)."
+    ),
     out: Path = typer.Option(..., "--out", "-o", help="Dataset folder (created, or resumed)."),
+    topic: str | None = typer.Option(
+        None,
+        "--topic",
+        help="Rosbags: the camera topic (sensor_msgs/Image or CompressedImage); default: "
+        "the bag's only image topic.",
+    ),
     workers: int | None = typer.Option(
         None, "--workers", "-j", help="Videos extracted in parallel locally (default 1)."
     ),
@@ -255,13 +263,14 @@ def extract_cmd(
     start_window: float | None = typer.Option(None, help="--check entrance_at_start: window (s)."),
     name: str | None = typer.Option(None, help="Dataset name for a new dataset."),
 ) -> None:
-    """Extract MediaPipe features from videos into a sayhi dataset at 10 fps.
+    """Extract MediaPipe features from videos and rosbags into a sayhi dataset at 10 fps.
 
     People are tracked in every frame and each row is one person's. Each
     video becomes one interaction (its id is the file name), the person the
     paper means; --people all writes one per person. A finished video is
     skipped when the command runs again; a bad video is reported and
-    skipped, the batch goes on. Frames are unlabelled (import labels with
+    skipped, the batch goes on. A rosbag's frames are those of --topic, timed
+    by the bag's time stamps from its first message (docs/ros.md). Frames are unlabelled (import labels with
     `sayhi labels apply`); the table is the one `sayhi train` reads. Options
     not given take the defaults of ExtractorOptions, VideoOptions,
     PeopleOptions, CheckOptions and BatchOptions (docs/features.md).
@@ -275,8 +284,9 @@ def extract_cmd(
     videos = find_videos(inputs)
     if not videos:
         raise ConfigError(f"no video files found in {', '.join(map(str, inputs))}")
+    _check_topic(videos, topic)
     options = _extract_options(
-        models=models, download=download, start=start, end=end, people=people,
+        models=models, download=download, start=start, end=end, people=people, topic=topic,
         max_people=max_people, mirrored=mirrored, interaction_area=interaction_area,
         check=check, max_multi_person=max_multi_person, min_fully_visible=min_fully_visible,
         entrance_min_m=entrance_min_m, start_window=start_window, workers=workers,
@@ -296,6 +306,18 @@ def extract_cmd(
     _print_summary(report)
     if report.counts["failed"]:
         raise SystemExit(1)
+
+
+def _check_topic(recordings: list[Path], topic: str | None) -> None:
+    """A --topic that a bag lacks is one error before any work (it names the bag's topics)."""
+    from sayhi.errors import ConfigError
+    from sayhi.features._rosbag import bag_topics, choose_topic, is_bag
+
+    bags = [p for p in recordings if is_bag(p)]
+    if topic is not None and not bags:
+        raise ConfigError(f"--topic {topic} is for rosbags, and none of the inputs is one")
+    for bag in bags if topic is not None else ():
+        choose_topic(bag, bag_topics(bag), topic)
 
 
 def _print_summary(report) -> None:

@@ -472,7 +472,10 @@ class FeatureExtractor:
             return self._process(rgb, float(timestamp_s), ms, follow)
 
     def _check_time(self, timestamp_s: float) -> int:
-        ms = int(round(float(timestamp_s) * 1000.0))
+        # Taken to the microsecond first: the same instant read from a video
+        # (0.5005000000000001 s) and from a bag's nanoseconds (0.5005 s) must
+        # give MediaPipe the same millisecond, or its filters drift apart.
+        ms = int(round(round(float(timestamp_s), 6) * 1000.0))
         if self.mode == "video":
             if self._last_ms is not None and ms <= self._last_ms:
                 raise VideoError(

@@ -1,4 +1,4 @@
-"""One video → one interaction table: reader, 10 fps sampler, extractor, labels.
+"""One video or rosbag → one interaction table: reader, 10 fps sampler, extractor, labels.
 
 This is the glue between the I/O edge (:mod:`sayhi.features.video`) and the
 pure parts (sampler, extractor rows, checks). Its output is exactly a
@@ -24,7 +24,7 @@ from sayhi.errors import AnnotationError, ConfigError, VideoError
 from sayhi.features._extractor import ExtractorOptions, FeatureExtractor, FrameFeatures
 from sayhi.features._people import PeopleOptions, choose_person, summarise_tracks
 from sayhi.features._resample import FrameSampler
-from sayhi.features.video import MIN_SIDE_PX, VideoReader
+from sayhi.features.video import MIN_SIDE_PX, open_recording
 from sayhi.schema import FPS, LABELS, N_FEATURES, PARTS
 
 __all__ = [
@@ -67,6 +67,9 @@ class VideoOptions:
         ``<video>-p1``, ``-p2``, ... in order of first appearance.
     choice : PeopleOptions
         The interaction area and the least frames of a person.
+    topic : str, optional
+        For a rosbag: the camera topic (default: the bag's only image topic);
+        not used for videos.
     """
 
     extractor: ExtractorOptions = field(default_factory=ExtractorOptions)
@@ -77,6 +80,7 @@ class VideoOptions:
     require_person: bool = True
     people: str = "chosen"
     choice: PeopleOptions = field(default_factory=PeopleOptions)
+    topic: str | None = None
 
     def __post_init__(self):
         if self.people not in VIDEO_PEOPLE:
@@ -281,7 +285,7 @@ def _run_frames(path: Path, options: VideoOptions, on_progress) -> tuple[list, d
     """Read, resample to 10 fps and extract: one FrameFeatures per output frame."""
     sampler = FrameSampler(FPS, options.start_s, options.end_s)
     frames, times, timings = [], [], []
-    with VideoReader(path, min_side_px=options.min_side_px) as video:
+    with open_recording(path, topic=options.topic, min_side_px=options.min_side_px) as video:
         duration = video.info.duration_s
         expected = 0
         if np.isfinite(duration):

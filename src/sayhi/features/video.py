@@ -32,6 +32,9 @@ __all__ = [
     "CameraReader",
     "VideoWriter",
     "find_videos",
+    "open_recording",
+    "variable_rate",
+    "frames_look_gray",
 ]
 
 #: File endings taken from a folder (a file named explicitly is always tried).
@@ -200,7 +203,7 @@ class VideoReader:
                 self.intervals.append(t - last)
             last = t
             if self.grayscale and index % 10 == 0:
-                self.grayscale = _looks_gray(bgr)
+                self.grayscale = frames_look_gray(bgr)
             self.n_read += 1
             yield index, t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         expected = self.info.n_frames
@@ -213,18 +216,39 @@ class VideoReader:
     @property
     def variable_rate(self) -> bool:
         """True when frame intervals vary by more than half the median interval."""
-        if len(self.intervals) < 3:
-            return False
-        d = np.asarray(self.intervals)
-        med = float(np.median(d))
-        return bool(med > 0 and (d.max() - d.min()) > 0.5 * med)
+        return variable_rate(self.intervals)
 
 
-def _looks_gray(bgr: np.ndarray) -> bool:
+def variable_rate(intervals) -> bool:
+    """True when intervals between frames vary by more than half their median."""
+    if len(intervals) < 3:
+        return False
+    d = np.asarray(intervals)
+    med = float(np.median(d))
+    return bool(med > 0 and (d.max() - d.min()) > 0.5 * med)
+
+
+def frames_look_gray(image: np.ndarray) -> bool:
+    """True when a colour frame (RGB or BGR) holds a grayscale picture."""
     # A grayscale source decoded through YUV 4:2:0 comes back with channels a
     # few levels apart, never identical; colour footage differs by far more.
-    b, g, r = (bgr[..., i].astype(np.int16) for i in range(3))
+    b, g, r = (image[..., i].astype(np.int16) for i in range(3))
     return bool(max(np.abs(b - g).max(), np.abs(g - r).max()) <= 12)
+
+
+def open_recording(
+    path: str | os.PathLike, *, topic: str | None = None, min_side_px: int = MIN_SIDE_PX
+):
+    """A :class:`VideoReader` for a video, a :class:`~sayhi.features._rosbag.BagReader` for a rosbag.
+
+    Both yield ``(index, timestamp_s, rgb)`` and carry ``info``, ``n_read``,
+    ``grayscale`` and ``variable_rate``; ``topic`` is the bag's camera topic.
+    """
+    from sayhi.features._rosbag import BagReader, is_bag
+
+    if is_bag(path):
+        return BagReader(path, topic=topic, min_side_px=min_side_px)
+    return VideoReader(path, min_side_px=min_side_px)
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
@@ -389,22 +413,32 @@ class VideoWriter:
             self._abandon()
 
 
-def find_videos(inputs) -> list[Path]:
-    """Files named, plus video files (by ending) found recursively in folders named.
+def _recordings_in(folder: Path) -> list[Path]:
+    """Videos and rosbags under a folder; a ROS 2 bag folder is one recording, not searched."""
+    from sayhi.features._rosbag import is_bag
 
-    Order is stable: the inputs in the order given, a folder's files sorted.
+    if is_bag(folder):
+        return [folder]
+    found = []
+    for p in sorted(folder.iterdir()):
+        if p.is_dir() and not p.is_symlink():
+            found.extend(_recordings_in(p))
+        elif p.suffix.lower() in VIDEO_SUFFIXES or is_bag(p):
+            found.append(p)
+    return found
+
+
+def find_videos(inputs) -> list[Path]:
+    """Files named, plus videos and rosbags found recursively in folders named.
+
+    Found in a folder: video files (by ending), ROS 1 ``.bag`` files and ROS 2
+    bag folders (holding ``metadata.yaml``). Order is stable: the inputs in
+    the order given, a folder's recordings sorted.
     """
     out: list[Path] = []
     for item in inputs:
         p = Path(item)
-        if p.is_dir():
-            out.extend(
-                sorted(
-                    f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in VIDEO_SUFFIXES
-                )
-            )
-        else:
-            out.append(p)
+        out.extend(_recordings_in(p) if p.is_dir() else [p])
     seen, unique = set(), []
     for p in out:
         key = p.resolve()
