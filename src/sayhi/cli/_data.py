@@ -1,4 +1,4 @@
-"""Dataset commands: ``sayhi dataset stats``, ``sayhi dataset check``."""
+"""Dataset commands: ``sayhi dataset stats``, ``check``, ``split``, ``to-rosbag``."""
 
 from __future__ import annotations
 
@@ -52,3 +52,23 @@ def split(
     DatasetWriter(dataset, ds.info).set_splits(splits)
     n = sum(v == "test" for v in splits.values())
     console.print(f"'{dataset}': {len(splits) - n} train, {n} test interactions")
+
+
+@dataset_app.command("to-rosbag")
+def to_rosbag(
+    logdir: Path = typer.Argument(..., help="The log folder of sayhi run."),
+    out: Path = typer.Option(..., "--out", "-o", help="The ROS 2 bag folder to write (new)."),
+    storage: str = typer.Option("sqlite3", help="Bag storage: sqlite3 or mcap."),
+) -> None:
+    """Write the recorded sessions' decisions, scores, greetings and utterances as a ROS 2 bag.
+
+    Topics: /sayhi/decision (sayhi_msgs/Decision, every frame with its scores),
+    /sayhi/commit, /sayhi/greeting, /sayhi/utterance and /sayhi/events
+    (std_msgs/String, the other records as JSON), stamped with each record's
+    wall-clock time; `ros2 bag play` and `rosbags` read it (docs/ros.md).
+    """
+    from sayhi.runtime._rosbag_out import sessions_to_rosbag
+
+    counts = sessions_to_rosbag(logdir, out, storage=storage)
+    listing = ", ".join(f"{topic} {n}" for topic, n in sorted(counts.items()))
+    console.print(f"wrote '{out}': {sum(counts.values())} messages ({listing})", highlight=False)
