@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 from furhat_fakes import FakeRealtimeFurhat, FakeRemoteFurhat
+from rosbridge_fake import FakeRosbridge
 
 import sayhi
 from sayhi.errors import RobotError
@@ -196,8 +197,71 @@ class RealtimeRig:
         self.fake.close()
 
 
-RIGS = {"console": ConsoleRig, "furhat-remote": RemoteRig, "furhat-realtime": RealtimeRig}
-LINKED = ["furhat-remote", "furhat-realtime"]
+class RosbridgeRig:
+    """A robot on ROS behind a rosbridge server (the protocol's fake); heartbeat every 0.1 s."""
+
+    kind = "rosbridge"
+    TOPICS = {"/tts/say": "say", "/tts/stop": "stop_speaking", "/sayhi/attend": "attend",
+              "/sayhi/led": "led", "/sayhi/gesture": "gesture"}  # fmt: skip
+
+    def __init__(self):
+        self.fake = FakeRosbridge()
+        self.robot = open_robot(self.fake.url, timeout_s=TIMEOUT_S, heartbeat_s=0.1,
+                                no_speech_timeout_s=2.0)  # fmt: skip
+
+    def tick(self) -> None:
+        pass
+
+    def visitor_says(self, words: str) -> None:
+        self.fake.user_says(words)
+
+    def silence(self) -> None:
+        """Nobody speaks: the listen ends after the adapter's ``no_speech_timeout_s``."""
+
+    def hold_speech(self) -> None:
+        self.fake.hold_speech = True
+
+    def actions(self) -> list[tuple[str, object]]:
+        with self.fake._lock:
+            published = list(self.fake.published)
+        out = []
+        for m in published:
+            topic, msg = m["topic"], m["msg"]
+            if topic == "/sayhi/listening":
+                out.append(("listen" if msg["data"] else "stop_listening", None))
+            elif topic == "/sayhi/led":
+                out.append(("led", "#{:02X}{:02X}{:02X}".format(
+                    *(round(msg[c] * 255) for c in "rgb"))))  # fmt: skip
+            elif topic in self.TOPICS:
+                out.append((self.TOPICS[topic], msg.get("data")))
+        return out
+
+    def refuse_say(self, refuse: bool = True) -> None:
+        (self.fake.refused.add if refuse else self.fake.refused.discard)("/tts/say")
+
+    def hang(self) -> None:
+        self.fake.hold()
+
+    def unhang(self) -> None:
+        self.fake.release()
+
+    def never_answer_connect(self) -> None:
+        self.fake.hold()
+
+    def drop(self) -> None:
+        self.fake.drop()
+
+    def restart(self) -> None:
+        self.fake.restart()
+
+    def close(self) -> None:
+        self.robot.close()
+        self.fake.close()
+
+
+RIGS = {"console": ConsoleRig, "furhat-remote": RemoteRig, "furhat-realtime": RealtimeRig,
+        "rosbridge": RosbridgeRig}  # fmt: skip
+LINKED = ["furhat-remote", "furhat-realtime", "rosbridge"]
 
 
 def _open(kind: str):
@@ -455,7 +519,7 @@ print(" ".join(kinds))
 @pytest.mark.parametrize("kind", list(RIGS))
 def test_each_adapter_works_imported_alone_in_a_fresh_interpreter(kind, tmp_path):
     fake = {"console": None, "furhat-remote": FakeRemoteFurhat,
-            "furhat-realtime": FakeRealtimeFurhat}[kind]  # fmt: skip
+            "furhat-realtime": FakeRealtimeFurhat, "rosbridge": FakeRosbridge}[kind]  # fmt: skip
     server = fake() if fake else None
     url = server.url if server else f"console:{tmp_path / 'nobody.txt'}"
     (tmp_path / "nobody.txt").write_text("# nobody speaks\n")

@@ -38,7 +38,8 @@ def run(
     split: str = typer.Option(None, help="With --replay: only this split (test, train or all)."),
     robot: str = typer.Option(
         _default("robot"),
-        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT].",
+        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT], "
+        "rosbridge://HOST[:PORT][?say=TOPIC&speech=TOPIC...] (docs/ros.md).",
     ),
     server: str = typer.Option(
         None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."

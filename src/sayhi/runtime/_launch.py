@@ -192,6 +192,8 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     loop = LiveLoop(source, station, robot, backend, features=features, presence=presence,
                     log=log, clock=clock, options=o.run, notice=notice)  # fmt: skip
     _script_the_visitors(loop, o)
+    if hasattr(robot, "on_record"):  # a robot that publishes the station's records (rosbridge)
+        loop.sinks.append(robot.on_record)
     return loop
 
 

@@ -111,6 +111,7 @@ ROBOT_KINDS = {
     "console": "sayhi.runtime._console",
     "furhat-remote": "sayhi.runtime._furhat_remote",
     "furhat-realtime": "sayhi.runtime._furhat_realtime",
+    "rosbridge": "sayhi.runtime._rosbridge",
 }
 
 
@@ -125,8 +126,8 @@ def open_robot(url: str, **options) -> Robot:
     scheme = "console" if url == "console" or url.startswith("console:") else urlsplit(url).scheme
     if scheme not in ROBOT_KINDS:
         raise ConfigError(
-            f"unknown robot {url!r}; use console, furhat-remote://HOST[:PORT] or "
-            "furhat-realtime://HOST[:PORT]"
+            f"unknown robot {url!r}; use console, furhat-remote://HOST[:PORT], "
+            "furhat-realtime://HOST[:PORT] or rosbridge://HOST[:PORT]"
         )
     module = importlib.import_module(ROBOT_KINDS[scheme])
     return module.open_url(url, **options)
