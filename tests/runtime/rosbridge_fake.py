@@ -40,6 +40,7 @@ class FakeRosbridge:
         self.hold_speech = False
         self.held = False
         self.down = False
+        self.fragment_size: int | None = None  # fragment every message sent (else as subscribed)
         self._subs: dict = {}  # websocket -> {topic: fragment_size or None}
         self._lock = threading.Lock()
         self._loop = asyncio.new_event_loop()
@@ -132,7 +133,8 @@ class FakeRosbridge:
         for ws, subs in list(self._subs.items()):
             if topic in subs:
                 text = json.dumps({"op": "publish", "topic": topic, "msg": msg})
-                for part in _fragments(text, subs[topic], f"{topic}:{time.monotonic_ns()}"):
+                size = subs[topic] or self.fragment_size
+                for part in _fragments(text, size, f"{topic}:{time.monotonic_ns()}"):
                     self._loop.create_task(ws.send(part))
 
     # ------------------------------------------------------------ the tests' side

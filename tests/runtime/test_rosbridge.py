@@ -1,6 +1,7 @@
 """`sayhi run --robot rosbridge://...`: decisions, engagement and greetings over rosbridge."""
 
 import json
+import time
 
 import pytest
 from rosbridge_fake import FakeRosbridge
@@ -62,3 +63,59 @@ def test_engagement_follows_the_decisions_and_the_session():
     assert engagement_level("session_end", {}) == ENGAGEMENT["DISENGAGED"]
     assert engagement_level("latency", {}) is None
     assert person_id("3d882420-c8f8-4687") == "s3d882420"
+
+
+def _compressed(rgb):
+    import base64
+
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    assert ok
+    return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"},
+            "format": "png", "data": base64.b64encode(buf.tobytes()).decode()}  # fmt: skip
+
+
+def _raw(rgb):
+    import base64
+
+    h, w = rgb.shape[:2]
+    return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}, "height": h,
+            "width": w, "encoding": "rgb8", "is_bigendian": 0, "step": 3 * w,
+            "data": base64.b64encode(rgb.tobytes()).decode()}  # fmt: skip
+
+
+@pytest.mark.parametrize(("topic", "encode"), [("/camera/image_raw/compressed", _compressed),
+                                                ("/camera/image_raw", _raw)])  # fmt: skip
+def test_a_ros_camera_topic_is_a_camera_in_fragments(bridge, topic, encode):
+    from runtime_helpers import CARPHONE
+
+    from sayhi.errors import VideoError
+    from sayhi.features.video import VideoReader
+    from sayhi.runtime.sources import CameraSource
+
+    with VideoReader(CARPHONE) as video:
+        frames = [rgb for k, _, rgb in video if k < 3]
+    bridge.fragment_size = 4000  # a frame is tens of kB: the bridge sends it in fragments
+    camera = CameraSource(f"{bridge.url}/{topic.lstrip('/')}")
+    camera.start()
+    deadline = time.monotonic() + 5
+    while topic not in bridge.subscribed() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    try:
+        for rgb in frames:
+            bridge.publish(topic, encode(rgb))
+            frame = camera.read()
+            assert (frame.rgb == rgb).all()
+        with pytest.raises(VideoError, match="gave no frame within"):
+            camera.read()
+    finally:
+        camera.close()
+
+
+def test_a_camera_without_a_bridge_is_one_clear_error():
+    from sayhi.errors import VideoError
+    from sayhi.runtime.sources import CameraSource
+
+    with pytest.raises(VideoError, match=r"could not be opened \(no rosbridge within 0.5 s\)"):
+        CameraSource("rosbridge://127.0.0.1:9/camera/image_raw", timeout_s=0.5)

@@ -37,7 +37,7 @@ from sayhi.errors import ConfigError, RobotError
 from sayhi.runtime._robot import RobotEvent
 from sayhi.runtime._ros_msgs import decision_fields, header
 
-__all__ = ["RosbridgeRobot", "open_url", "engagement_level", "ENGAGEMENT"]
+__all__ = ["RosbridgeRobot", "RosbridgeCamera", "open_url", "engagement_level", "ENGAGEMENT"]
 
 DEFAULT_PORT = 9090
 
@@ -137,7 +137,6 @@ class RosbridgeRobot:
         self._asked: float | None = None  # when the unanswered heartbeat was sent
         self._stop = threading.Event()
         self._watch: threading.Thread | None = None
-        self._fragments: dict[str, dict[int, str]] = {}
 
     # ------------------------------------------------------------ link
     def connect(self) -> None:
@@ -153,22 +152,20 @@ class RosbridgeRobot:
         self._start_watch()
 
     def _open(self):
-        import roslibpy
-
-        ros = roslibpy.Ros(self.host, self.port, transport="asyncio")
-        ready = threading.Event()
-        ros.on_ready(lambda *_: ready.set(), run_in_thread=False)
         deadline = time.monotonic() + self.timeout_s  # one deadline for opening and answering
         why = f"no answer within {self.timeout_s:g} s"
+        ros = None
         try:
             # the bridge handles a connection's messages in order: once it
             # answers the time, the advertisements and subscriptions are in place
-            ok = ready.wait(self.timeout_s)
-            ok = ok and self._setup(ros) and self._ask_time(ros, deadline - time.monotonic())
+            ros = _connect(self.host, self.port, self.timeout_s)
+            ok = ros is not None and self._setup(ros)
+            ok = ok and self._ask_time(ros, deadline - time.monotonic())
         except Exception as exc:  # roslibpy's own errors while opening
             ok, why = False, str(exc)
         if not ok:
-            _drop(ros)
+            if ros is not None:
+                _drop(ros)
             raise RobotError(f"rosbridge at {self.host}:{self.port} not reachable ({why})")
         return ros
 
@@ -185,18 +182,7 @@ class RosbridgeRobot:
         """Handlers, advertisements and subscriptions of a new connection; False if it is gone."""
         import roslibpy
 
-        proto_ready = threading.Event()
-
-        def handlers(proto):
-            # roslibpy leaves these two ops of the protocol unhandled ("status"
-            # is registered as None, which register_message_handlers refuses
-            # to replace), so they are set in its table directly
-            proto._message_handlers["status"] = self._on_status
-            proto._message_handlers["fragment"] = lambda m: self._on_fragment(proto, m)
-            proto_ready.set()
-
-        ros.factory.on_ready(handlers)
-        if not proto_ready.wait(self.timeout_s):
+        if not _install_handlers(ros, self._on_status, self.timeout_s):
             return False
         ros.on("close", lambda *_: self._down("the rosbridge connection closed", ros))
         for key in _OUT:
@@ -291,14 +277,6 @@ class RosbridgeRobot:
             if say is not None:
                 self._events.append(RobotEvent("say_failed", say[0],
                                                reason=str(message.get("msg", "refused"))))  # fmt: skip
-
-    def _on_fragment(self, proto, message) -> None:
-        """Reassemble a fragmented message (rosbridge's ``fragment`` op) and handle it."""
-        parts = self._fragments.setdefault(str(message["id"]), {})
-        parts[int(message["num"])] = str(message["data"])
-        if len(parts) == int(message["total"]):
-            del self._fragments[str(message["id"])]
-            proto.on_message("".join(parts[i] for i in range(len(parts))).encode("utf8"))
 
     def _on_speech(self, msg: dict) -> None:
         text = _speech_text(msg)
@@ -428,6 +406,47 @@ class RosbridgeRobot:
             }))  # fmt: skip
 
 
+def _install_handlers(ros, on_status, timeout_s: float) -> bool:
+    """Handle the protocol's ``status`` and ``fragment`` ops on a connection; False if gone.
+
+    roslibpy leaves both unhandled ("status" is registered as None, which
+    ``register_message_handlers`` refuses to replace), so they are set in
+    its table directly.
+    """
+    installed = threading.Event()
+
+    def install(proto):
+        fragments: dict[str, dict[int, str]] = {}
+        proto._message_handlers["status"] = on_status
+        proto._message_handlers["fragment"] = lambda m: _on_fragment(proto, fragments, m)
+        installed.set()
+
+    ros.factory.on_ready(install)
+    return installed.wait(timeout_s)
+
+
+def _on_fragment(proto, store: dict, message) -> None:
+    """Reassemble a fragmented message (``{op: fragment, id, data, num, total}``) and handle it."""
+    parts = store.setdefault(str(message["id"]), {})
+    parts[int(message["num"])] = str(message["data"])
+    if len(parts) == int(message["total"]):
+        del store[str(message["id"])]
+        proto.on_message("".join(parts[i] for i in range(len(parts))).encode("utf8"))
+
+
+def _connect(host: str, port: int, timeout_s: float):
+    """A roslibpy connection with the protocol's handlers, or None when not open within ``timeout_s``."""
+    import roslibpy
+
+    ros = roslibpy.Ros(host, port, transport="asyncio")
+    ready = threading.Event()
+    ros.on_ready(lambda *_: ready.set(), run_in_thread=False)
+    if ready.wait(timeout_s):
+        return ros
+    _drop(ros)
+    return None
+
+
 def _drop(ros) -> None:
     """Close a roslibpy connection without its reconnecting."""
     try:
@@ -446,3 +465,85 @@ def open_url(url: str, **options) -> RosbridgeRobot:
     query = {k: v[-1] for k, v in parse_qs(parts.query, keep_blank_values=True).items()}
     topics = {**options.pop("topics", {}), **query}
     return RosbridgeRobot(parts.hostname, parts.port or DEFAULT_PORT, topics=topics, **options)
+
+
+class RosbridgeCamera:
+    """Frames of a ROS camera topic over rosbridge; :meth:`read` gives the newest, as a camera.
+
+    ``rosbridge://HOST[:PORT]/camera/image_raw`` (``sensor_msgs/Image``) or
+    ``.../compressed`` (``sensor_msgs/CompressedImage``). Frames are stamped
+    with ``time.monotonic()`` when they arrive; each is served at most once.
+
+    Raises
+    ------
+    VideoError
+        If the bridge does not open within ``timeout_s``, or (from
+        :meth:`read`) no new frame comes in time or a frame does not decode.
+    """
+
+    def __init__(self, url: str, *, timeout_s: float = 2.0):
+        import roslibpy
+
+        from sayhi.errors import VideoError
+
+        parts = urlsplit(url)
+        self.source, self.topic = url, parts.path
+        if not parts.hostname or not parts.path.strip("/"):
+            raise VideoError(f"camera {url!r}: expected rosbridge://HOST[:PORT]/TOPIC")
+        compressed = parts.path.rstrip("/").endswith("/compressed")
+        self.msgtype = "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image"
+        self._cond = threading.Condition()
+        self._frame: tuple[float, dict] | None = None
+        self._served: float | None = None
+        self._ros = _connect(parts.hostname, parts.port or DEFAULT_PORT, timeout_s)
+        if self._ros is None or not _install_handlers(self._ros, lambda m: None, timeout_s):
+            raise VideoError(
+                f"camera {url!r} could not be opened (no rosbridge within {timeout_s:g} s)"
+            )
+        roslibpy.Topic(self._ros, self.topic, self.msgtype, queue_length=1).subscribe(
+            self._on_frame
+        )
+
+    def _on_frame(self, msg: dict) -> None:
+        with self._cond:
+            self._frame = (time.monotonic(), msg)
+            self._cond.notify_all()
+
+    def read(self, timeout_s: float = 1.0):
+        """The newest frame not served before, as ``(timestamp_s, rgb)``."""
+        from sayhi.errors import VideoError
+
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._frame is None or self._frame[0] == self._served:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise VideoError(f"camera {self.source!r} gave no frame within {timeout_s} s")
+                self._cond.wait(left)
+            t, msg = self._frame
+            self._served = t
+        return t, decode_image_json(msg, self.msgtype, self.source)
+
+    def close(self) -> None:
+        _drop(self._ros)
+
+
+def decode_image_json(msg: dict, msgtype: str, source: str = "camera"):
+    """A rosbridge JSON image message (``data`` in base64, as rosbridge sends uint8[]) as RGB."""
+    import base64
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from sayhi.errors import VideoError
+    from sayhi.features._rosbag import image_to_rgb
+
+    try:
+        data = msg["data"]
+        raw = base64.b64decode(data) if isinstance(data, str) else bytes(data)
+        fields = {**msg, "data": np.frombuffer(raw, dtype=np.uint8)}
+        return image_to_rgb(SimpleNamespace(**fields), msgtype)
+    except (KeyError, ValueError, TypeError) as exc:
+        raise VideoError(
+            f"camera {source!r}: a {msgtype} message could not be decoded ({exc})"
+        ) from exc

@@ -107,7 +107,7 @@ class _Paced:
 
 
 class CameraSource:
-    """A live camera (``--camera N``); always real time.
+    """A live camera (``--camera N``, or ``--camera rosbridge://HOST/TOPIC``); always real time.
 
     Raises
     ------
@@ -122,7 +122,12 @@ class CameraSource:
 
         self.name = f"camera {index}"
         self.timeout_s = timeout_s
-        self._reader = CameraReader(index)
+        if str(index).startswith("rosbridge://"):  # a ROS camera topic (docs/ros.md)
+            from sayhi.runtime._rosbridge import RosbridgeCamera
+
+            self._reader = RosbridgeCamera(str(index), timeout_s=timeout_s)
+        else:
+            self._reader = CameraReader(index)
 
     def start(self) -> None:
         self._t0 = time.monotonic()
