@@ -75,3 +75,13 @@ def test_bad_input_is_one_line_and_writes_nothing(replayed, tmp_path, capsys):
     (tmp_path / "b").mkdir()
     assert main(["dataset", "to-rosbag", str(replayed.log), "--out", str(tmp_path / "b")]) == 2
     assert "already exists; to-rosbag writes a new bag" in capsys.readouterr().err
+
+
+def test_docs_ros_shows_the_message_definitions_the_bags_carry():
+    from pathlib import Path
+
+    from sayhi.runtime._ros_msgs import MSG_DEFS
+
+    doc = (Path(__file__).parents[2] / "docs" / "ros.md").read_text(encoding="utf-8")
+    for name, text in MSG_DEFS.items():
+        assert f"`msg/{name.split('/')[-1]}.msg`:\n\n```\n{text}```" in doc
