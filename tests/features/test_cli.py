@@ -123,6 +123,7 @@ def test_extract_defaults_are_the_option_dataclasses_defaults():
         models=None, download=False, start=None, end=None, people=None, max_people=None,
         mirrored=None, interaction_area=None, max_multi_person=None, min_fully_visible=None,
         entrance_min_m=None, start_window=None, workers=None, scheduler=None, name=None,
+        topic=None,
     )  # fmt: skip
     assert _extract_options(check=False, **none) == BatchOptions()
     checked = _extract_options(check=True, **none)
@@ -130,6 +131,7 @@ def test_extract_defaults_are_the_option_dataclasses_defaults():
     given = _extract_options(check=True, **{**none, "people": "all", "max_multi_person": 0.2})
     assert given.video.people == "all" and given.checks.max_multi_person_fraction == 0.2
     assert given.video.extractor == ExtractorOptions()
+    assert _extract_options(check=False, **{**none, "topic": "/cam"}).video.topic == "/cam"
 
 
 def test_extract_people_all_on_the_command_line(tmp_path, two_people_clip):
