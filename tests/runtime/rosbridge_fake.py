@@ -92,8 +92,12 @@ class FakeRosbridge:
         op = m.get("op")
         with self._lock:
             self.ops.append(op)
-        if op == "advertise":
-            self.advertised[m["topic"]] = m["type"]
+        if op == "advertise":  # 3.2.1: a topic of another type is an error status
+            known = self.advertised.setdefault(m["topic"], m["type"])
+            if known != m["type"]:
+                await self._status(ws, m, f"topic {m['topic']} already has type {known}")
+        elif op == "unadvertise":
+            self.advertised.pop(m["topic"], None)
         elif op == "subscribe":
             self._subs[ws][m["topic"]] = m.get("fragment_size")
         elif op == "unsubscribe":
@@ -115,10 +119,9 @@ class FakeRosbridge:
 
     async def _publish_in(self, ws, m: dict) -> None:
         topic = m["topic"]
-        if topic in self.refused or topic not in self.advertised:
+        if topic in self.refused or topic not in self.advertised:  # 3.2.3: an error status
             why = "refused" if topic in self.refused else "not advertised"
-            await ws.send(json.dumps({"op": "status", "level": "error", "id": m.get("id"),
-                                      "msg": f"publish to {topic}: {why}"}))  # fmt: skip
+            await self._status(ws, m, f"publish to {topic}: {why}")
             return
         with self._lock:
             self.published.append(m)
@@ -128,6 +131,9 @@ class FakeRosbridge:
             )
         if topic == "/tts/stop":
             self._send_all("/tts/is_speaking", {"data": False})
+
+    async def _status(self, ws, m: dict, why: str) -> None:
+        await ws.send(json.dumps({"op": "status", "level": "error", "id": m.get("id"), "msg": why}))
 
     def _send_all(self, topic: str, msg: dict) -> None:
         for ws, subs in list(self._subs.items()):
