@@ -29,7 +29,9 @@ def _notice(line: str) -> None:
 @app.command("run")
 def run(
     model: Path = typer.Option(..., "--model", help="Model folder (sayhi train)."),
-    camera: str = typer.Option(None, help="Camera index (0) or stream URL."),
+    camera: str = typer.Option(
+        None, help="Camera index (0), stream URL, or rosbridge://HOST[:PORT]/TOPIC (a ROS camera)."
+    ),
     video: Path = typer.Option(None, help="A video file."),
     replay: Path = typer.Option(None, help="A dataset: its feature rows past the extractor."),
     interaction: list[str] = typer.Option(

@@ -152,13 +152,13 @@ class RosbridgeRobot:
         self._start_watch()
 
     def _open(self):
-        deadline = time.monotonic() + self.timeout_s  # one deadline for opening and answering
         why = f"no answer within {self.timeout_s:g} s"
         ros = None
         try:
-            # the bridge handles a connection's messages in order: once it
-            # answers the time, the advertisements and subscriptions are in place
-            ros = _connect(self.host, self.port, self.timeout_s)
+            # one deadline for opening and answering; the bridge handles a
+            # connection's messages in order: once it answers the time, the
+            # advertisements and subscriptions are in place
+            ros, deadline = _connect(self.host, self.port, self.timeout_s)
             ok = ros is not None and self._setup(ros)
             ok = ok and self._ask_time(ros, deadline - time.monotonic())
         except Exception as exc:  # roslibpy's own errors while opening
@@ -435,16 +435,21 @@ def _on_fragment(proto, store: dict, message) -> None:
 
 
 def _connect(host: str, port: int, timeout_s: float):
-    """A roslibpy connection with the protocol's handlers, or None when not open within ``timeout_s``."""
+    """``(connection, deadline)``: a roslibpy connection (None when not open within
+    ``timeout_s``) and the monotonic time ``timeout_s`` after the attempt began."""
     import roslibpy
 
+    # The first Ros of a process loads autobahn and starts roslibpy's loop
+    # (about 0.5 s here): the client's time, not the bridge's, so the
+    # deadline starts after it.
     ros = roslibpy.Ros(host, port, transport="asyncio")
+    deadline = time.monotonic() + timeout_s
     ready = threading.Event()
     ros.on_ready(lambda *_: ready.set(), run_in_thread=False)
     if ready.wait(timeout_s):
-        return ros
+        return ros, deadline
     _drop(ros)
-    return None
+    return None, deadline
 
 
 def _drop(ros) -> None:
@@ -495,7 +500,7 @@ class RosbridgeCamera:
         self._cond = threading.Condition()
         self._frame: tuple[float, dict] | None = None
         self._served: float | None = None
-        self._ros = _connect(parts.hostname, parts.port or DEFAULT_PORT, timeout_s)
+        self._ros, _ = _connect(parts.hostname, parts.port or DEFAULT_PORT, timeout_s)
         if self._ros is None or not _install_handlers(self._ros, lambda m: None, timeout_s):
             raise VideoError(
                 f"camera {url!r} could not be opened (no rosbridge within {timeout_s:g} s)"
