@@ -62,3 +62,20 @@ def test_a_topic_a_bag_lacks_is_one_line_naming_its_topics(tmp_path, lab, capsys
 def test_a_topic_for_videos_only_is_refused(tmp_path, clip, capsys):
     assert main(["extract", str(clip), "--out", str(tmp_path / "ds"), "--topic", "/x"]) == 2
     assert "--topic /x is for rosbags, and none of the inputs is one" in capsys.readouterr().err
+
+
+def test_annotations_of_a_bag_count_from_its_first_message(tmp_path, clip, capsys):
+    # the camera starts 0.5 s into the recording; extracted from 1.0 s; the annotation
+    # (bag time) says wait until 1.5 s, then listen: frames at 1.0..1.4 s wait, from 1.5 s listen
+    with VideoReader(clip) as video:
+        rows = [(t, rgb) for _, t, rgb in video][:75]
+    bag = write_bag(tmp_path / "visit3", [r for _, r in rows], [t + 0.5 for t, _ in rows],
+                    storage="mcap", extra_topics=[("/rosout_text", "up")])  # fmt: skip
+    out = tmp_path / "ds"
+    assert main(["extract", str(bag), "--out", str(out), "--start", "1.0"]) == 0
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "visit3.csv").write_text("start_s,end_s,label\n0,1.5,wait\n1.5,3.0,listen\n")
+    assert main(["labels", "apply", str(out), "-a", str(notes)]) == 0, capsys.readouterr()
+    inter = open_dataset(out).interaction("visit3")
+    assert list(inter.labels[:7]) == ["wait"] * 5 + ["listen"] * 2
