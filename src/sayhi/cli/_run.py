@@ -29,7 +29,9 @@ def _notice(line: str) -> None:
 @app.command("run")
 def run(
     model: Path = typer.Option(..., "--model", help="Model folder (sayhi train)."),
-    camera: str = typer.Option(None, help="Camera index (0) or stream URL."),
+    camera: str = typer.Option(
+        None, help="Camera index (0), stream URL, or rosbridge://HOST[:PORT]/TOPIC (a ROS camera)."
+    ),
     video: Path = typer.Option(None, help="A video file."),
     replay: Path = typer.Option(None, help="A dataset: its feature rows past the extractor."),
     interaction: list[str] = typer.Option(
@@ -38,7 +40,8 @@ def run(
     split: str = typer.Option(None, help="With --replay: only this split (test, train or all)."),
     robot: str = typer.Option(
         _default("robot"),
-        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT].",
+        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT], "
+        "rosbridge://HOST[:PORT][?say=TOPIC&speech=TOPIC...] (docs/ros.md).",
     ),
     server: str = typer.Option(
         None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."
