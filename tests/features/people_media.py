@@ -33,3 +33,54 @@ def two_people_frames(clip: Path, astronaut: Path, n: int = 15) -> list[np.ndarr
         right = cv2.resize(man[min(3 * k, len(man) - 1)], (391, 320))[:, 35:355]
         frames.append(np.ascontiguousarray(np.concatenate([left, right], axis=1)))
     return frames
+
+
+def person_cutout(rgb: np.ndarray) -> np.ndarray:
+    """The (H, W, 1) float mask of the person in a photo: MediaPipe's pose segmentation."""
+    import mediapipe as mp
+    from mediapipe.tasks.python import BaseOptions, vision
+
+    from sayhi.features import ModelPaths, find_model
+
+    path = str(find_model("pose", ModelPaths()).path)
+    opts = vision.PoseLandmarkerOptions(
+        base_options=BaseOptions(model_asset_path=path),
+        running_mode=vision.RunningMode.IMAGE,
+        output_segmentation_masks=True,
+    )
+    with vision.PoseLandmarker.create_from_options(opts) as landmarker:
+        found = landmarker.detect(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb))
+    mask = np.asarray(found.segmentation_masks[0].numpy_view(), dtype=np.float32)
+    return mask.reshape(rgb.shape[0], rgb.shape[1], 1)
+
+
+#: Where the crossing clip's people and hands are (pixels of its 640x480 frames, at
+#: offset ``dx`` 0; the astronaut's x moves with ``dx``). Read off the frames drawn
+#: once with the expected owners. From -30: at -40, as a first frame, the pose
+#: model does not find Messi at all, so no arm competes with hers for his hand.
+CROSSING_SHIFTS = tuple(range(-30, 41, 10))
+
+
+def crossing_frames(astronaut: Path, shifts=CROSSING_SHIFTS) -> list[np.ndarray]:
+    """Messi's outstretched left arm crossing in front of the astronaut, 640x480.
+
+    OpenCV's ``messi5.jpg`` (opencv-doc) scaled to 640 wide and letterboxed,
+    with scikit-image's astronaut photo pasted behind him (240x240, top-left
+    at ``(300 + dx, 80)``) and Messi cut out by MediaPipe's pose segmentation
+    and pasted back on top: his left hand lies on her chest. One frame per
+    of ``shifts`` (by default she moves 10 px a frame behind his arm).
+    """
+    import cv2
+
+    from sayhi.features.video import read_image
+
+    photo = cv2.resize(read_image(OPENCV_SAMPLES / "messi5.jpg"), (640, 400))
+    mask = np.pad(person_cutout(photo), ((40, 40), (0, 0), (0, 0)))
+    front = cv2.copyMakeBorder(photo, 40, 40, 0, 0, cv2.BORDER_REFLECT)
+    her = cv2.resize(read_image(astronaut), (240, 240))
+    frames = []
+    for dx in shifts:
+        back = front.copy()
+        back[80:320, 300 + dx : 540 + dx] = her
+        frames.append((mask * front + (1 - mask) * back).astype(np.uint8))
+    return frames

@@ -5,7 +5,14 @@ import pytest
 
 from sayhi.errors import ConfigError
 from sayhi.features import Box, PeopleOptions, PersonTracker, choose_person, summarise_tracks
-from sayhi.features._people import Crop, face_crop, hand_crop, pick_hand, pose_box
+from sayhi.features._people import (
+    Crop,
+    assign_hands,
+    face_crop,
+    hand_crop,
+    merge_hands,
+    pose_box,
+)
 
 
 def _body(cx, scale=0.3, vis=0.9):
@@ -53,15 +60,45 @@ def test_face_and_hand_crops_sit_on_the_body_and_need_a_visible_wrist():
     assert hand_crop(off, "left", w, h, 0.5, 224) is None
 
 
+def _hand_at(x: float, y: float, dy: float = 0.05) -> np.ndarray:
+    """A hand whose wrist is at (x, y), pointing down (along the forearm) by ``dy``."""
+    t = np.linspace(0, 1, 21)[:, None]
+    return np.hstack([np.full((21, 1), x), y + dy * t, np.zeros((21, 1))]).astype(np.float32)
+
+
 def test_a_hand_belongs_to_the_wrist_it_is_at_not_to_its_label():
     body = _body(0.5)
     w, h = 640, 480
-    crop = hand_crop(body, "left", w, h, 0.5, 224)
-    at_left = np.tile([body[15, 0], body[15, 1] + 0.01, 0.0], (21, 1))
-    at_right = np.tile([body[16, 0], body[16, 1], 0.0], (21, 1))
-    assert pick_hand([at_right, at_left], body, "left", crop, w, h) is at_left
-    # the right hand wandering into the left wrist's crop is not taken as the left
-    assert pick_hand([at_right], body, "left", crop, w, h) is None
+    at_left = _hand_at(body[15, 0], body[15, 1] + 0.01)
+    at_right = _hand_at(body[16, 0], body[16, 1])
+    hands = merge_hands([(0, "left", at_right), (0, "left", at_left)], w, h, 0.3)
+    given = assign_hands(hands, [body], w, h, 0.5)
+    assert given.hands[(0, "left")] is at_left and given.hands[(0, "right")] is at_right
+
+
+def test_one_hand_found_in_both_wrists_crops_is_stored_once():
+    body = _body(0.5)
+    w, h = 640, 480
+    hand = _hand_at(body[15, 0], body[15, 1])
+    same = hand + np.float32(0.002)  # the same hand, found again in the right wrist's crop
+    hands = merge_hands([(0, "left", hand), (0, "right", same)], w, h, 0.3)
+    assert len(hands) == 1
+    given = assign_hands(hands, [body], w, h, 0.5)
+    assert list(given.hands) == [(0, "left")]
+
+
+def test_a_hand_two_peoples_wrists_claim_equally_goes_to_nobody():
+    w, h = 640, 480
+    a, b = _body(0.4), _body(0.6)
+    b[16, :2] = a[15, :2]  # b's right wrist drawn onto a's left wrist
+    b[14, :2] = a[13, :2]
+    hand = _hand_at(*a[15, :2])
+    both = merge_hands([(0, "left", hand), (1, "right", hand.copy())], w, h, 0.3)
+    given = assign_hands(both, [a, b], w, h, 0.5)
+    assert given.hands == {} and given.n_ambiguous == 1
+    b[16, 3] = b[14, 3] = 0.1  # b's arm not in view: a's again
+    given = assign_hands(both, [a, b], w, h, 0.5)
+    assert list(given.hands) == [(0, "left")] and given.n_ambiguous == 0
 
 
 def test_tracker_keeps_ids_while_people_move_and_cross_and_gives_newcomers_new_ids():

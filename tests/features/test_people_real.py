@@ -144,3 +144,78 @@ def test_nearest_mode_keeps_the_row_on_one_person_and_landmarks_only_them(clip, 
         me = ff.person(pid)
         assert me.landmarked and me.box.center[0] > 0.5  # the carphone man, the nearer one
         assert all(not p.landmarked for p in ff.people if p.person_id != pid)
+
+
+def _crossing_spec():
+    import json
+    from pathlib import Path
+
+    return json.loads((Path(__file__).parent / "crossing_owners.json").read_text())
+
+
+def _at(item: dict, dx: int) -> np.ndarray:
+    x, y = item["xy"]
+    return np.array([x + (dx if item["moves"] else 0), y], dtype=float)
+
+
+def _need_messi():
+    from people_media import OPENCV_SAMPLES
+
+    if not (OPENCV_SAMPLES / "messi5.jpg").is_file():
+        pytest.skip("Debian's opencv-doc is not installed (messi5.jpg)")
+
+
+def test_a_hand_two_arms_claim_goes_to_nobody_and_is_counted(astronaut):
+    """Her pose folds an arm onto his sleeve: his hand is not hers (it was her right hand)."""
+    from people_media import crossing_frames
+
+    _need_messi()
+    (rgb,) = crossing_frames(astronaut, shifts=(-40,))
+    f = extract_image(rgb)
+    assert f.n_people == 2
+    spec = _crossing_spec()
+    crossing = np.array(spec["hands"][0]["xy"], dtype=float)  # his left hand, on her chest
+    for p in f.people:
+        for sl, on in ((LEFT_HAND_SLICE, p.detected[2]), (RIGHT_HAND_SLICE, p.detected[3])):
+            if on:
+                wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
+                assert np.linalg.norm(wrist - crossing) > 40, (p.person_id, wrist)
+    assert f.n_ambiguous_hands == 1
+
+
+def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut):
+    """Messi's arm crosses in front of the astronaut; her pose reaches for his hand."""
+    from people_media import CROSSING_SHIFTS, crossing_frames
+
+    from sayhi.features import FeatureExtractor
+
+    _need_messi()
+    spec = _crossing_spec()
+    scale = np.array([640, 480])
+    placed, found = 0, 0
+    with FeatureExtractor() as ex:
+        for k, (rgb, dx) in enumerate(
+            zip(crossing_frames(astronaut), CROSSING_SHIFTS, strict=True)
+        ):
+            ff = ex.process(rgb, k / 10)
+            found += ff.n_people == 2  # both bodies compete for the hands
+            for p in ff.people:
+                nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * scale
+                owner = min(
+                    spec["faces"], key=lambda n: np.linalg.norm(_at(spec["faces"][n], dx) - nose)
+                )
+                wrists = {}
+                for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
+                                     ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
+                    if not on:
+                        continue
+                    wrist = p.features[sl].reshape(21, 3)[0, :2] * scale
+                    wrists[side] = wrist
+                    hand = min(spec["hands"], key=lambda h: np.linalg.norm(_at(h, dx) - wrist))
+                    assert np.linalg.norm(_at(hand, dx) - wrist) < 40, (k, owner, side, wrist)
+                    assert (hand["owner"], hand["side"]) == (owner, side), (k, owner, side, wrist)
+                    placed += 1
+                if len(wrists) == 2:  # one hand is never stored as both
+                    assert np.linalg.norm(wrists["left"] - wrists["right"]) > 40, k
+    assert found >= len(CROSSING_SHIFTS) // 2
+    assert placed >= 3  # his far (right) hand at least

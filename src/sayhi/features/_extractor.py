@@ -29,7 +29,7 @@ import contextlib
 import os
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -37,12 +37,14 @@ from sayhi.errors import ConfigError, VideoError
 from sayhi.features._people import (
     Box,
     Crop,
+    HandOptions,
     PersonTracker,
+    assign_hands,
     body_crop_from_face,
     face_crop,
     face_crop_from_box,
     hand_crop,
-    pick_hand,
+    merge_hands,
     pose_box,
 )
 from sayhi.features._row import PersonLandmarks, build_row
@@ -109,6 +111,12 @@ class ExtractorOptions:
         previous frame are followed by their landmarkers.
     max_missed : int
         Frames a person may go unseen and keep the id.
+    num_poses : int
+        Bodies the PoseLandmarker looks for on the whole frame (2: a second
+        person close enough to reach across the first is found by their
+        body, so both arms compete for the hands between them).
+    hands : HandOptions
+        How hands found in the wrists' crops are given to people's arms.
     """
 
     models: ModelPaths = field(default_factory=ModelPaths)
@@ -126,9 +134,18 @@ class ExtractorOptions:
     min_new_face_confidence: float = 0.6
     scan_every: int = 5
     max_missed: int = 10
+    num_poses: int = 2
+    hands: HandOptions = field(default_factory=HandOptions)
 
     def __post_init__(self):
-        for name in ("max_people", "face_crop_px", "hand_crop_px", "body_crop_px", "scan_every"):
+        for name in (
+            "max_people",
+            "num_poses",
+            "face_crop_px",
+            "hand_crop_px",
+            "body_crop_px",
+            "scan_every",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
@@ -195,6 +212,9 @@ class FrameFeatures:
         nearest (lowest distance proxy; with ``people="nearest"`` the last
         frame's person stays until someone else is 25 % nearer); None when
         nobody is there.
+    n_ambiguous_hands : int
+        Hands found but given to nobody: two people's arms claimed them
+        about equally (:func:`~sayhi.features._people.assign_hands`).
     """
 
     timestamp_s: float
@@ -204,6 +224,7 @@ class FrameFeatures:
     timings_ms: dict
     people: tuple = ()
     person_id: int | None = None
+    n_ambiguous_hands: int = 0
 
     @property
     def any_detected(self) -> bool:
@@ -333,6 +354,8 @@ class FeatureExtractor:
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
+        # poses of the last frame by person id: an absent body still competes for hands
+        self._last_poses: dict[int, np.ndarray] = {}
         try:
             with _native_logs_silenced():
                 self._open()
@@ -346,7 +369,8 @@ class FeatureExtractor:
         from mediapipe.tasks.python import vision
 
         self._mp, self._vision = mp, vision
-        self._tasks["pose"] = self._make("pose", num=1, video=self.mode == "video")
+        o = self.options
+        self._tasks["pose"] = self._make("pose", num=o.num_poses, video=self.mode == "video")
         self._slots.append(self._make_slot())
         if self.options.find_faces:
             self._tasks["scan"] = self._make_face_detector()
@@ -407,8 +431,9 @@ class FeatureExtractor:
 
     def _make_slot(self) -> _Slot:
         video = self.mode == "video"
-        return _Slot(self._make("face", video=video), self._make("hand", video=video),
-                     self._make("hand", video=video))  # fmt: skip
+        # two hands a crop: the arm's own and another's reaching into it both compete
+        return _Slot(self._make("face", video=video), self._make("hand", num=2, video=video),
+                     self._make("hand", num=2, video=video))  # fmt: skip
 
     def _slot_for(self, person_id: int, live: set[int]) -> _Slot:
         for slot in self._slots:
@@ -516,8 +541,8 @@ class FeatureExtractor:
         ids = self._tracker.update([p["box"] for p in people])
         chosen = self._row_person(people, ids, follow)
         live = set(ids)
-        out, faces_seen = [], []
-        for person, pid in zip(people, ids, strict=True):
+        found_parts, found_hands = [], []
+        for k, (person, pid) in enumerate(zip(people, ids, strict=True)):
             parts = PersonLandmarks(pose=person["pose"])
             landmark = o.people == "all" or pid == chosen
             if landmark:
@@ -526,7 +551,18 @@ class FeatureExtractor:
                     lap("body")
                     continue  # the body of someone else (a second face box on one person)
                 lap("body")
-                parts = self._face_and_hands(slot, rgb, person, ms, video, lap)
+                parts = self._face(slot, rgb, person, ms, video)
+                lap("face")
+                found_hands += self._hands_in_crops(k, slot, rgb, person["pose"], ms, video)
+                lap("hand")
+            found_parts.append((k, pid, landmark, parts))
+        given = self._assign_hands(found_hands, people, ids, w, h)
+        lap("hand")
+        out, faces_seen = [], []
+        for k, pid, landmark, parts in found_parts:
+            person = people[k]
+            parts = replace(parts, left_hand=given.hands.get((k, "left")),
+                            right_hand=given.hands.get((k, "right")))  # fmt: skip
             row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
             if landmark and not detected.any():
                 continue  # a face detection that neither a body nor a face mesh confirms
@@ -543,7 +579,30 @@ class FeatureExtractor:
         me = next((p for p in out if p.person_id == chosen), None)
         row = me.features if me is not None else np.zeros(N_FEATURES, dtype=np.float32)
         detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
-        return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen)
+        return FrameFeatures(
+            t, row, detected, len(out), timings, tuple(out), chosen, given.n_ambiguous
+        )
+
+    def _assign_hands(self, found: list, people: list, ids: list[int], w: int, h: int):
+        """Every hand found to the arm it continues, over everyone in view.
+
+        The people seen in the last frame but missed in this one compete too,
+        with their last pose (a body the pose model loses for a frame still
+        reaches across the others): a hand they claim is left out, counted.
+        """
+        o = self.options
+        poses = [p["pose"] for p in people]
+        absent = [pose for pid, pose in self._last_poses.items() if pid not in ids]
+        given = assign_hands(
+            merge_hands(found, w, h, o.hands.same_hand_frac),
+            poses + absent, w, h, o.visibility_threshold, o.hands,
+        )  # fmt: skip
+        theirs = [key for key in given.hands if key[0] >= len(people)]
+        self._last_poses = {pid: p["pose"] for p, pid in zip(people, ids, strict=True)
+                            if p["pose"] is not None}  # fmt: skip
+        for key in theirs:
+            del given.hands[key]
+        return replace(given, n_ambiguous=given.n_ambiguous + len(theirs))
 
     def _row_person(self, people: list, ids: list[int], follow: int | None) -> int | None:
         """The person whose face and hands are landmarked in ``"nearest"`` mode."""
@@ -615,7 +674,8 @@ class FeatureExtractor:
             return True
         return True
 
-    def _face_and_hands(self, slot: _Slot, rgb, person: dict, ms: int, video: bool, lap):
+    def _face(self, slot: _Slot, rgb, person: dict, ms: int, video: bool) -> PersonLandmarks:
+        """The person's pose, and their face mesh from the crop around their head."""
         o = self.options
         h, w = rgb.shape[:2]
         pose = person["pose"]
@@ -632,18 +692,28 @@ class FeatureExtractor:
                 if _centred(mesh, crop, w, h):
                     face = mesh
                     blend = _blendshapes(found.face_blendshapes[0])
-        lap("face")
-        hands = {"left": None, "right": None}
-        if pose is not None:
-            for side in ("left", "right"):
-                hc = hand_crop(pose, side, w, h, o.visibility_threshold, o.hand_crop_px)
-                if hc is None:
-                    continue
-                found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
-                pts = [hc.to_frame(_points(lm), w, h) for lm in found.hand_landmarks]
-                hands[side] = pick_hand(pts, pose, side, hc, w, h)
-        lap("hand")
-        return PersonLandmarks(pose, face, blend, hands["left"], hands["right"])
+        return PersonLandmarks(pose, face, blend)
+
+    def _hands_in_crops(self, k: int, slot: _Slot, rgb, pose, ms: int, video: bool) -> list:
+        """(person index, side, hand points) of every hand found in the crops at k's wrists.
+
+        Whose hand each is, is decided later, over everyone
+        (:func:`~sayhi.features._people.assign_hands`).
+        """
+        if pose is None:
+            return []
+        o = self.options
+        h, w = rgb.shape[:2]
+        found_hands = []
+        for side in ("left", "right"):
+            hc = hand_crop(pose, side, w, h, o.visibility_threshold, o.hand_crop_px)
+            if hc is None:
+                continue
+            found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
+            found_hands += [
+                (k, side, hc.to_frame(_points(lm), w, h)) for lm in found.hand_landmarks
+            ]
+        return found_hands
 
 
 def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:

@@ -38,12 +38,17 @@ from sayhi.errors import ConfigError
 __all__ = [
     "Box",
     "Crop",
+    "HandAssignment",
+    "HandDetection",
+    "HandOptions",
     "PersonTracker",
     "PeopleOptions",
     "TrackSummary",
+    "assign_hands",
     "choose_person",
     "face_crop",
     "hand_crop",
+    "merge_hands",
     "body_crop_from_face",
     "pose_box",
     "summarise_tracks",
@@ -236,24 +241,208 @@ def hand_crop(
     return Crop(float(centre[0]), float(centre[1]), max(sizes), size)
 
 
-def pick_hand(
-    hands: list[np.ndarray], pose: np.ndarray, side: str, crop: Crop, width: int, height: int
-) -> np.ndarray | None:
-    """Of the hands found in a wrist's crop (frame coordinates), the one at that wrist.
+#: Hand landmarks: wrist, and the knuckle of the middle finger (the hand's axis).
+HAND_WRIST, HAND_MIDDLE_MCP = 0, 9
+#: BlazePose shoulders by side.
+SHOULDER = {"left": L_SHOULDER, "right": R_SHOULDER}
 
-    A hand belongs to the side whose pose wrist its own wrist (point 0) is
-    nearest; it must be within half a crop of it.
+
+@dataclass(frozen=True)
+class HandOptions:
+    """How detected hands are given to people's wrists (:func:`assign_hands`).
+
+    Parameters
+    ----------
+    max_wrist_forearms : float
+        A hand's wrist must lie within this many forearm lengths of a pose
+        wrist to be that arm's (half the hand crop: 0.6).
+    min_alignment : float
+        Least cosine between the forearm (elbow to wrist) and the hand
+        (wrist to middle knuckle): a hand continues its forearm.
+    other_crop_cost : float
+        Added to the cost of an arm whose own crop did not find the hand.
+    ambiguity_margin : float
+        A hand whose best arm and best arm of another person cost within
+        this of each other is left out (counted as ambiguous).
+    same_hand_frac : float
+        Two detections are one hand when their landmarks lie within this
+        fraction of the hand's size of each other (the same hand found in
+        two crops).
+    max_reach : float
+        An arm whose elbow (not its wrist) is in view reaches a hand whose
+        wrist lies within this many upper-arm lengths of the elbow: it can
+        claim no hand, but it makes a hand it reaches as well as another
+        arm does ambiguous (a pose that put its wrist on someone else's
+        sleeve is not believed).
     """
-    wrist = ARM[side][0]
-    other = ARM["right" if side == "left" else "left"][0]
+
+    max_wrist_forearms: float = 0.6
+    min_alignment: float = -0.2
+    other_crop_cost: float = 0.25
+    ambiguity_margin: float = 0.15
+    same_hand_frac: float = 0.3
+    max_reach: float = 1.5
+
+
+@dataclass(frozen=True)
+class HandDetection:
+    """A hand found in the crop of ``person`` (an index) around their ``side`` wrist.
+
+    ``points`` are (21, 3) frame-normalised landmarks; ``crops`` every
+    (person, side) crop the same hand was found in.
+    """
+
+    points: np.ndarray
+    crops: frozenset
+
+
+@dataclass(frozen=True)
+class HandAssignment:
+    """Which hand went where: ``hands[(person, side)]`` and the hands left out."""
+
+    hands: dict
+    n_ambiguous: int
+
+
+def merge_hands(found: list[tuple[int, str, np.ndarray]], width: int, height: int,
+                frac: float) -> list[HandDetection]:  # fmt: skip
+    """One detection per physical hand from (person, side, points) found in crops."""
     scale = np.array([width, height], dtype=np.float64)
-    best, best_d = None, crop.side / 2
-    for h in hands:
-        d_own = float(np.linalg.norm((h[0, :2] - pose[wrist, :2]) * scale))
-        d_other = float(np.linalg.norm((h[0, :2] - pose[other, :2]) * scale))
-        if d_own <= best_d and d_own <= d_other:
-            best, best_d = h, d_own
-    return best
+    merged: list[tuple[np.ndarray, set]] = []
+    for person, side, pts in found:
+        px = pts[:, :2] * scale
+        size = max(float(np.linalg.norm(px[HAND_MIDDLE_MCP] - px[HAND_WRIST])), 1.0)
+        for other, crops in merged:
+            gap = float(np.linalg.norm(other[:, :2] * scale - px, axis=1).mean())
+            if gap <= frac * size:
+                crops.add((person, side))
+                break
+        else:
+            merged.append((pts, {(person, side)}))
+    return [HandDetection(p, frozenset(c)) for p, c in merged]
+
+
+def _arm_cost(hand: HandDetection, pose: np.ndarray, person: int, side: str, width: int,
+              height: int, thr: float, o: HandOptions) -> float | None:  # fmt: skip
+    """How well a hand continues one arm (lower is better), None if it cannot be that arm's."""
+    wrist, elbow, _, _ = ARM[side]
+    if len(_visible(pose, [wrist], thr)) == 0:
+        return None
+    scale = np.array([width, height], dtype=np.float64)
+    w_px, h_px = pose[wrist, :2] * scale, hand.points[:, :2] * scale
+    hand_axis = h_px[HAND_MIDDLE_MCP] - h_px[HAND_WRIST]
+    hand_len = max(float(np.linalg.norm(hand_axis)), 1.0)
+    forearm = None
+    if pose[elbow, 3] >= thr * 0.5:
+        forearm = w_px - pose[elbow, :2] * scale
+    elif pose[SHOULDER[side], 3] >= thr * 0.5:
+        forearm = 0.5 * (w_px - pose[SHOULDER[side], :2] * scale)
+    length = float(np.linalg.norm(forearm)) if forearm is not None else 0.0
+    length = max(length, 1.4 * hand_len)  # a forearm is about 1.4 palms (wrist to knuckle)
+    gap = float(np.linalg.norm(h_px[HAND_WRIST] - w_px)) / length
+    if gap > o.max_wrist_forearms:
+        return None
+    bend = 0.0
+    if forearm is not None and np.linalg.norm(forearm) > 1.0:
+        cos = float(forearm @ hand_axis) / (np.linalg.norm(forearm) * hand_len)
+        if cos < o.min_alignment:
+            return None
+        bend = 0.5 * (1.0 - cos)
+    crop = 0.0 if (person, side) in hand.crops else o.other_crop_cost
+    return gap + bend + crop
+
+
+def _reach_cost(hand: HandDetection, pose: np.ndarray, side: str, width: int, height: int,
+                thr: float, o: HandOptions) -> float | None:  # fmt: skip
+    """How well an arm could reach a hand from its elbow (shoulder to elbow continued)."""
+    _, elbow, _, _ = ARM[side]
+    shoulder = SHOULDER[side]
+    if len(_visible(pose, [elbow, shoulder], thr)) < 2:
+        return None
+    scale = np.array([width, height], dtype=np.float64)
+    e_px, s_px = pose[elbow, :2] * scale, pose[shoulder, :2] * scale
+    upper = max(float(np.linalg.norm(e_px - s_px)), 1.0)
+    reach = float(np.linalg.norm(hand.points[HAND_WRIST, :2] * scale - e_px)) / upper
+    if reach > o.max_reach:
+        return None
+    return o.other_crop_cost + 0.5 * abs(reach - 1.0)
+
+
+def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: float,
+              o: HandOptions) -> list[tuple[float, bool, int, str]]:  # fmt: skip
+    """Every arm that could be a hand's: (cost, can receive it, person, side), cheapest first."""
+    arms = []
+    for person, pose in enumerate(poses):
+        if pose is None:
+            continue
+        for side in ("left", "right"):
+            cost = _arm_cost(hand, pose, person, side, width, height, thr, o)
+            if cost is not None:
+                arms.append((cost, True, person, side))
+                continue
+            reach = _reach_cost(hand, pose, side, width, height, thr, o)
+            if reach is not None:
+                arms.append((reach, False, person, side))
+    return sorted(arms, key=lambda a: a[0])
+
+
+def assign_hands(
+    hands: list[HandDetection],
+    poses: list[np.ndarray | None],
+    width: int,
+    height: int,
+    thr: float,
+    options: HandOptions = HandOptions(),
+) -> HandAssignment:
+    """Give each hand to the arm it continues; at most one arm a hand, one hand an arm.
+
+    Every visible wrist of every person competes for every hand: its cost is
+    the wrist gap in forearm lengths, the bend from the forearm's direction
+    to the hand's and whether the arm's own crop found it; an arm whose
+    wrist is not in view competes by its reach from the elbow, and can only
+    make a hand ambiguous. A hand that two people's arms claim about equally
+    (within ``ambiguity_margin``), or that an arm without a wrist in view
+    claims best, goes to nobody and is counted; the rest are matched
+    greedily, cheapest first, one hand an arm.
+
+    Parameters
+    ----------
+    hands : list of HandDetection
+        From :func:`merge_hands` (one per physical hand).
+    poses : list of ndarray (33, 4) or None
+        Each person's pose (index = the person of ``HandDetection.crops``).
+    width, height : int
+        Frame size in pixels (distances are measured in pixels).
+    thr : float
+        Visibility threshold of a wrist in view.
+    options : HandOptions
+
+    Returns
+    -------
+    HandAssignment
+        ``hands[(person, side)]`` is an (21, 3) array.
+    """
+    costs = []  # (cost, hand, person, side)
+    n_ambiguous = 0
+    for k, hand in enumerate(hands):
+        arms = _arms_for(hand, poses, width, height, thr, options)
+        if not arms:
+            continue
+        best = arms[0]
+        rival = next((a for a in arms if a[2] != best[2]), None)
+        if not best[1] or (rival is not None and rival[0] - best[0] < options.ambiguity_margin):
+            n_ambiguous += 1
+            continue
+        costs.extend((c, k, person, side) for c, ok, person, side in arms
+                     if ok and person == best[2])  # fmt: skip
+    out: dict = {}
+    taken: set[int] = set()
+    for _, k, person, side in sorted(costs, key=lambda a: a[0]):
+        if k in taken or (person, side) in out:
+            continue
+        taken.add(k)
+        out[(person, side)] = hands[k].points
+    return HandAssignment(out, n_ambiguous)
 
 
 # tracking ------------------------------------------------------------------------------
