@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 import pytest
 
-from sayhi.data import open_dataset
+from sayhi.data import DatasetInfo, DatasetWriter, open_dataset
 from sayhi.errors import ConfigError, DatasetError
 from sayhi.features import CheckOptions
 from sayhi.features._batch import BatchEvents, BatchOptions, assign_ids, extract_batch
@@ -96,7 +96,19 @@ def test_failing_checks_reject_a_video_with_reasons(tmp_path, videos):
     assert "fully_visible" in v.message and "entrance_at_start" in v.message
     assert "single_user" not in v.message
     assert {c.name: c.passed for c in v.checks}["single_user"]
-    assert open_dataset(tmp_path / "ds", require_labels=False).ids == []
+    assert not (tmp_path / "ds").exists()  # a new folder that got nothing is not left behind
+
+
+def test_a_failed_run_leaves_a_new_folder_absent_and_an_existing_one_as_it_was(tmp_path):
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video")
+    report = extract_batch([bad], tmp_path / "new")
+    assert report.videos[0].status == "failed" and not (tmp_path / "new").exists()
+    old = tmp_path / "old"
+    DatasetWriter(old, DatasetInfo(name="x", description="made before"))  # an empty dataset
+    before = sorted((p.name, p.read_bytes()) for p in old.rglob("*") if p.is_file())
+    assert extract_batch([bad], old).videos[0].status == "failed"
+    assert sorted((p.name, p.read_bytes()) for p in old.rglob("*") if p.is_file()) == before
 
 
 def test_resuming_into_a_folder_that_is_not_a_dataset(tmp_path, videos):

@@ -49,6 +49,7 @@ def test_the_man_is_found_with_plausible_values(clip_extraction):
     assert r.ms_per_frame["total"] > 0 and set(r.ms_per_frame) == {
         "pose",
         "scan",
+        "people",
         "body",
         "face",
         "hand",

@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import queue as queue_mod
 import re
+import shutil
 import time
 import uuid
 from collections import Counter
@@ -217,6 +218,10 @@ def extract_batch(
     -------
     BatchReport
 
+    A new ``out`` into which nothing was written (every video failed or was
+    rejected, or the run was interrupted first) is removed again; an
+    existing one is left as it was.
+
     Raises
     ------
     DatasetError
@@ -228,8 +233,22 @@ def extract_batch(
     paths = [Path(p) for p in inputs]
     ids = assign_ids(paths)
     existing = _existing_sources(out)
+    created = not out.exists()
     writer = DatasetWriter(out, DatasetInfo(name=options.name, description="sayhi extract"))
     _remove_stale_temporaries(out)
+    try:
+        reports = _run_batch(paths, ids, out, existing, writer, options, labeler, events)
+    finally:
+        if created and not writer.rows:
+            shutil.rmtree(out, ignore_errors=True)  # a new --out that got nothing: leave none
+    return BatchReport(out, tuple(reports[i] for i in range(len(paths))), time.perf_counter() - t0)
+
+
+def _run_batch(
+    paths: list[Path], ids: list[str], out: Path, existing: dict, writer: DatasetWriter,
+    options: BatchOptions, labeler, events: BatchEvents,
+) -> dict[int, VideoReport]:  # fmt: skip
+    """Skip what is there, extract the rest: the report of each input, by index."""
 
     reports: dict[int, VideoReport] = {}
     todo = []
@@ -261,7 +280,7 @@ def extract_batch(
 
     runner = _run_dask if options.scheduler else (_run_pool if options.workers > 1 else _run_here)
     runner([(i, paths[i], ids[i]) for i in todo], options, labeler, events, finish)
-    return BatchReport(out, tuple(reports[i] for i in range(len(paths))), time.perf_counter() - t0)
+    return reports
 
 
 def _write(
@@ -283,7 +302,7 @@ def _write(
         if split:  # each interaction is one person: single_user is what splitting answers
             checks = replace(checks, enabled=tuple(c for c in checks.enabled if c != "single_user"))
         for inter in result.interactions:
-            verdicts = tuple(run_checks(inter.features, inter.detected, result.n_people, checks))
+            verdicts = tuple(run_checks(inter.features, inter.detected, result.n_seen, checks))
             failed = [c for c in verdicts if not c.passed]
             if failed:
                 why = "; ".join(f"{c.name}: {c.reason}" for c in failed)

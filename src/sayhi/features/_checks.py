@@ -95,7 +95,8 @@ def _single_user(n_people: np.ndarray, o: CheckOptions) -> CheckResult:
     frac = len(multi) / len(n_people) if len(n_people) else 0.0
     ok = frac <= o.max_multi_person_fraction
     reason = (
-        f"{frac:.0%} of frames show more than one tracked person "
+        f"{frac:.0%} of frames show more than one person (tracked, or seen by the pose "
+        "model, the face scan or the person detector) "
         f"({'≤' if ok else '>'} {o.max_multi_person_fraction:.0%} allowed)"
     )
     if len(multi):
@@ -154,7 +155,7 @@ def run_checks(
     features : ndarray (N, 1714)
     detected : ndarray (N, 4), bool
     n_people : ndarray (N,), int
-        People tracked in each frame (``VideoExtraction.n_people``).
+        People seen in each frame by any detector (``VideoExtraction.n_seen``).
     options : CheckOptions
 
     Returns

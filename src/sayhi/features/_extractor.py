@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from sayhi.errors import ConfigError, VideoError
+from sayhi.features._detector import DetectorOptions, PersonDetector
 from sayhi.features._people import (
     Box,
     Crop,
@@ -45,6 +46,7 @@ from sayhi.features._people import (
     face_crop_from_box,
     hand_crop,
     merge_hands,
+    non_max_suppression,
     pose_box,
 )
 from sayhi.features._row import PersonLandmarks, build_row
@@ -117,6 +119,13 @@ class ExtractorOptions:
         body, so both arms compete for the hands between them).
     hands : HandOptions
         How hands found in the wrists' crops are given to people's arms.
+    detect_people_every : int
+        OpenCV's HOG people detector (:mod:`sayhi.features._detector`) runs
+        on every this many frames (20: every 2 s at 10 fps; 0: never) and
+        finds walkers too small for the pose model; its boxes count people
+        (``FrameFeatures.n_seen``) until its next run. In ``"image"`` mode
+        it runs on every image unless 0.
+    detector : DetectorOptions
     """
 
     models: ModelPaths = field(default_factory=ModelPaths)
@@ -136,6 +145,8 @@ class ExtractorOptions:
     max_missed: int = 10
     num_poses: int = 2
     hands: HandOptions = field(default_factory=HandOptions)
+    detect_people_every: int = 20
+    detector: DetectorOptions = field(default_factory=DetectorOptions)
 
     def __post_init__(self):
         for name in (
@@ -149,8 +160,10 @@ class ExtractorOptions:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        if not (isinstance(self.max_missed, int) and self.max_missed >= 0):
-            raise ConfigError(f"max_missed must be an integer ≥ 0, got {self.max_missed!r}")
+        for name in ("max_missed", "detect_people_every"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 0):
+                raise ConfigError(f"{name} must be an integer ≥ 0, got {value!r}")
         if self.people not in PEOPLE_MODES:
             raise ConfigError(f"people must be one of {list(PEOPLE_MODES)}, got {self.people!r}")
         for name in ("min_detection_confidence", "min_presence_confidence",
@@ -204,7 +217,8 @@ class FrameFeatures:
         People tracked in this frame (``len(people)``).
     timings_ms : dict
         Milliseconds spent per stage: ``pose``, ``scan`` (face detector),
-        ``body`` (poses on crops), ``face``, ``hand``.
+        ``body`` (poses on crops), ``face``, ``hand``, ``people`` (the
+        person detector, on its stride of frames only).
     people : tuple of PersonFeatures
         Everyone tracked in this frame, nearest first.
     person_id : int or None
@@ -215,6 +229,15 @@ class FrameFeatures:
     n_ambiguous_hands : int
         Hands found but given to nobody: two people's arms claimed them
         about equally (:func:`~sayhi.features._people.assign_hands`).
+    n_seen : int
+        People seen by any detector of the run: the most of the people
+        tracked, the bodies the pose model found, the confident faces of the
+        last face scan and the walkers of the last person detection (they
+        see the same people, so the most, not the sum). What ``--check``'s
+        single_user counts.
+    walkers : tuple of (Box, float)
+        The person detector's boxes and scores from its last run (empty if
+        it is off).
     """
 
     timestamp_s: float
@@ -225,6 +248,8 @@ class FrameFeatures:
     people: tuple = ()
     person_id: int | None = None
     n_ambiguous_hands: int = 0
+    n_seen: int = 0
+    walkers: tuple = ()
 
     @property
     def any_detected(self) -> bool:
@@ -356,6 +381,9 @@ class FeatureExtractor:
         self._last_faces: list[tuple[Box, float]] = []
         # poses of the last frame by person id: an absent body still competes for hands
         self._last_poses: dict[int, np.ndarray] = {}
+        self._walkers: tuple = ()  # the person detector's last boxes
+        self._followed_walkers: list[Box] = []  # their bodies' boxes in the last frame
+        self._detector = PersonDetector(options.detector) if options.detect_people_every else None
         try:
             with _native_logs_silenced():
                 self._open()
@@ -514,7 +542,7 @@ class FeatureExtractor:
     def _process(self, rgb: np.ndarray, t: float, ms: int, follow: int | None) -> FrameFeatures:
         o, video = self.options, self.mode == "video"
         h, w = rgb.shape[:2]
-        timings = dict.fromkeys(("pose", "scan", "body", "face", "hand"), 0.0)
+        timings = dict.fromkeys(("pose", "scan", "body", "face", "hand", "people"), 0.0)
         clock = time.perf_counter()
 
         def lap(key: str) -> None:
@@ -530,12 +558,16 @@ class FeatureExtractor:
         if o.find_faces:
             scan = not video or self._n_frames % o.scan_every == 0
             faces = self._scan_faces(rgb) if scan else self._last_faces
-        self._n_frames += 1
         lap("scan")
-        found_people = _people_from(
-            poses, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
-        )
-        people = found_people
+        every = o.detect_people_every
+        walkers = self._followed_walkers
+        if every and (not video or self._n_frames % every == 0):
+            self._walkers = tuple(self._detector.detect(rgb))
+            walkers = [box for box, _ in self._walkers]
+        self._n_frames += 1
+        lap("people")
+        people = _people_from(poses, faces, w, h, o.visibility_threshold, o.min_new_face_confidence)
+        _add_walkers(people, walkers)
         people.sort(key=lambda p: -p["box"].area)
         people = people[: o.max_people]
         ids = self._tracker.update([p["box"] for p in people])
@@ -573,15 +605,21 @@ class FeatureExtractor:
             elif person["face_box"] is not None:
                 faces_seen.append((person["face_box"], 1.0))
         self._last_faces = faces_seen
+        # walkers whose body was found are followed by it until the next detection
+        self._followed_walkers = [
+            people[k]["box"] for k, _, _, parts in found_parts
+            if people[k].get("walker") and parts.pose is not None
+        ]  # fmt: skip
         out.sort(key=lambda p: p.distance_m)
         if chosen is None and out:
             chosen = out[0].person_id
         me = next((p for p in out if p.person_id == chosen), None)
         row = me.features if me is not None else np.zeros(N_FEATURES, dtype=np.float32)
         detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
-        return FrameFeatures(
-            t, row, detected, len(out), timings, tuple(out), chosen, given.n_ambiguous
-        )
+        confident = sum(score >= o.min_new_face_confidence for _, score in faces)
+        seen = max(len(out), len(poses), confident, len(self._walkers))
+        return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen,
+                             given.n_ambiguous, seen, self._walkers)  # fmt: skip
 
     def _assign_hands(self, found: list, people: list, ids: list[int], w: int, h: int):
         """Every hand found to the arm it continues, over everyone in view.
@@ -656,13 +694,18 @@ class FeatureExtractor:
             with _native_logs_silenced():
                 slot.body = self._make("pose", video=video)
         face = person["face_box"]
-        crop = body_crop_from_face(face, w, h, o.body_crop_px)
+        if face is not None:  # the body must be that face's: its nose inside the face box
+            crop = body_crop_from_face(face, w, h, o.body_crop_px)
+            anchor, margin = face, 0.1 * max(face.width, face.height)
+        else:  # a walker: its body's centre inside the detector's box
+            crop = _square_around(person["box"], w, h, o.body_crop_px)
+            anchor, margin = person["box"], 0.0
         found = self._detect(slot.body, self._crop(rgb, crop), ms, video=video)
         for lm in found.pose_landmarks:
             pose = _points(lm, with_visibility=True)
             pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
-            # the body must be that face's: its nose inside the face box
-            if not face.contains(pose[:1], margin=0.1 * max(face.width, face.height)).all():
+            probe = pose[:1] if face is not None else np.array([Box.around(pose).center])
+            if not anchor.contains(probe, margin=margin).all():
                 continue
             body = pose_box(pose, o.visibility_threshold)
             if body is None:
@@ -670,7 +713,7 @@ class FeatureExtractor:
             others = (p["box"] for p in people if p is not person and p["pose"] is not None)
             if any(body.iou(other) > 0.5 for other in others):
                 return False
-            person["pose"], person["box"] = pose, body.union(face)
+            person["pose"], person["box"] = pose, body.union(face) if face is not None else body
             return True
         return True
 
@@ -729,12 +772,8 @@ def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
 
 
 def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[tuple[Box, float]]:
-    """Non-maximum suppression: one (box, score) per face seen in overlapping tiles."""
-    kept: list[tuple[Box, float]] = []
-    for box, score in sorted(boxes, key=lambda b: -b[1]):
-        if all(box.iou(k) < iou for k, _ in kept):
-            kept.append((box, score))
-    return kept
+    """One (box, score) per face seen in overlapping tiles."""
+    return non_max_suppression(boxes, iou)
 
 
 def _people_from(
@@ -766,12 +805,29 @@ def _people_from(
     return people
 
 
+def _add_walkers(people: list[dict], walkers: list[Box]) -> None:
+    """The person detector's boxes that are nobody's yet become people (bodies looked for)."""
+    for box in walkers:
+        centre = np.array([box.center])
+        if any(p["box"].iou(box) > 0.2 or p["box"].contains(centre).all() for p in people):
+            continue
+        people.append({"pose": None, "face_box": None, "box": box, "head": box, "walker": True})
+
+
+def _square_around(box: Box, w: int, h: int, size: int) -> Crop:
+    """The square crop around a whole-body box, 1.2 times its longer side (pixels)."""
+    cx, cy = box.center
+    return Crop(cx * w, cy * h, 1.2 * max(box.width * w, box.height * h, 8.0), size)
+
+
 def _rough_distance(person: dict, thr: float) -> float:
     """The distance proxy before face and hands are landmarked: from the pose, else the face box."""
     if person["pose"] is not None:
         row, _ = build_row(PersonLandmarks(pose=person["pose"]), visibility_threshold=thr)
         return float(distance_m(row[None, :])[0])
     o = DistanceOptions()
+    if person["face_box"] is None:
+        return o.max_m  # a walker: far (the person detector finds people too small for pose)
     width = max(person["face_box"].width, 1e-6)
     return float(np.clip(o.fx * o.face_width_m / width, o.min_m, o.max_m))  # as distance_m
 

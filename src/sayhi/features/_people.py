@@ -49,6 +49,7 @@ __all__ = [
     "face_crop",
     "hand_crop",
     "merge_hands",
+    "non_max_suppression",
     "body_crop_from_face",
     "pose_box",
     "summarise_tracks",
@@ -281,7 +282,7 @@ class HandOptions:
     other_crop_cost: float = 0.25
     ambiguity_margin: float = 0.15
     same_hand_frac: float = 0.3
-    max_reach: float = 1.5
+    max_reach: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -342,8 +343,10 @@ def _arm_cost(hand: HandDetection, pose: np.ndarray, person: int, side: str, wid
     gap = float(np.linalg.norm(h_px[HAND_WRIST] - w_px)) / length
     if gap > o.max_wrist_forearms:
         return None
-    bend = 0.0
-    if forearm is not None and np.linalg.norm(forearm) > 1.0:
+    # a forearm shorter than the palm points at the camera (or is wrong): it gives no
+    # direction for the hand to continue, so it costs as much as a right-angle bend
+    bend = 0.5
+    if forearm is not None and np.linalg.norm(forearm) >= hand_len:
         cos = float(forearm @ hand_axis) / (np.linalg.norm(forearm) * hand_len)
         if cos < o.min_alignment:
             return None
@@ -443,6 +446,15 @@ def assign_hands(
         taken.add(k)
         out[(person, side)] = hands[k].points
     return HandAssignment(out, n_ambiguous)
+
+
+def non_max_suppression(boxes: list[tuple[Box, float]], iou: float) -> list[tuple[Box, float]]:
+    """One (box, score) per object: the best-scoring box of each group overlapping above ``iou``."""
+    kept: list[tuple[Box, float]] = []
+    for box, score in sorted(boxes, key=lambda b: -b[1]):
+        if all(box.iou(k) < iou for k, _ in kept):
+            kept.append((box, score))
+    return kept
 
 
 # tracking ------------------------------------------------------------------------------

@@ -100,6 +100,10 @@ class VideoExtraction:
         timestamps from 0 at 10 fps, detection flags, manifest row.
     n_people : ndarray (N,), int
         People tracked in each output frame.
+    n_seen : ndarray (N,), int
+        People seen in each output frame by any detector (pose, faces on
+        tiles, the person detector; ``FrameFeatures.n_seen``): what
+        ``--check``'s single_user counts.
     people : tuple of TrackSummary
         Every tracked person of the video (frames seen, in the area, closest).
     person_ids : tuple of int
@@ -118,6 +122,7 @@ class VideoExtraction:
     path: Path
     interactions: tuple
     n_people: np.ndarray
+    n_seen: np.ndarray
     people: tuple
     person_ids: tuple
     offset_s: float
@@ -211,6 +216,7 @@ def extract_video(
     t_start = time.perf_counter()
     frames, info = _run_frames(path, options, on_progress)
     n_people = np.array([ff.n_people for ff in frames], dtype=np.int64)
+    n_seen = np.array([ff.n_seen for ff in frames], dtype=np.int64)
     source_times = np.asarray(info["times"], dtype=np.float64)
     labels = _labels(labeler, path, source_times)
     keep = slice(0, len(frames))
@@ -219,7 +225,7 @@ def extract_video(
         if not len(have):
             raise AnnotationError(f"labels for '{path}' label no frame; nothing to trim to")
         keep = slice(have[0], have[-1] + 1)
-    frames, n_people = frames[keep], n_people[keep]
+    frames, n_people, n_seen = frames[keep], n_people[keep], n_seen[keep]
     source_times, labels = source_times[keep], labels[keep]
     if len(frames) < MIN_FRAMES:
         raise VideoError(
@@ -265,6 +271,7 @@ def extract_video(
         path=path,
         interactions=interactions,
         n_people=n_people,
+        n_seen=n_seen,
         people=tuple(tracks),
         person_ids=tuple(chosen),
         offset_s=offset,
