@@ -30,6 +30,9 @@ Paths timed in the same process, passes alternating so load drifts hit all alike
 wall time includes waiting for the core, CPU time does not, and it is what
 one free core would take.
 
+The person detector (OpenCV's HOG, on a stride of 20 frames) is left out of the
+per-frame table and its cost printed apart; then what it finds on ``vtest.avi``.
+
 Then face detection by distance: the astronaut photo zoomed out step by step
 in a 640x480 frame (grey around it), an "approaching person" from about 6 m to
 0.6 m by the schema's face-width distance proxy; per step the fraction of
@@ -170,7 +173,7 @@ def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, li
     per: dict[str, dict[str, list[float]]] = {}
     for _ in range(repeat):
         for name in ("old", "new", "new, nearest"):
-            keys = (*PARTS_SHOWN, "people", "first", "found")
+            keys = (*PARTS_SHOWN, "people", "first", "found", "detector")
             stats = per.setdefault(name, {p: [] for p in keys})
             ex = OldPath() if name == "old" else _new("all" if name == "new" else "nearest")
             try:
@@ -188,6 +191,9 @@ def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, li
                     cpu = (time.process_time() - c0) * 1000
                     if k == 0:
                         stats["first"].append(total)
+                        continue
+                    if parts.get("people", 0.0) > 0.5:  # the person detector's stride frame
+                        stats["detector"].append(cpu)
                         continue
                     stats["total"].append(total)
                     stats["cpu"].append(cpu)
@@ -217,6 +223,10 @@ def _print_speed(title: str, per: dict) -> None:
         print(f"{name:14}{cells}{people:8.2f}   median {ratio:.2f}x old (cpu {cpu_ratio:.2f}x), "
               f"cpu p99 {p99 / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target, "
               f"first frame {np.median(st['first']):.0f} ms")  # fmt: skip
+    for name, st in per.items():
+        if st["detector"]:
+            print(f"  {name}: the person detector ran on {len(st['detector'])} frames (left out"
+                  f" of the table): median {np.median(st['detector']):.0f} ms cpu each")  # fmt: skip
     print("found in the row (of frames): pose / face / a hand / both hands")
     for name, st in per.items():
         rates = np.mean(np.asarray(st["found"], dtype=float), axis=0)
@@ -278,6 +288,29 @@ def _print_approach(steps: int, per_step: int) -> None:
               f"{np.mean(r['new']):10.0%} {np.mean(r['pose']):10.0%}")  # fmt: skip
 
 
+def _print_walkers(every: int = 20) -> None:
+    """What the person detector finds on vtest.avi: walkers per run, and its cost."""
+    path = OPENCV_SAMPLES / "vtest.avi"
+    if not path.is_file():
+        print("\nwalkers: vtest.avi not installed (apt-get install opencv-doc)")
+        return
+    from sayhi.features._detector import PersonDetector
+    from sayhi.features.video import VideoReader
+
+    detector = PersonDetector()
+    counts, cpu = [], []
+    with VideoReader(path) as video:
+        frames = [rgb for k, _, rgb in video if k % every == 0]
+    for rgb in frames:
+        c0 = time.process_time()
+        counts.append(len(detector.detect(rgb)))
+        cpu.append((time.process_time() - c0) * 1000)
+    print(f"\nwalkers on vtest.avi (768x576), HOG person detector on every {every}th frame"
+          f" ({len(counts)} runs): median {np.median(counts):.0f} a frame (min {min(counts)},"
+          f" max {max(counts)}), {np.median(cpu):.0f} ms cpu a run"
+          f" ({np.median(cpu) / every:.0f} ms a frame spread over the stride)")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cores", type=int, default=1, help="CPU cores to pin to (default 1)")
@@ -292,6 +325,7 @@ def main() -> None:
     for name, frames in footage.items():
         size = f"{frames[0].shape[1]}x{frames[0].shape[0]}"
         _print_speed(f"{name} ({size}, {len(frames)} frames)", _time_paths(frames, args.repeat))
+    _print_walkers()
     _print_approach(args.steps, 3)
 
 

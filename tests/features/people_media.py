@@ -84,3 +84,23 @@ def crossing_frames(astronaut: Path, shifts=CROSSING_SHIFTS) -> list[np.ndarray]
         back[80:320, 300 + dx : 540 + dx] = her
         frames.append((mask * front + (1 - mask) * back).astype(np.uint8))
     return frames
+
+
+def hidden_frames(clip: Path, astronaut: Path, n: int = 34, hidden=range(8, 28)) -> list:
+    """:func:`two_people_frames` with the astronaut hidden for ``hidden`` frames (2 s).
+
+    While hidden, her half of the frame shows an empty stretch of wall from
+    OpenCV's ``basketball1.png`` (opencv-doc), as if someone walked past in
+    front of the camera; then she is back where she was.
+    """
+    import cv2
+
+    from sayhi.features.video import read_image
+
+    wall = read_image(OPENCV_SAMPLES / "basketball1.png")[0:320, 200:520]
+    wall = cv2.resize(wall, (320, 320))
+    frames = two_people_frames(clip, astronaut, n=n)
+    for k in hidden:
+        frames[k] = frames[k].copy()
+        frames[k][:, :320] = wall
+    return frames

@@ -144,3 +144,19 @@ def test_pose_box_uses_visible_in_frame_points_only():
     assert box.y1 <= 0.62 + 1e-6 and box.x0 == pytest.approx(0.5 - 0.15)
     body[:, 3] = 0.1
     assert pose_box(body, 0.5) is None
+
+
+def test_a_hidden_person_is_found_again_by_appearance_a_stranger_is_not():
+    red, blue = np.zeros(40, np.float32), np.zeros(40, np.float32)
+    red[[5, 36]], blue[[30, 38]] = 0.5, 0.5
+    tracker = PersonTracker(max_missed=2, max_hidden=25)
+    a = Box(0.1, 0.2, 0.3, 0.9)
+    for k in range(5):  # walking right 1 % a frame
+        moved = Box(0.1 + 0.01 * k, 0.2, 0.3 + 0.01 * k, 0.9)
+        assert tracker.update([moved], [red]) == [1]
+    for _ in range(20):  # hidden for 2 s
+        assert tracker.update([], []) == []
+    back = Box(0.34, 0.2, 0.54, 0.9)  # where walking on would have taken her
+    assert tracker.update([back], [blue]) == [2]  # someone else, looking different
+    assert tracker.update([back, Box(0.6, 0.2, 0.8, 0.9)], [blue, red]) == [2, 1]
+    assert PersonTracker(max_missed=2).update([a], [red]) == [1]  # max_hidden 0: position only

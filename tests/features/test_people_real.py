@@ -266,3 +266,25 @@ def test_the_person_detector_finds_the_walkers_of_vtest():
     with VideoReader(path) as video:
         counts = [len(detector.detect(rgb)) for k, _, rgb in video if k % 80 == 0]
     assert len(counts) == 10 and np.median(counts) >= 4, counts
+
+
+def test_a_person_hidden_for_two_seconds_keeps_their_id(clip, astronaut):
+    from people_media import OPENCV_SAMPLES, hidden_frames
+
+    from sayhi.features import FeatureExtractor
+
+    if not (OPENCV_SAMPLES / "basketball1.png").is_file():
+        pytest.skip("Debian's opencv-doc is not installed (basketball1.png)")
+    with FeatureExtractor() as ex:
+        frames = [ex.process(f, k / 10) for k, f in enumerate(hidden_frames(clip, astronaut))]
+
+    def left_ids(ff):
+        return {p.person_id for p in ff.people if p.box.center[0] < 0.5}
+
+    before = set().union(*(left_ids(ff) for ff in frames[:8]))
+    during = set().union(*(left_ids(ff) for ff in frames[9:27]))
+    after = set().union(*(left_ids(ff) for ff in frames[29:]))
+    assert len(before) == 1 and not during, (before, during)
+    assert after == before  # she comes back as herself, not as a newcomer
+    right = {p.person_id for ff in frames for p in ff.people if p.box.center[0] >= 0.5}
+    assert len(right) == 1 and not right & before

@@ -7,7 +7,8 @@ Per frame, :class:`FeatureExtractor`
    one inside ``face_landmarker.task``) on square tiles of the frame, so that
    every visible face counts as a person; a person found by face alone gets
    a pose from the PoseLandmarker run on a crop where that face's body is;
-2. gives each person a stable id (:class:`~sayhi.features._people.PersonTracker`);
+2. gives each person a stable id (:class:`~sayhi.features._people.PersonTracker`:
+   overlap, then appearance for a person hidden for a few seconds);
 3. runs the FaceLandmarker on a square crop around each person's head and
    the HandLandmarker on a crop around each wrist in view, each crop
    resampled to the model's input size (so a face 20 px wide is looked for
@@ -40,6 +41,7 @@ from sayhi.features._people import (
     Crop,
     HandOptions,
     PersonTracker,
+    appearance,
     assign_hands,
     body_crop_from_face,
     face_crop,
@@ -112,19 +114,25 @@ class ExtractorOptions:
         (at 10 fps, 5 is twice a second); in between, the faces of the
         previous frame are followed by their landmarkers.
     max_missed : int
-        Frames a person may go unseen and keep the id.
+        Frames a person may go unseen and keep the id by position alone.
+    max_hidden : int
+        Frames a person may be hidden and keep the id when they come back
+        looking the same (colour histograms of the box) where their motion
+        leads (30: 3 s; 0: never).
     num_poses : int
         Bodies the PoseLandmarker looks for on the whole frame (2: a second
         person close enough to reach across the first is found by their
         body, so both arms compete for the hands between them).
     hands : HandOptions
         How hands found in the wrists' crops are given to people's arms.
-    detect_people_every : int
+    detect_people_every : int, optional
         OpenCV's HOG people detector (:mod:`sayhi.features._detector`) runs
-        on every this many frames (20: every 2 s at 10 fps; 0: never) and
-        finds walkers too small for the pose model; its boxes count people
-        (``FrameFeatures.n_seen``) until its next run. In ``"image"`` mode
-        it runs on every image unless 0.
+        on every this many frames (0: never) and finds walkers too small for
+        the pose model; its boxes count people (``FrameFeatures.n_seen``)
+        until its next run. In ``"image"`` mode it runs on every image
+        unless 0. None (default): 20 (every 2 s at 10 fps) with
+        ``people="all"`` (extraction), 0 with ``"nearest"`` (the live loop,
+        where a 0.5-1 s detection would stall the frame it runs on).
     detector : DetectorOptions
     """
 
@@ -143,9 +151,10 @@ class ExtractorOptions:
     min_new_face_confidence: float = 0.6
     scan_every: int = 5
     max_missed: int = 10
+    max_hidden: int = 30
     num_poses: int = 2
     hands: HandOptions = field(default_factory=HandOptions)
-    detect_people_every: int = 20
+    detect_people_every: int | None = None
     detector: DetectorOptions = field(default_factory=DetectorOptions)
 
     def __post_init__(self):
@@ -160,8 +169,10 @@ class ExtractorOptions:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("max_missed", "detect_people_every"):
+        for name in ("max_missed", "max_hidden", "detect_people_every"):
             value = getattr(self, name)
+            if name == "detect_people_every" and value is None:
+                continue
             if not (isinstance(value, int) and value >= 0):
                 raise ConfigError(f"{name} must be an integer ≥ 0, got {value!r}")
         if self.people not in PEOPLE_MODES:
@@ -173,6 +184,13 @@ class ExtractorOptions:
             if not 0.0 <= value <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
 
+    @property
+    def people_stride(self) -> int:
+        """Frames between two runs of the person detector (0: it never runs)."""
+        if self.detect_people_every is not None:
+            return self.detect_people_every
+        return 20 if self.people == "all" else 0
+
 
 @dataclass(frozen=True)
 class PersonFeatures:
@@ -181,8 +199,9 @@ class PersonFeatures:
     Attributes
     ----------
     person_id : int
-        Stable over the stream (1, 2, ...); a person gone for longer than
-        ``max_missed`` frames comes back with a new id.
+        Stable over the stream (1, 2, ...); a person hidden for up to
+        ``max_hidden`` frames keeps it if they come back looking the same
+        where their motion leads; gone for longer, they get a new id.
     box : Box
         Where the person was found (pose landmarks and/or face detection),
         normalised image coordinates; face and hands are looked for around it.
@@ -374,7 +393,7 @@ class FeatureExtractor:
         self._first = True
         self._tasks: dict = {}
         self._slots: list[_Slot] = []
-        self._tracker = PersonTracker(max_missed=options.max_missed)
+        self._tracker = PersonTracker(max_missed=options.max_missed, max_hidden=options.max_hidden)
         self._n_frames = 0
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
@@ -383,7 +402,7 @@ class FeatureExtractor:
         self._last_poses: dict[int, np.ndarray] = {}
         self._walkers: tuple = ()  # the person detector's last boxes
         self._followed_walkers: list[Box] = []  # their bodies' boxes in the last frame
-        self._detector = PersonDetector(options.detector) if options.detect_people_every else None
+        self._detector = PersonDetector(options.detector) if options.people_stride else None
         try:
             with _native_logs_silenced():
                 self._open()
@@ -559,7 +578,7 @@ class FeatureExtractor:
             scan = not video or self._n_frames % o.scan_every == 0
             faces = self._scan_faces(rgb) if scan else self._last_faces
         lap("scan")
-        every = o.detect_people_every
+        every = o.people_stride
         walkers = self._followed_walkers
         if every and (not video or self._n_frames % every == 0):
             self._walkers = tuple(self._detector.detect(rgb))
@@ -570,7 +589,8 @@ class FeatureExtractor:
         _add_walkers(people, walkers)
         people.sort(key=lambda p: -p["box"].area)
         people = people[: o.max_people]
-        ids = self._tracker.update([p["box"] for p in people])
+        boxes = [p["box"] for p in people]
+        ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes])
         chosen = self._row_person(people, ids, follow)
         live = set(ids)
         found_parts, found_hands = [], []

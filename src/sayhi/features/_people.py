@@ -16,8 +16,10 @@ Tracking
 --------
 :class:`PersonTracker` gives each person a stable id (1, 2, ...) across
 frames by box overlap (greedy, largest overlap first), with a centre-distance
-fallback for fast movers; a person unseen for ``max_missed`` frames is gone
-and a newcomer gets a fresh id.
+fallback for fast movers. A person unseen for up to ``max_hidden`` frames
+(hidden behind someone) is found again by a cheap appearance signature of
+their box (colour histograms) where their motion, carried on, would have
+taken them; after that they are gone and a newcomer gets a fresh id.
 
 The person the paper means
 --------------------------
@@ -44,6 +46,7 @@ __all__ = [
     "PersonTracker",
     "PeopleOptions",
     "TrackSummary",
+    "appearance",
     "assign_hands",
     "choose_person",
     "face_crop",
@@ -52,6 +55,7 @@ __all__ = [
     "non_max_suppression",
     "body_crop_from_face",
     "pose_box",
+    "similarity",
     "summarise_tracks",
 ]
 
@@ -460,36 +464,131 @@ def non_max_suppression(boxes: list[tuple[Box, float]], iou: float) -> list[tupl
 # tracking ------------------------------------------------------------------------------
 
 
+def appearance(rgb: np.ndarray, box: Box) -> np.ndarray:
+    """A cheap appearance signature of a person's box: colour and brightness histograms.
+
+    Chromaticity (r, g of r+g+b) in 6x6 bins and brightness in 4, each
+    summing to 0.5, from at most about 2,000 pixels of the box: the same
+    clothes under a little more or less light give about the same
+    signature. Compare two with :func:`similarity`.
+    """
+    h, w = rgb.shape[:2]
+    x0, x1 = int(max(0, box.x0) * w), int(min(1, box.x1) * w)
+    y0, y1 = int(max(0, box.y0) * h), int(min(1, box.y1) * h)
+    patch = rgb[y0:y1, x0:x1]
+    if patch.size == 0:
+        return np.zeros(40, dtype=np.float32)
+    step = max(1, int(np.sqrt(patch.shape[0] * patch.shape[1] / 2000)))
+    px = patch[::step, ::step].reshape(-1, 3).astype(np.float32)
+    total = px.sum(axis=1) + 1e-6
+    chroma, _, _ = np.histogram2d(
+        px[:, 0] / total, px[:, 1] / total, bins=6, range=[[0, 1], [0, 1]]
+    )
+    bright, _ = np.histogram(total / 3, bins=4, range=(0, 256))
+    sig = np.r_[chroma.ravel() / max(chroma.sum(), 1), bright / max(bright.sum(), 1)] / 2
+    return sig.astype(np.float32)
+
+
+def similarity(a: np.ndarray, b: np.ndarray) -> float:
+    """Histogram intersection of two :func:`appearance` signatures, in [0, 1]."""
+    return float(np.minimum(a, b).sum())
+
+
 @dataclass
 class _Track:
     id: int
     box: Box
     missed: int = 0
+    signature: np.ndarray | None = None
+    velocity: tuple[float, float] = (0.0, 0.0)  # centre motion per frame (normalised)
+
+    def follow(self, box: Box, signature: np.ndarray | None) -> None:
+        """The track continues with ``box`` (after ``missed`` frames unseen)."""
+        (tx, ty), (bx, by) = self.box.center, box.center
+        steps = self.missed + 1
+        vx, vy = (bx - tx) / steps, (by - ty) / steps
+        self.velocity = (0.5 * self.velocity[0] + 0.5 * vx, 0.5 * self.velocity[1] + 0.5 * vy)
+        if signature is not None:
+            old = self.signature
+            self.signature = signature if old is None else 0.8 * old + 0.2 * signature
+        self.box, self.missed = box, 0
+
+    def predicted(self) -> tuple[float, float]:
+        """Where the track's centre should be now, its motion carried on (at most 0.3 away)."""
+        (x, y), (vx, vy) = self.box.center, self.velocity
+        dx, dy = np.clip(np.array([vx, vy]) * self.missed, -0.3, 0.3)
+        return float(x + dx), float(y + dy)
 
 
 class PersonTracker:
-    """Stable ids for people from frame to frame, by box overlap.
+    """Stable ids for people from frame to frame, by box overlap, then appearance.
 
     Parameters
     ----------
     max_missed : int
-        Frames a person may go unseen and keep the id.
+        Frames a person may go unseen and keep the id by position alone.
     min_iou : float
         Least overlap for a box to continue a track; below it, a box whose
         centre is within half the track's box size of the track's centre
         still continues it.
+    max_hidden : int
+        Frames a person may be hidden (behind someone, out of view) and be
+        found again by appearance: a box that continues no track takes the
+        id of a hidden track whose :func:`appearance` signature is at least
+        ``min_similarity`` alike and whose motion, carried on, ends near
+        it. 0: no re-identification.
+    min_similarity : float
+        Least :func:`similarity` of signatures for a re-identification.
     """
 
-    def __init__(self, max_missed: int = 10, min_iou: float = 0.2):
+    def __init__(
+        self,
+        max_missed: int = 10,
+        min_iou: float = 0.2,
+        max_hidden: int = 0,
+        min_similarity: float = 0.75,
+    ):
         self.max_missed = max_missed
         self.min_iou = min_iou
+        self.max_hidden = max_hidden
+        self.min_similarity = min_similarity
         self._tracks: list[_Track] = []
         self._next = 1
 
-    def update(self, boxes: list[Box]) -> list[int]:
-        """The id of each box of this frame (new people get new ids)."""
+    def update(self, boxes: list[Box], signatures: list[np.ndarray] | None = None) -> list[int]:
+        """The id of each box of this frame (new people get new ids).
+
+        ``signatures`` (one :func:`appearance` per box) let hidden people be
+        found again; without them only position counts.
+        """
+        sigs = list(signatures) if signatures is not None else [None] * len(boxes)
+        ids: list[int | None] = [None] * len(boxes)
+        used: set[int] = set()
+        for stage in (self._by_position, self._by_appearance):
+            for _, t_i, b_i in sorted(stage(boxes, sigs), reverse=True):
+                if t_i in used or ids[b_i] is not None:
+                    continue
+                used.add(t_i)
+                ids[b_i] = self._tracks[t_i].id
+                self._tracks[t_i].follow(boxes[b_i], sigs[b_i])
+        for t_i, track in enumerate(self._tracks):
+            if t_i not in used:
+                track.missed += 1
+        keep = max(self.max_missed, self.max_hidden)
+        self._tracks = [t for t in self._tracks if t.missed <= keep]
+        for b_i, box in enumerate(boxes):
+            if ids[b_i] is None:
+                ids[b_i] = self._next
+                self._tracks.append(_Track(self._next, box, signature=sigs[b_i]))
+                self._next += 1
+        return [int(i) for i in ids]
+
+    def _by_position(self, boxes: list[Box], sigs: list) -> list[tuple[float, int, int]]:
+        """(score, track, box) pairs by overlap, or centre distance for fast movers."""
         pairs = []
         for t_i, track in enumerate(self._tracks):
+            if track.missed > self.max_missed:
+                continue
             for b_i, box in enumerate(boxes):
                 score = track.box.iou(box)
                 if score < self.min_iou:
@@ -499,24 +598,23 @@ class PersonTracker:
                         continue
                     score = 1e-3  # a weak match, after every real overlap
                 pairs.append((score, t_i, b_i))
-        ids: list[int | None] = [None] * len(boxes)
-        used: set[int] = set()
-        for _, t_i, b_i in sorted(pairs, reverse=True):
-            if t_i in used or ids[b_i] is not None:
-                continue
-            used.add(t_i)
-            ids[b_i] = self._tracks[t_i].id
-            self._tracks[t_i].box, self._tracks[t_i].missed = boxes[b_i], 0
+        return pairs
+
+    def _by_appearance(self, boxes: list[Box], sigs: list) -> list[tuple[float, int, int]]:
+        """(similarity, track, box) pairs of unseen tracks and boxes that look alike."""
+        pairs = []
         for t_i, track in enumerate(self._tracks):
-            if t_i not in used:
-                track.missed += 1
-        self._tracks = [t for t in self._tracks if t.missed <= self.max_missed]
-        for b_i, box in enumerate(boxes):
-            if ids[b_i] is None:
-                ids[b_i] = self._next
-                self._tracks.append(_Track(self._next, box))
-                self._next += 1
-        return [int(i) for i in ids]
+            if track.missed == 0 or track.signature is None or not self.max_hidden:
+                continue
+            px, py = track.predicted()
+            reach = 0.5 * max(track.box.width, track.box.height) + 0.01 * track.missed
+            for b_i, (box, sig) in enumerate(zip(boxes, sigs, strict=True)):
+                if sig is None or np.hypot(box.center[0] - px, box.center[1] - py) > reach:
+                    continue
+                score = similarity(track.signature, sig)
+                if score >= self.min_similarity:
+                    pairs.append((score, t_i, b_i))
+        return pairs
 
 
 # which person ---------------------------------------------------------------------------
