@@ -120,9 +120,12 @@ class ExtractorOptions:
         looking the same (colour histograms of the box) where their motion
         leads (30: 3 s; 0: never).
     num_poses : int
-        Bodies the PoseLandmarker looks for on the whole frame (2: a second
-        person close enough to reach across the first is found by their
-        body, so both arms compete for the hands between them).
+        Bodies looked for on the whole frame (2: a second person close
+        enough to reach across the first is found by their body, so both
+        arms compete for the hands between them). In ``"video"`` mode the
+        tracking PoseLandmarker follows one body and the others are looked
+        for on the face scan's frames (``scan_every``) by a second one in
+        IMAGE mode, then followed on crops of their boxes.
     hands : HandOptions
         How hands found in the wrists' crops are given to people's arms.
     detect_people_every : int, optional
@@ -417,7 +420,13 @@ class FeatureExtractor:
 
         self._mp, self._vision = mp, vision
         o = self.options
-        self._tasks["pose"] = self._make("pose", num=o.num_poses, video=self.mode == "video")
+        video = self.mode == "video"
+        # VIDEO mode with num_poses > 1 would run the pose detector on every frame
+        # while fewer bodies are in view: the other bodies are looked for on the
+        # face scan's frames only, by a second landmarker in IMAGE mode
+        self._tasks["pose"] = self._make("pose", num=1 if video else o.num_poses, video=video)
+        if video and o.num_poses > 1:
+            self._tasks["bodies"] = self._make("pose", num=o.num_poses, video=False)
         self._slots.append(self._make_slot())
         if self.options.find_faces:
             self._tasks["scan"] = self._make_face_detector()
@@ -478,9 +487,11 @@ class FeatureExtractor:
 
     def _make_slot(self) -> _Slot:
         video = self.mode == "video"
-        # two hands a crop: the arm's own and another's reaching into it both compete
-        return _Slot(self._make("face", video=video), self._make("hand", num=2, video=video),
-                     self._make("hand", num=2, video=video))  # fmt: skip
+        # one hand a crop: in VIDEO mode two would run the palm detector on every
+        # frame with one hand in view (2-3x the hand cost); a hand reaching into
+        # someone else's crop still competes, found from there
+        return _Slot(self._make("face", video=video), self._make("hand", video=video),
+                     self._make("hand", video=video))  # fmt: skip
 
     def _slot_for(self, person_id: int, live: set[int]) -> _Slot:
         for slot in self._slots:
@@ -573,20 +584,26 @@ class FeatureExtractor:
         found = self._detect(self._tasks["pose"], rgb, ms, video=video)
         poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
         lap("pose")
-        faces = []
+        faces, extra = [], []
+        scan = not video or self._n_frames % o.scan_every == 0
         if o.find_faces:
-            scan = not video or self._n_frames % o.scan_every == 0
             faces = self._scan_faces(rgb) if scan else self._last_faces
+        if scan and "bodies" in self._tasks:
+            extra = self._other_bodies(rgb, poses)
         lap("scan")
-        every = o.people_stride
-        walkers = self._followed_walkers
+        every, fresh = o.people_stride, []
         if every and (not video or self._n_frames % every == 0):
             self._walkers = tuple(self._detector.detect(rgb))
-            walkers = [box for box, _ in self._walkers]
+            fresh = [box for box, _ in self._walkers]
         self._n_frames += 1
         lap("people")
-        people = _people_from(poses, faces, w, h, o.visibility_threshold, o.min_new_face_confidence)
-        _add_walkers(people, walkers)
+        people = _people_from(
+            poses + extra, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
+        )
+        for person in people:  # followed by their own body landmarker until the next scan
+            person["walker"] = any(person["pose"] is e for e in extra)
+        _add_walkers(people, self._followed_walkers, same_iou=0.5)
+        _add_walkers(people, fresh)
         people.sort(key=lambda p: -p["box"].area)
         people = people[: o.max_people]
         boxes = [p["box"] for p in people]
@@ -640,6 +657,19 @@ class FeatureExtractor:
         seen = max(len(out), len(poses), confident, len(self._walkers))
         return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen,
                              given.n_ambiguous, seen, self._walkers)  # fmt: skip
+
+    def _other_bodies(self, rgb: np.ndarray, poses: list) -> list[np.ndarray]:
+        """Bodies besides the tracked one(s): the PoseLandmarker for several, in IMAGE mode."""
+        thr = self.options.visibility_threshold
+        known = [b for b in (pose_box(p, thr) for p in poses) if b is not None]
+        out = []
+        for lm in self._detect(self._tasks["bodies"], rgb, 0, video=False).pose_landmarks:
+            pose = _points(lm, with_visibility=True)
+            box = pose_box(pose, thr)
+            if box is not None and all(box.iou(k) < 0.5 for k in known):
+                out.append(pose)
+                known.append(box)
+        return out
 
     def _assign_hands(self, found: list, people: list, ids: list[int], w: int, h: int):
         """Every hand found to the arm it continues, over everyone in view.
@@ -730,8 +760,8 @@ class FeatureExtractor:
             body = pose_box(pose, o.visibility_threshold)
             if body is None:
                 continue
-            others = (p["box"] for p in people if p is not person and p["pose"] is not None)
-            if any(body.iou(other) > 0.5 for other in others):
+            others = [p for p in people if p is not person and p["pose"] is not None]
+            if any(body.iou(p["box"]) > 0.5 or _same_body(pose, p["pose"]) for p in others):
                 return False
             person["pose"], person["box"] = pose, body.union(face) if face is not None else body
             return True
@@ -825,13 +855,30 @@ def _people_from(
     return people
 
 
-def _add_walkers(people: list[dict], walkers: list[Box]) -> None:
-    """The person detector's boxes that are nobody's yet become people (bodies looked for)."""
+def _add_walkers(people: list[dict], walkers: list[Box], same_iou: float | None = None) -> None:
+    """Boxes that are nobody's yet become people whose bodies are looked for.
+
+    A person detector's box is somebody's when it overlaps them (IoU > 0.2)
+    or its centre is inside their box; a followed body's box (``same_iou``
+    given) only when it overlaps them by more than that (people crossing
+    stand inside each other's boxes).
+    """
     for box in walkers:
         centre = np.array([box.center])
-        if any(p["box"].iou(box) > 0.2 or p["box"].contains(centre).all() for p in people):
+        if same_iou is not None:
+            if any(p["box"].iou(box) > same_iou for p in people):
+                continue
+        elif any(p["box"].iou(box) > 0.2 or p["box"].contains(centre).all() for p in people):
             continue
         people.append({"pose": None, "face_box": None, "box": box, "head": box, "walker": True})
+
+
+def _same_body(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two poses of one body: nose and shoulders within a quarter shoulder width of each other."""
+    idx = [0, 11, 12]
+    gap = float(np.linalg.norm(a[idx, :2] - b[idx, :2], axis=1).mean())
+    width = max(float(np.linalg.norm(a[11, :2] - a[12, :2])), 1e-3)
+    return gap < 0.25 * width
 
 
 def _square_around(box: Box, w: int, h: int, size: int) -> Crop:
