@@ -109,7 +109,7 @@ def test_default_keeps_the_nearest_person_and_check_rejects_two_naming_frames(
     )
     (video,) = checked.videos
     assert video.status == "rejected"
-    assert "single_user" in video.message and "more than one tracked person" in video.message
+    assert "single_user" in video.message and "more than one person" in video.message
     assert "in frames 0-" in video.message and "--people all" in video.message
 
 
@@ -144,3 +144,147 @@ def test_nearest_mode_keeps_the_row_on_one_person_and_landmarks_only_them(clip, 
         me = ff.person(pid)
         assert me.landmarked and me.box.center[0] > 0.5  # the carphone man, the nearer one
         assert all(not p.landmarked for p in ff.people if p.person_id != pid)
+
+
+def _crossing_spec():
+    import json
+    from pathlib import Path
+
+    return json.loads((Path(__file__).parent / "crossing_owners.json").read_text())
+
+
+def _at(item: dict, dx: int) -> np.ndarray:
+    x, y = item["xy"]
+    return np.array([x + (dx if item["moves"] else 0), y], dtype=float)
+
+
+def _need_messi():
+    from people_media import OPENCV_SAMPLES
+
+    if not (OPENCV_SAMPLES / "messi5.jpg").is_file():
+        pytest.skip("Debian's opencv-doc is not installed (messi5.jpg)")
+
+
+def test_a_hand_two_arms_claim_goes_to_nobody_and_is_counted(astronaut):
+    """Her pose folds an arm onto his sleeve: his hand is not hers (it was her right hand).
+
+    The pose model finds Messi here in some runs only (MediaPipe's results vary
+    a little from process to process); a still where it misses him has no
+    competition to test, so three stills 2 px apart are tried.
+    """
+    from people_media import crossing_frames
+
+    _need_messi()
+    spec = _crossing_spec()
+    crossing = np.array(spec["hands"][0]["xy"], dtype=float)  # his left hand, on her chest
+    both, left_out = 0, 0
+    for rgb in crossing_frames(astronaut, shifts=(-40, -42, -38)):
+        f = extract_image(rgb)
+        if f.n_people < 2:
+            continue
+        both += 1
+        for p in f.people:
+            for sl, on in ((LEFT_HAND_SLICE, p.detected[2]), (RIGHT_HAND_SLICE, p.detected[3])):
+                if on:
+                    wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
+                    assert np.linalg.norm(wrist - crossing) > 40, (p.person_id, wrist)
+        left_out += f.n_ambiguous_hands
+    assert both >= 1 and left_out >= 1  # found, and counted as left out
+
+
+def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut):
+    """Messi's arm crosses in front of the astronaut; her pose reaches for his hand."""
+    from people_media import CROSSING_SHIFTS, crossing_frames
+
+    from sayhi.features import FeatureExtractor
+
+    _need_messi()
+    spec = _crossing_spec()
+    scale = np.array([640, 480])
+    placed, found = 0, 0
+    with FeatureExtractor() as ex:
+        for k, (rgb, dx) in enumerate(
+            zip(crossing_frames(astronaut), CROSSING_SHIFTS, strict=True)
+        ):
+            ff = ex.process(rgb, k / 10)
+            found += ff.n_people == 2  # both bodies compete for the hands
+            for p in ff.people:
+                nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * scale
+                owner = min(
+                    spec["faces"], key=lambda n: np.linalg.norm(_at(spec["faces"][n], dx) - nose)
+                )
+                wrists = {}
+                for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
+                                     ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
+                    if not on:
+                        continue
+                    wrist = p.features[sl].reshape(21, 3)[0, :2] * scale
+                    wrists[side] = wrist
+                    hand = min(spec["hands"], key=lambda h: np.linalg.norm(_at(h, dx) - wrist))
+                    assert np.linalg.norm(_at(hand, dx) - wrist) < 40, (k, owner, side, wrist)
+                    assert (hand["owner"], hand["side"]) == (owner, side), (k, owner, side, wrist)
+                    placed += 1
+                if len(wrists) == 2:  # one hand is never stored as both
+                    assert np.linalg.norm(wrists["left"] - wrists["right"]) > 40, k
+    assert found >= 2  # both people, in some frames (how many varies from run to run)
+    assert placed >= 1  # his far (right) hand at least
+
+
+def test_check_refuses_a_street_crowd_the_pose_model_barely_sees(tmp_path):
+    """OpenCV's vtest.avi (opencv-doc): walkers 80-150 px tall in a 768x576 street."""
+    from people_media import OPENCV_SAMPLES
+
+    path = OPENCV_SAMPLES / "vtest.avi"
+    if not path.is_file():
+        pytest.skip("Debian's opencv-doc is not installed (vtest.avi)")
+    options = BatchOptions(video=VideoOptions(end_s=1.5), checks=CheckOptions())
+    (video,) = extract_batch([path], tmp_path / "ds", options).videos
+    assert video.status == "rejected", video.message
+    assert "single_user: 100% of frames show more than one person" in video.message
+    assert "in frames 0-15 (0.0-1.5 s)" in video.message
+    assert not (tmp_path / "ds" / "interactions").exists() or not any(
+        (tmp_path / "ds" / "interactions").iterdir()
+    )
+
+
+def test_check_passes_the_single_person_clips(clip, short_clip, tmp_path):
+    only = CheckOptions(enabled=("single_user",))
+    report = extract_batch([clip, short_clip], tmp_path / "ds", BatchOptions(checks=only))
+    assert [v.status for v in report.videos] == ["done", "done"], report.videos
+
+
+def test_the_person_detector_finds_the_walkers_of_vtest():
+    from people_media import OPENCV_SAMPLES
+
+    from sayhi.features._detector import PersonDetector
+    from sayhi.features.video import VideoReader
+
+    path = OPENCV_SAMPLES / "vtest.avi"
+    if not path.is_file():
+        pytest.skip("Debian's opencv-doc is not installed (vtest.avi)")
+    detector = PersonDetector()
+    with VideoReader(path) as video:
+        counts = [len(detector.detect(rgb)) for k, _, rgb in video if k % 80 == 0]
+    assert len(counts) == 10 and np.median(counts) >= 4, counts
+
+
+def test_a_person_hidden_for_two_seconds_keeps_their_id(clip, astronaut):
+    from people_media import OPENCV_SAMPLES, hidden_frames
+
+    from sayhi.features import FeatureExtractor
+
+    if not (OPENCV_SAMPLES / "basketball1.png").is_file():
+        pytest.skip("Debian's opencv-doc is not installed (basketball1.png)")
+    with FeatureExtractor() as ex:
+        frames = [ex.process(f, k / 10) for k, f in enumerate(hidden_frames(clip, astronaut))]
+
+    def left_ids(ff):
+        return {p.person_id for p in ff.people if p.box.center[0] < 0.5}
+
+    before = set().union(*(left_ids(ff) for ff in frames[:8]))
+    during = set().union(*(left_ids(ff) for ff in frames[9:27]))
+    after = set().union(*(left_ids(ff) for ff in frames[29:]))
+    assert len(before) == 1 and not during, (before, during)
+    assert after == before  # she comes back as herself, not as a newcomer
+    right = {p.person_id for ff in frames for p in ff.people if p.box.center[0] >= 0.5}
+    assert len(right) == 1 and not right & before

@@ -7,7 +7,8 @@ Per frame, :class:`FeatureExtractor`
    one inside ``face_landmarker.task``) on square tiles of the frame, so that
    every visible face counts as a person; a person found by face alone gets
    a pose from the PoseLandmarker run on a crop where that face's body is;
-2. gives each person a stable id (:class:`~sayhi.features._people.PersonTracker`);
+2. gives each person a stable id (:class:`~sayhi.features._people.PersonTracker`:
+   overlap, then appearance for a person hidden for a few seconds);
 3. runs the FaceLandmarker on a square crop around each person's head and
    the HandLandmarker on a crop around each wrist in view, each crop
    resampled to the model's input size (so a face 20 px wide is looked for
@@ -29,20 +30,25 @@ import contextlib
 import os
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from sayhi.errors import ConfigError, VideoError
+from sayhi.features._detector import DetectorOptions, PersonDetector
 from sayhi.features._people import (
     Box,
     Crop,
+    HandOptions,
     PersonTracker,
+    appearance,
+    assign_hands,
     body_crop_from_face,
     face_crop,
     face_crop_from_box,
     hand_crop,
-    pick_hand,
+    merge_hands,
+    non_max_suppression,
     pose_box,
 )
 from sayhi.features._row import PersonLandmarks, build_row
@@ -108,7 +114,29 @@ class ExtractorOptions:
         (at 10 fps, 5 is twice a second); in between, the faces of the
         previous frame are followed by their landmarkers.
     max_missed : int
-        Frames a person may go unseen and keep the id.
+        Frames a person may go unseen and keep the id by position alone.
+    max_hidden : int
+        Frames a person may be hidden and keep the id when they come back
+        looking the same (colour histograms of the box) where their motion
+        leads (30: 3 s; 0: never).
+    num_poses : int
+        Bodies looked for on the whole frame (2: a second person close
+        enough to reach across the first is found by their body, so both
+        arms compete for the hands between them). In ``"video"`` mode the
+        tracking PoseLandmarker follows one body and the others are looked
+        for on the face scan's frames (``scan_every``) by a second one in
+        IMAGE mode, then followed on crops of their boxes.
+    hands : HandOptions
+        How hands found in the wrists' crops are given to people's arms.
+    detect_people_every : int, optional
+        OpenCV's HOG people detector (:mod:`sayhi.features._detector`) runs
+        on every this many frames (0: never) and finds walkers too small for
+        the pose model; its boxes count people (``FrameFeatures.n_seen``)
+        until its next run. In ``"image"`` mode it runs on every image
+        unless 0. None (default): 20 (every 2 s at 10 fps) with
+        ``people="all"`` (extraction), 0 with ``"nearest"`` (the live loop,
+        where a 0.5-1 s detection would stall the frame it runs on).
+    detector : DetectorOptions
     """
 
     models: ModelPaths = field(default_factory=ModelPaths)
@@ -126,14 +154,30 @@ class ExtractorOptions:
     min_new_face_confidence: float = 0.6
     scan_every: int = 5
     max_missed: int = 10
+    max_hidden: int = 30
+    num_poses: int = 2
+    hands: HandOptions = field(default_factory=HandOptions)
+    detect_people_every: int | None = None
+    detector: DetectorOptions = field(default_factory=DetectorOptions)
 
     def __post_init__(self):
-        for name in ("max_people", "face_crop_px", "hand_crop_px", "body_crop_px", "scan_every"):
+        for name in (
+            "max_people",
+            "num_poses",
+            "face_crop_px",
+            "hand_crop_px",
+            "body_crop_px",
+            "scan_every",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        if not (isinstance(self.max_missed, int) and self.max_missed >= 0):
-            raise ConfigError(f"max_missed must be an integer ≥ 0, got {self.max_missed!r}")
+        for name in ("max_missed", "max_hidden", "detect_people_every"):
+            value = getattr(self, name)
+            if name == "detect_people_every" and value is None:
+                continue
+            if not (isinstance(value, int) and value >= 0):
+                raise ConfigError(f"{name} must be an integer ≥ 0, got {value!r}")
         if self.people not in PEOPLE_MODES:
             raise ConfigError(f"people must be one of {list(PEOPLE_MODES)}, got {self.people!r}")
         for name in ("min_detection_confidence", "min_presence_confidence",
@@ -143,6 +187,13 @@ class ExtractorOptions:
             if not 0.0 <= value <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
 
+    @property
+    def people_stride(self) -> int:
+        """Frames between two runs of the person detector (0: it never runs)."""
+        if self.detect_people_every is not None:
+            return self.detect_people_every
+        return 20 if self.people == "all" else 0
+
 
 @dataclass(frozen=True)
 class PersonFeatures:
@@ -151,8 +202,9 @@ class PersonFeatures:
     Attributes
     ----------
     person_id : int
-        Stable over the stream (1, 2, ...); a person gone for longer than
-        ``max_missed`` frames comes back with a new id.
+        Stable over the stream (1, 2, ...); a person hidden for up to
+        ``max_hidden`` frames keeps it if they come back looking the same
+        where their motion leads; gone for longer, they get a new id.
     box : Box
         Where the person was found (pose landmarks and/or face detection),
         normalised image coordinates; face and hands are looked for around it.
@@ -187,7 +239,8 @@ class FrameFeatures:
         People tracked in this frame (``len(people)``).
     timings_ms : dict
         Milliseconds spent per stage: ``pose``, ``scan`` (face detector),
-        ``body`` (poses on crops), ``face``, ``hand``.
+        ``body`` (poses on crops), ``face``, ``hand``, ``people`` (the
+        person detector, on its stride of frames only).
     people : tuple of PersonFeatures
         Everyone tracked in this frame, nearest first.
     person_id : int or None
@@ -195,6 +248,18 @@ class FrameFeatures:
         nearest (lowest distance proxy; with ``people="nearest"`` the last
         frame's person stays until someone else is 25 % nearer); None when
         nobody is there.
+    n_ambiguous_hands : int
+        Hands found but given to nobody: two people's arms claimed them
+        about equally (:func:`~sayhi.features._people.assign_hands`).
+    n_seen : int
+        People seen by any detector of the run: the most of the people
+        tracked, the bodies the pose model found, the confident faces of the
+        last face scan and the walkers of the last person detection (they
+        see the same people, so the most, not the sum). What ``--check``'s
+        single_user counts.
+    walkers : tuple of (Box, float)
+        The person detector's boxes and scores from its last run (empty if
+        it is off).
     """
 
     timestamp_s: float
@@ -204,6 +269,9 @@ class FrameFeatures:
     timings_ms: dict
     people: tuple = ()
     person_id: int | None = None
+    n_ambiguous_hands: int = 0
+    n_seen: int = 0
+    walkers: tuple = ()
 
     @property
     def any_detected(self) -> bool:
@@ -328,11 +396,16 @@ class FeatureExtractor:
         self._first = True
         self._tasks: dict = {}
         self._slots: list[_Slot] = []
-        self._tracker = PersonTracker(max_missed=options.max_missed)
+        self._tracker = PersonTracker(max_missed=options.max_missed, max_hidden=options.max_hidden)
         self._n_frames = 0
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
+        # poses of the last frame by person id: an absent body still competes for hands
+        self._last_poses: dict[int, np.ndarray] = {}
+        self._walkers: tuple = ()  # the person detector's last boxes
+        self._followed_walkers: list[Box] = []  # their bodies' boxes in the last frame
+        self._detector = PersonDetector(options.detector) if options.people_stride else None
         try:
             with _native_logs_silenced():
                 self._open()
@@ -346,7 +419,14 @@ class FeatureExtractor:
         from mediapipe.tasks.python import vision
 
         self._mp, self._vision = mp, vision
-        self._tasks["pose"] = self._make("pose", num=1, video=self.mode == "video")
+        o = self.options
+        video = self.mode == "video"
+        # VIDEO mode with num_poses > 1 would run the pose detector on every frame
+        # while fewer bodies are in view: the other bodies are looked for on the
+        # face scan's frames only, by a second landmarker in IMAGE mode
+        self._tasks["pose"] = self._make("pose", num=1 if video else o.num_poses, video=video)
+        if video and o.num_poses > 1:
+            self._tasks["bodies"] = self._make("pose", num=o.num_poses, video=False)
         self._slots.append(self._make_slot())
         if self.options.find_faces:
             self._tasks["scan"] = self._make_face_detector()
@@ -407,6 +487,9 @@ class FeatureExtractor:
 
     def _make_slot(self) -> _Slot:
         video = self.mode == "video"
+        # one hand a crop: in VIDEO mode two would run the palm detector on every
+        # frame with one hand in view (2-3x the hand cost); a hand reaching into
+        # someone else's crop still competes, found from there
         return _Slot(self._make("face", video=video), self._make("hand", video=video),
                      self._make("hand", video=video))  # fmt: skip
 
@@ -492,7 +575,7 @@ class FeatureExtractor:
     def _process(self, rgb: np.ndarray, t: float, ms: int, follow: int | None) -> FrameFeatures:
         o, video = self.options, self.mode == "video"
         h, w = rgb.shape[:2]
-        timings = dict.fromkeys(("pose", "scan", "body", "face", "hand"), 0.0)
+        timings = dict.fromkeys(("pose", "scan", "body", "face", "hand", "people"), 0.0)
         clock = time.perf_counter()
 
         def lap(key: str) -> None:
@@ -504,23 +587,34 @@ class FeatureExtractor:
         found = self._detect(self._tasks["pose"], rgb, ms, video=video)
         poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
         lap("pose")
-        faces = []
+        faces, extra = [], []
+        scan = not video or self._n_frames % o.scan_every == 0
         if o.find_faces:
-            scan = not video or self._n_frames % o.scan_every == 0
             faces = self._scan_faces(rgb) if scan else self._last_faces
-        self._n_frames += 1
+        if scan and "bodies" in self._tasks:
+            extra = self._other_bodies(rgb, poses)
         lap("scan")
-        found_people = _people_from(
-            poses, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
+        every, fresh = o.people_stride, []
+        if every and (not video or self._n_frames % every == 0):
+            self._walkers = tuple(self._detector.detect(rgb))
+            fresh = [box for box, _ in self._walkers]
+        self._n_frames += 1
+        lap("people")
+        people = _people_from(
+            poses + extra, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
         )
-        people = found_people
+        for person in people:  # followed by their own body landmarker until the next scan
+            person["walker"] = any(person["pose"] is e for e in extra)
+        _add_walkers(people, self._followed_walkers, same_iou=0.5)
+        _add_walkers(people, fresh)
         people.sort(key=lambda p: -p["box"].area)
         people = people[: o.max_people]
-        ids = self._tracker.update([p["box"] for p in people])
+        boxes = [p["box"] for p in people]
+        ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes])
         chosen = self._row_person(people, ids, follow)
         live = set(ids)
-        out, faces_seen = [], []
-        for person, pid in zip(people, ids, strict=True):
+        found_parts, found_hands = [], []
+        for k, (person, pid) in enumerate(zip(people, ids, strict=True)):
             parts = PersonLandmarks(pose=person["pose"])
             landmark = o.people == "all" or pid == chosen
             if landmark:
@@ -529,7 +623,18 @@ class FeatureExtractor:
                     lap("body")
                     continue  # the body of someone else (a second face box on one person)
                 lap("body")
-                parts = self._face_and_hands(slot, rgb, person, ms, video, lap)
+                parts = self._face(slot, rgb, person, ms, video)
+                lap("face")
+                found_hands += self._hands_in_crops(k, slot, rgb, person["pose"], ms, video)
+                lap("hand")
+            found_parts.append((k, pid, landmark, parts))
+        given = self._assign_hands(found_hands, people, ids, w, h)
+        lap("hand")
+        out, faces_seen = [], []
+        for k, pid, landmark, parts in found_parts:
+            person = people[k]
+            parts = replace(parts, left_hand=given.hands.get((k, "left")),
+                            right_hand=given.hands.get((k, "right")))  # fmt: skip
             row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
             if landmark and not detected.any():
                 continue  # a face detection that neither a body nor a face mesh confirms
@@ -540,13 +645,55 @@ class FeatureExtractor:
             elif person["face_box"] is not None:
                 faces_seen.append((person["face_box"], 1.0))
         self._last_faces = faces_seen
+        # walkers whose body was found are followed by it until the next detection
+        self._followed_walkers = [
+            people[k]["box"] for k, _, _, parts in found_parts
+            if people[k].get("walker") and parts.pose is not None
+        ]  # fmt: skip
         out.sort(key=lambda p: p.distance_m)
         if chosen is None and out:
             chosen = out[0].person_id
         me = next((p for p in out if p.person_id == chosen), None)
         row = me.features if me is not None else np.zeros(N_FEATURES, dtype=np.float32)
         detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
-        return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen)
+        confident = sum(score >= o.min_new_face_confidence for _, score in faces)
+        seen = max(len(out), len(poses), confident, len(self._walkers))
+        return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen,
+                             given.n_ambiguous, seen, self._walkers)  # fmt: skip
+
+    def _other_bodies(self, rgb: np.ndarray, poses: list) -> list[np.ndarray]:
+        """Bodies besides the tracked one(s): the PoseLandmarker for several, in IMAGE mode."""
+        thr = self.options.visibility_threshold
+        known = [b for b in (pose_box(p, thr) for p in poses) if b is not None]
+        out = []
+        for lm in self._detect(self._tasks["bodies"], rgb, 0, video=False).pose_landmarks:
+            pose = _points(lm, with_visibility=True)
+            box = pose_box(pose, thr)
+            if box is not None and all(box.iou(k) < 0.5 for k in known):
+                out.append(pose)
+                known.append(box)
+        return out
+
+    def _assign_hands(self, found: list, people: list, ids: list[int], w: int, h: int):
+        """Every hand found to the arm it continues, over everyone in view.
+
+        The people seen in the last frame but missed in this one compete too,
+        with their last pose (a body the pose model loses for a frame still
+        reaches across the others): a hand they claim is left out, counted.
+        """
+        o = self.options
+        poses = [p["pose"] for p in people]
+        absent = [pose for pid, pose in self._last_poses.items() if pid not in ids]
+        given = assign_hands(
+            merge_hands(found, w, h, o.hands.same_hand_frac),
+            poses + absent, w, h, o.visibility_threshold, o.hands,
+        )  # fmt: skip
+        theirs = [key for key in given.hands if key[0] >= len(people)]
+        self._last_poses = {pid: p["pose"] for p, pid in zip(people, ids, strict=True)
+                            if p["pose"] is not None}  # fmt: skip
+        for key in theirs:
+            del given.hands[key]
+        return replace(given, n_ambiguous=given.n_ambiguous + len(theirs))
 
     def _row_person(self, people: list, ids: list[int], follow: int | None) -> int | None:
         """The person whose face and hands are landmarked in ``"nearest"`` mode."""
@@ -600,25 +747,31 @@ class FeatureExtractor:
             with _native_logs_silenced():
                 slot.body = self._make("pose", video=video)
         face = person["face_box"]
-        crop = body_crop_from_face(face, w, h, o.body_crop_px)
+        if face is not None:  # the body must be that face's: its nose inside the face box
+            crop = body_crop_from_face(face, w, h, o.body_crop_px)
+            anchor, margin = face, 0.1 * max(face.width, face.height)
+        else:  # a walker: its body's centre inside the detector's box
+            crop = _square_around(person["box"], w, h, o.body_crop_px)
+            anchor, margin = person["box"], 0.0
         found = self._detect(slot.body, self._crop(rgb, crop), ms, video=video)
         for lm in found.pose_landmarks:
             pose = _points(lm, with_visibility=True)
             pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
-            # the body must be that face's: its nose inside the face box
-            if not face.contains(pose[:1], margin=0.1 * max(face.width, face.height)).all():
+            probe = pose[:1] if face is not None else np.array([Box.around(pose).center])
+            if not anchor.contains(probe, margin=margin).all():
                 continue
             body = pose_box(pose, o.visibility_threshold)
             if body is None:
                 continue
-            others = (p["box"] for p in people if p is not person and p["pose"] is not None)
-            if any(body.iou(other) > 0.5 for other in others):
+            others = [p for p in people if p is not person and p["pose"] is not None]
+            if any(body.iou(p["box"]) > 0.5 or _same_body(pose, p["pose"]) for p in others):
                 return False
-            person["pose"], person["box"] = pose, body.union(face)
+            person["pose"], person["box"] = pose, body.union(face) if face is not None else body
             return True
         return True
 
-    def _face_and_hands(self, slot: _Slot, rgb, person: dict, ms: int, video: bool, lap):
+    def _face(self, slot: _Slot, rgb, person: dict, ms: int, video: bool) -> PersonLandmarks:
+        """The person's pose, and their face mesh from the crop around their head."""
         o = self.options
         h, w = rgb.shape[:2]
         pose = person["pose"]
@@ -635,18 +788,28 @@ class FeatureExtractor:
                 if _centred(mesh, crop, w, h):
                     face = mesh
                     blend = _blendshapes(found.face_blendshapes[0])
-        lap("face")
-        hands = {"left": None, "right": None}
-        if pose is not None:
-            for side in ("left", "right"):
-                hc = hand_crop(pose, side, w, h, o.visibility_threshold, o.hand_crop_px)
-                if hc is None:
-                    continue
-                found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
-                pts = [hc.to_frame(_points(lm), w, h) for lm in found.hand_landmarks]
-                hands[side] = pick_hand(pts, pose, side, hc, w, h)
-        lap("hand")
-        return PersonLandmarks(pose, face, blend, hands["left"], hands["right"])
+        return PersonLandmarks(pose, face, blend)
+
+    def _hands_in_crops(self, k: int, slot: _Slot, rgb, pose, ms: int, video: bool) -> list:
+        """(person index, side, hand points) of every hand found in the crops at k's wrists.
+
+        Whose hand each is, is decided later, over everyone
+        (:func:`~sayhi.features._people.assign_hands`).
+        """
+        if pose is None:
+            return []
+        o = self.options
+        h, w = rgb.shape[:2]
+        found_hands = []
+        for side in ("left", "right"):
+            hc = hand_crop(pose, side, w, h, o.visibility_threshold, o.hand_crop_px)
+            if hc is None:
+                continue
+            found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
+            found_hands += [
+                (k, side, hc.to_frame(_points(lm), w, h)) for lm in found.hand_landmarks
+            ]
+        return found_hands
 
 
 def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
@@ -662,12 +825,8 @@ def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
 
 
 def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[tuple[Box, float]]:
-    """Non-maximum suppression: one (box, score) per face seen in overlapping tiles."""
-    kept: list[tuple[Box, float]] = []
-    for box, score in sorted(boxes, key=lambda b: -b[1]):
-        if all(box.iou(k) < iou for k, _ in kept):
-            kept.append((box, score))
-    return kept
+    """One (box, score) per face seen in overlapping tiles."""
+    return non_max_suppression(boxes, iou)
 
 
 def _people_from(
@@ -699,12 +858,46 @@ def _people_from(
     return people
 
 
+def _add_walkers(people: list[dict], walkers: list[Box], same_iou: float | None = None) -> None:
+    """Boxes that are nobody's yet become people whose bodies are looked for.
+
+    A person detector's box is somebody's when it overlaps them (IoU > 0.2)
+    or its centre is inside their box; a followed body's box (``same_iou``
+    given) only when it overlaps them by more than that (people crossing
+    stand inside each other's boxes).
+    """
+    for box in walkers:
+        centre = np.array([box.center])
+        if same_iou is not None:
+            if any(p["box"].iou(box) > same_iou for p in people):
+                continue
+        elif any(p["box"].iou(box) > 0.2 or p["box"].contains(centre).all() for p in people):
+            continue
+        people.append({"pose": None, "face_box": None, "box": box, "head": box, "walker": True})
+
+
+def _same_body(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two poses of one body: nose and shoulders within a quarter shoulder width of each other."""
+    idx = [0, 11, 12]
+    gap = float(np.linalg.norm(a[idx, :2] - b[idx, :2], axis=1).mean())
+    width = max(float(np.linalg.norm(a[11, :2] - a[12, :2])), 1e-3)
+    return gap < 0.25 * width
+
+
+def _square_around(box: Box, w: int, h: int, size: int) -> Crop:
+    """The square crop around a whole-body box, 1.2 times its longer side (pixels)."""
+    cx, cy = box.center
+    return Crop(cx * w, cy * h, 1.2 * max(box.width * w, box.height * h, 8.0), size)
+
+
 def _rough_distance(person: dict, thr: float) -> float:
     """The distance proxy before face and hands are landmarked: from the pose, else the face box."""
     if person["pose"] is not None:
         row, _ = build_row(PersonLandmarks(pose=person["pose"]), visibility_threshold=thr)
         return float(distance_m(row[None, :])[0])
     o = DistanceOptions()
+    if person["face_box"] is None:
+        return o.max_m  # a walker: far (the person detector finds people too small for pose)
     width = max(person["face_box"].width, 1e-6)
     return float(np.clip(o.fx * o.face_width_m / width, o.min_m, o.max_m))  # as distance_m
 

@@ -16,8 +16,10 @@ Tracking
 --------
 :class:`PersonTracker` gives each person a stable id (1, 2, ...) across
 frames by box overlap (greedy, largest overlap first), with a centre-distance
-fallback for fast movers; a person unseen for ``max_missed`` frames is gone
-and a newcomer gets a fresh id.
+fallback for fast movers. A person unseen for up to ``max_hidden`` frames
+(hidden behind someone) is found again by a cheap appearance signature of
+their box (colour histograms) where their motion, carried on, would have
+taken them; after that they are gone and a newcomer gets a fresh id.
 
 The person the paper means
 --------------------------
@@ -38,14 +40,22 @@ from sayhi.errors import ConfigError
 __all__ = [
     "Box",
     "Crop",
+    "HandAssignment",
+    "HandDetection",
+    "HandOptions",
     "PersonTracker",
     "PeopleOptions",
     "TrackSummary",
+    "appearance",
+    "assign_hands",
     "choose_person",
     "face_crop",
     "hand_crop",
+    "merge_hands",
+    "non_max_suppression",
     "body_crop_from_face",
     "pose_box",
+    "similarity",
     "summarise_tracks",
 ]
 
@@ -236,27 +246,252 @@ def hand_crop(
     return Crop(float(centre[0]), float(centre[1]), max(sizes), size)
 
 
-def pick_hand(
-    hands: list[np.ndarray], pose: np.ndarray, side: str, crop: Crop, width: int, height: int
-) -> np.ndarray | None:
-    """Of the hands found in a wrist's crop (frame coordinates), the one at that wrist.
+#: Hand landmarks: wrist, and the knuckle of the middle finger (the hand's axis).
+HAND_WRIST, HAND_MIDDLE_MCP = 0, 9
+#: BlazePose shoulders by side.
+SHOULDER = {"left": L_SHOULDER, "right": R_SHOULDER}
 
-    A hand belongs to the side whose pose wrist its own wrist (point 0) is
-    nearest; it must be within half a crop of it.
+
+@dataclass(frozen=True)
+class HandOptions:
+    """How detected hands are given to people's wrists (:func:`assign_hands`).
+
+    Parameters
+    ----------
+    max_wrist_forearms : float
+        A hand's wrist must lie within this many forearm lengths of a pose
+        wrist to be that arm's (half the hand crop: 0.6).
+    min_alignment : float
+        Least cosine between the forearm (elbow to wrist) and the hand
+        (wrist to middle knuckle): a hand continues its forearm.
+    other_crop_cost : float
+        Added to the cost of an arm whose own crop did not find the hand.
+    ambiguity_margin : float
+        A hand whose best arm and best arm of another person cost within
+        this of each other is left out (counted as ambiguous).
+    same_hand_frac : float
+        Two detections are one hand when their landmarks lie within this
+        fraction of the hand's size of each other (the same hand found in
+        two crops).
+    max_reach : float
+        An arm whose elbow (not its wrist) is in view reaches a hand whose
+        wrist lies within this many upper-arm lengths of the elbow: it can
+        claim no hand, but it makes a hand it reaches as well as another
+        arm does ambiguous (a pose that put its wrist on someone else's
+        sleeve is not believed).
     """
-    wrist = ARM[side][0]
-    other = ARM["right" if side == "left" else "left"][0]
+
+    max_wrist_forearms: float = 0.6
+    min_alignment: float = -0.2
+    other_crop_cost: float = 0.25
+    ambiguity_margin: float = 0.15
+    same_hand_frac: float = 0.3
+    max_reach: float = 2.0
+
+
+@dataclass(frozen=True)
+class HandDetection:
+    """A hand found in the crop of ``person`` (an index) around their ``side`` wrist.
+
+    ``points`` are (21, 3) frame-normalised landmarks; ``crops`` every
+    (person, side) crop the same hand was found in.
+    """
+
+    points: np.ndarray
+    crops: frozenset
+
+
+@dataclass(frozen=True)
+class HandAssignment:
+    """Which hand went where: ``hands[(person, side)]`` and the hands left out."""
+
+    hands: dict
+    n_ambiguous: int
+
+
+def merge_hands(found: list[tuple[int, str, np.ndarray]], width: int, height: int,
+                frac: float) -> list[HandDetection]:  # fmt: skip
+    """One detection per physical hand from (person, side, points) found in crops."""
     scale = np.array([width, height], dtype=np.float64)
-    best, best_d = None, crop.side / 2
-    for h in hands:
-        d_own = float(np.linalg.norm((h[0, :2] - pose[wrist, :2]) * scale))
-        d_other = float(np.linalg.norm((h[0, :2] - pose[other, :2]) * scale))
-        if d_own <= best_d and d_own <= d_other:
-            best, best_d = h, d_own
-    return best
+    merged: list[tuple[np.ndarray, set]] = []
+    for person, side, pts in found:
+        px = pts[:, :2] * scale
+        size = max(float(np.linalg.norm(px[HAND_MIDDLE_MCP] - px[HAND_WRIST])), 1.0)
+        for other, crops in merged:
+            gap = float(np.linalg.norm(other[:, :2] * scale - px, axis=1).mean())
+            if gap <= frac * size:
+                crops.add((person, side))
+                break
+        else:
+            merged.append((pts, {(person, side)}))
+    return [HandDetection(p, frozenset(c)) for p, c in merged]
+
+
+def _arm_cost(hand: HandDetection, pose: np.ndarray, person: int, side: str, width: int,
+              height: int, thr: float, o: HandOptions) -> float | None:  # fmt: skip
+    """How well a hand continues one arm (lower is better), None if it cannot be that arm's."""
+    wrist, elbow, _, _ = ARM[side]
+    if len(_visible(pose, [wrist], thr)) == 0:
+        return None
+    scale = np.array([width, height], dtype=np.float64)
+    w_px, h_px = pose[wrist, :2] * scale, hand.points[:, :2] * scale
+    hand_axis = h_px[HAND_MIDDLE_MCP] - h_px[HAND_WRIST]
+    hand_len = max(float(np.linalg.norm(hand_axis)), 1.0)
+    forearm = None
+    if pose[elbow, 3] >= thr * 0.5:
+        forearm = w_px - pose[elbow, :2] * scale
+    elif pose[SHOULDER[side], 3] >= thr * 0.5:
+        forearm = 0.5 * (w_px - pose[SHOULDER[side], :2] * scale)
+    length = float(np.linalg.norm(forearm)) if forearm is not None else 0.0
+    length = max(length, 1.4 * hand_len)  # a forearm is about 1.4 palms (wrist to knuckle)
+    gap = float(np.linalg.norm(h_px[HAND_WRIST] - w_px)) / length
+    if gap > o.max_wrist_forearms:
+        return None
+    # a forearm shorter than the palm points at the camera (or is wrong): it gives no
+    # direction for the hand to continue, so it costs as much as a right-angle bend
+    bend = 0.5
+    if forearm is not None and np.linalg.norm(forearm) >= hand_len:
+        cos = float(forearm @ hand_axis) / (np.linalg.norm(forearm) * hand_len)
+        if cos < o.min_alignment:
+            return None
+        bend = 0.5 * (1.0 - cos)
+    crop = 0.0 if (person, side) in hand.crops else o.other_crop_cost
+    return gap + bend + crop
+
+
+def _reach_cost(hand: HandDetection, pose: np.ndarray, side: str, width: int, height: int,
+                thr: float, o: HandOptions) -> float | None:  # fmt: skip
+    """How well an arm could reach a hand from its elbow (shoulder to elbow continued)."""
+    _, elbow, _, _ = ARM[side]
+    shoulder = SHOULDER[side]
+    if len(_visible(pose, [elbow, shoulder], thr)) < 2:
+        return None
+    scale = np.array([width, height], dtype=np.float64)
+    e_px, s_px = pose[elbow, :2] * scale, pose[shoulder, :2] * scale
+    upper = max(float(np.linalg.norm(e_px - s_px)), 1.0)
+    reach = float(np.linalg.norm(hand.points[HAND_WRIST, :2] * scale - e_px)) / upper
+    if reach > o.max_reach:
+        return None
+    return o.other_crop_cost + 0.5 * abs(reach - 1.0)
+
+
+def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: float,
+              o: HandOptions) -> list[tuple[float, bool, int, str]]:  # fmt: skip
+    """Every arm that could be a hand's: (cost, can receive it, person, side), cheapest first."""
+    arms = []
+    for person, pose in enumerate(poses):
+        if pose is None:
+            continue
+        for side in ("left", "right"):
+            cost = _arm_cost(hand, pose, person, side, width, height, thr, o)
+            if cost is not None:
+                arms.append((cost, True, person, side))
+                continue
+            reach = _reach_cost(hand, pose, side, width, height, thr, o)
+            if reach is not None:
+                arms.append((reach, False, person, side))
+    return sorted(arms, key=lambda a: a[0])
+
+
+def assign_hands(
+    hands: list[HandDetection],
+    poses: list[np.ndarray | None],
+    width: int,
+    height: int,
+    thr: float,
+    options: HandOptions = HandOptions(),
+) -> HandAssignment:
+    """Give each hand to the arm it continues; at most one arm a hand, one hand an arm.
+
+    Every visible wrist of every person competes for every hand: its cost is
+    the wrist gap in forearm lengths, the bend from the forearm's direction
+    to the hand's and whether the arm's own crop found it; an arm whose
+    wrist is not in view competes by its reach from the elbow, and can only
+    make a hand ambiguous. A hand that two people's arms claim about equally
+    (within ``ambiguity_margin``), or that an arm without a wrist in view
+    claims best, goes to nobody and is counted; the rest are matched
+    greedily, cheapest first, one hand an arm.
+
+    Parameters
+    ----------
+    hands : list of HandDetection
+        From :func:`merge_hands` (one per physical hand).
+    poses : list of ndarray (33, 4) or None
+        Each person's pose (index = the person of ``HandDetection.crops``).
+    width, height : int
+        Frame size in pixels (distances are measured in pixels).
+    thr : float
+        Visibility threshold of a wrist in view.
+    options : HandOptions
+
+    Returns
+    -------
+    HandAssignment
+        ``hands[(person, side)]`` is an (21, 3) array.
+    """
+    costs = []  # (cost, hand, person, side)
+    n_ambiguous = 0
+    for k, hand in enumerate(hands):
+        arms = _arms_for(hand, poses, width, height, thr, options)
+        if not arms:
+            continue
+        best = arms[0]
+        rival = next((a for a in arms if a[2] != best[2]), None)
+        if not best[1] or (rival is not None and rival[0] - best[0] < options.ambiguity_margin):
+            n_ambiguous += 1
+            continue
+        costs.extend((c, k, person, side) for c, ok, person, side in arms
+                     if ok and person == best[2])  # fmt: skip
+    out: dict = {}
+    taken: set[int] = set()
+    for _, k, person, side in sorted(costs, key=lambda a: a[0]):
+        if k in taken or (person, side) in out:
+            continue
+        taken.add(k)
+        out[(person, side)] = hands[k].points
+    return HandAssignment(out, n_ambiguous)
+
+
+def non_max_suppression(boxes: list[tuple[Box, float]], iou: float) -> list[tuple[Box, float]]:
+    """One (box, score) per object: the best-scoring box of each group overlapping above ``iou``."""
+    kept: list[tuple[Box, float]] = []
+    for box, score in sorted(boxes, key=lambda b: -b[1]):
+        if all(box.iou(k) < iou for k, _ in kept):
+            kept.append((box, score))
+    return kept
 
 
 # tracking ------------------------------------------------------------------------------
+
+
+def appearance(rgb: np.ndarray, box: Box) -> np.ndarray:
+    """A cheap appearance signature of a person's box: colour and brightness histograms.
+
+    Chromaticity (r, g of r+g+b) in 6x6 bins and brightness in 4, each
+    summing to 0.5, from at most about 2,000 pixels of the box: the same
+    clothes under a little more or less light give about the same
+    signature. Compare two with :func:`similarity`.
+    """
+    h, w = rgb.shape[:2]
+    x0, x1 = int(max(0, box.x0) * w), int(min(1, box.x1) * w)
+    y0, y1 = int(max(0, box.y0) * h), int(min(1, box.y1) * h)
+    patch = rgb[y0:y1, x0:x1]
+    if patch.size == 0:
+        return np.zeros(40, dtype=np.float32)
+    step = max(1, int(np.sqrt(patch.shape[0] * patch.shape[1] / 2000)))
+    px = patch[::step, ::step].reshape(-1, 3).astype(np.float32)
+    total = px.sum(axis=1) + 1e-6
+    chroma, _, _ = np.histogram2d(
+        px[:, 0] / total, px[:, 1] / total, bins=6, range=[[0, 1], [0, 1]]
+    )
+    bright, _ = np.histogram(total / 3, bins=4, range=(0, 256))
+    sig = np.r_[chroma.ravel() / max(chroma.sum(), 1), bright / max(bright.sum(), 1)] / 2
+    return sig.astype(np.float32)
+
+
+def similarity(a: np.ndarray, b: np.ndarray) -> float:
+    """Histogram intersection of two :func:`appearance` signatures, in [0, 1]."""
+    return float(np.minimum(a, b).sum())
 
 
 @dataclass
@@ -264,31 +499,96 @@ class _Track:
     id: int
     box: Box
     missed: int = 0
+    signature: np.ndarray | None = None
+    velocity: tuple[float, float] = (0.0, 0.0)  # centre motion per frame (normalised)
+
+    def follow(self, box: Box, signature: np.ndarray | None) -> None:
+        """The track continues with ``box`` (after ``missed`` frames unseen)."""
+        (tx, ty), (bx, by) = self.box.center, box.center
+        steps = self.missed + 1
+        vx, vy = (bx - tx) / steps, (by - ty) / steps
+        self.velocity = (0.5 * self.velocity[0] + 0.5 * vx, 0.5 * self.velocity[1] + 0.5 * vy)
+        if signature is not None:
+            old = self.signature
+            self.signature = signature if old is None else 0.8 * old + 0.2 * signature
+        self.box, self.missed = box, 0
+
+    def predicted(self) -> tuple[float, float]:
+        """Where the track's centre should be now, its motion carried on (at most 0.3 away)."""
+        (x, y), (vx, vy) = self.box.center, self.velocity
+        dx, dy = np.clip(np.array([vx, vy]) * self.missed, -0.3, 0.3)
+        return float(x + dx), float(y + dy)
 
 
 class PersonTracker:
-    """Stable ids for people from frame to frame, by box overlap.
+    """Stable ids for people from frame to frame, by box overlap, then appearance.
 
     Parameters
     ----------
     max_missed : int
-        Frames a person may go unseen and keep the id.
+        Frames a person may go unseen and keep the id by position alone.
     min_iou : float
         Least overlap for a box to continue a track; below it, a box whose
         centre is within half the track's box size of the track's centre
         still continues it.
+    max_hidden : int
+        Frames a person may be hidden (behind someone, out of view) and be
+        found again by appearance: a box that continues no track takes the
+        id of a hidden track whose :func:`appearance` signature is at least
+        ``min_similarity`` alike and whose motion, carried on, ends near
+        it. 0: no re-identification.
+    min_similarity : float
+        Least :func:`similarity` of signatures for a re-identification.
     """
 
-    def __init__(self, max_missed: int = 10, min_iou: float = 0.2):
+    def __init__(
+        self,
+        max_missed: int = 10,
+        min_iou: float = 0.2,
+        max_hidden: int = 0,
+        min_similarity: float = 0.75,
+    ):
         self.max_missed = max_missed
         self.min_iou = min_iou
+        self.max_hidden = max_hidden
+        self.min_similarity = min_similarity
         self._tracks: list[_Track] = []
         self._next = 1
 
-    def update(self, boxes: list[Box]) -> list[int]:
-        """The id of each box of this frame (new people get new ids)."""
+    def update(self, boxes: list[Box], signatures: list[np.ndarray] | None = None) -> list[int]:
+        """The id of each box of this frame (new people get new ids).
+
+        ``signatures`` (one :func:`appearance` per box) let hidden people be
+        found again; without them only position counts.
+        """
+        sigs = list(signatures) if signatures is not None else [None] * len(boxes)
+        ids: list[int | None] = [None] * len(boxes)
+        used: set[int] = set()
+        for stage in (self._by_position, self._by_appearance):
+            for _, t_i, b_i in sorted(stage(boxes, sigs), reverse=True):
+                if t_i in used or ids[b_i] is not None:
+                    continue
+                used.add(t_i)
+                ids[b_i] = self._tracks[t_i].id
+                self._tracks[t_i].follow(boxes[b_i], sigs[b_i])
+        for t_i, track in enumerate(self._tracks):
+            if t_i not in used:
+                track.missed += 1
+        keep = max(self.max_missed, self.max_hidden)
+        self._tracks = [t for t in self._tracks if t.missed <= keep]
+        for b_i, box in enumerate(boxes):
+            if ids[b_i] is None:
+                ids[b_i] = self._next
+                self._tracks.append(_Track(self._next, box, signature=sigs[b_i]))
+                self._next += 1
+        return [int(i) for i in ids]
+
+    def _by_position(self, boxes: list[Box], sigs: list) -> list[tuple[float, int, int]]:
+        """(score, track, box) pairs by overlap, or centre distance for fast movers."""
         pairs = []
         for t_i, track in enumerate(self._tracks):
+            if track.missed > self.max_missed:
+                continue
             for b_i, box in enumerate(boxes):
                 score = track.box.iou(box)
                 if score < self.min_iou:
@@ -298,24 +598,23 @@ class PersonTracker:
                         continue
                     score = 1e-3  # a weak match, after every real overlap
                 pairs.append((score, t_i, b_i))
-        ids: list[int | None] = [None] * len(boxes)
-        used: set[int] = set()
-        for _, t_i, b_i in sorted(pairs, reverse=True):
-            if t_i in used or ids[b_i] is not None:
-                continue
-            used.add(t_i)
-            ids[b_i] = self._tracks[t_i].id
-            self._tracks[t_i].box, self._tracks[t_i].missed = boxes[b_i], 0
+        return pairs
+
+    def _by_appearance(self, boxes: list[Box], sigs: list) -> list[tuple[float, int, int]]:
+        """(similarity, track, box) pairs of unseen tracks and boxes that look alike."""
+        pairs = []
         for t_i, track in enumerate(self._tracks):
-            if t_i not in used:
-                track.missed += 1
-        self._tracks = [t for t in self._tracks if t.missed <= self.max_missed]
-        for b_i, box in enumerate(boxes):
-            if ids[b_i] is None:
-                ids[b_i] = self._next
-                self._tracks.append(_Track(self._next, box))
-                self._next += 1
-        return [int(i) for i in ids]
+            if track.missed == 0 or track.signature is None or not self.max_hidden:
+                continue
+            px, py = track.predicted()
+            reach = 0.5 * max(track.box.width, track.box.height) + 0.01 * track.missed
+            for b_i, (box, sig) in enumerate(zip(boxes, sigs, strict=True)):
+                if sig is None or np.hypot(box.center[0] - px, box.center[1] - py) > reach:
+                    continue
+                score = similarity(track.signature, sig)
+                if score >= self.min_similarity:
+                    pairs.append((score, t_i, b_i))
+        return pairs
 
 
 # which person ---------------------------------------------------------------------------
