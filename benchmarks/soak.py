@@ -86,7 +86,9 @@ class ChaosRobot(ConsoleRobot):
         self.drops_per_hour, self.drop_s, self.p_slow = drops_per_hour, drop_s, p_slow
         self.chaos = chaos
         self.faults: Counter = Counter()
-        self.unheard_up = 0  # visitor lines not heard while the robot was up
+        self.unheard_up = 0  # visitor lines unheard, the robot up, quiet, answering: deaf
+        self.unheard_over = 0  # unheard while the robot talked or hung (talked over / a fault)
+        self._disturbed = False
         self._down_until = -1.0
         self._last_check = None
         self._was_down = False
@@ -110,6 +112,7 @@ class ChaosRobot(ConsoleRobot):
             raise RobotError("link dropped (chaos)")
         if self.chaos and self.rng.random() < self.p_hang:
             self.faults["hang"] += 1
+            self._disturbed = True
             time.sleep(self.hang_s)
 
     def connect(self) -> None:
@@ -125,6 +128,7 @@ class ChaosRobot(ConsoleRobot):
                 (self.clock(), RobotEvent("say_failed", text, reason="HTTP 500 (chaos)"))
             )
             return
+        self._disturbed = self._disturbed or self._talk is not None
         super().say(text, language)
         if self.chaos and self.rng.random() < self.p_slow:
             self.faults["slow speech"] += 1
@@ -143,9 +147,15 @@ class ChaosRobot(ConsoleRobot):
     def _poll_visitor(self, now: float) -> None:
         talk = self._talk
         super()._poll_visitor(now)
-        if talk is not None and self._talk is None and not talk[1] and not self._was_down:
-            self.unheard_up += 1  # the line ended unheard, the robot up all along
-        if self._talk is None:
+        if talk is not None and self._talk is None and not talk[1]:  # a line ended unheard
+            if self._disturbed or self._was_down:
+                self.unheard_over += 1
+            else:
+                self.unheard_up += 1  # the station did not listen: deaf
+        if talk is None and self._talk is not None:  # a line starts
+            line = self._talk[0]
+            # late (a hang held the polls) or over the robot's own speech: not the station's doing
+            self._disturbed = bool(self._speech) or now - line.t > 0.3
             self._was_down = False
 
     def attend(self, target=None) -> None:
@@ -379,7 +389,8 @@ def _print(title: str, summary, robot, notices, tracebacks, memory, wall, sessio
           f"frames {summary.frames}; overruns {summary.overruns}; "
           f"frames dropped {summary.dropped}")  # fmt: skip
     print(f"sessions {sessions['sessions']}; visitor-opened {sessions['visitor-opened']}; "
-          f"collisions {sessions['collisions']}; deaf sessions {robot.unheard_up}; "
+          f"collisions {sessions['collisions']}; deaf sessions {robot.unheard_up} "
+          f"(unheard over the robot's speech, a hang or a drop: {robot.unheard_over}); "
           f"tracebacks {len(tracebacks)}")  # fmt: skip
     print("stage      median ms   p99 ms")
     for name, st in stages.items():
