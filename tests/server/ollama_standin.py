@@ -35,7 +35,10 @@ class OllamaStandIn:
     streamed or not, one byte every ``delay_s``), ``malformed`` (not JSON),
     ``no_content`` (JSON without message.content), ``no_done`` (stream that
     stops before done), ``http500``, ``error`` (Ollama's ``{"error": ...}``),
-    ``empty`` (blank answer). ``answer`` is the text answered (any length).
+    ``empty`` (blank answer), ``error_echo`` / ``http500_echo`` (an error
+    quoting the prompt, with 200 / 500, as a failing model does),
+    ``non_string`` (``message.content`` a number). ``answer`` is the text
+    answered (any length; lone surrogates and NUL go out as JSON escapes).
     """
 
     def __init__(self):
@@ -81,6 +84,12 @@ class OllamaStandIn:
                 "done": done,
             }
 
+        if mode in ("error_echo", "http500_echo"):
+            said = body["messages"][-1]["content"]
+            error = json.dumps({"error": f"model failed on input: {said}"}).encode()
+            return h._send(200 if mode == "error_echo" else 500, error)
+        if mode == "non_string":
+            return h._send(200, json.dumps({**msg("", True), "message": {"content": 42}}).encode())
         if mode == "http500":
             return h._send(500, b'{"error":"model crashed"}')
         if mode == "error":

@@ -59,7 +59,7 @@ def test_chat_gives_up_at_the_deadline(ollama, mode, stream):
         ("malformed", "not JSON"),
         ("no_content", "no message.content"),
         ("http500", "HTTP 500"),
-        ("error", "reported an error: model 'llama3' not found"),
+        ("error", r"reported an error \(its message withheld\)"),
         ("empty", "empty answer"),
         ("no_done", "without a final 'done'"),
     ],

@@ -181,9 +181,9 @@ def test_view_keys_accept_admin_and_viewer_and_refuse_the_robot():
     keys = ViewKeys({"admin": "a" * 20, "viewer": "v" * 20}, {"robot": "r" * 20})
     assert keys.role("a" * 20) == "admin"
     assert keys.role("v" * 20) == "viewer"
-    assert keys.role(cookie=ViewKeys.cookie_value("v" * 20)) == "viewer"
+    assert keys.role(cookie=keys.login("viewer")) == "viewer"
     assert keys.role("x" * 20) is None and keys.role() is None
-    assert keys.role(cookie="v" * 20) is None  # the cookie is an HMAC, not the key
+    assert keys.role(cookie="v" * 20) is None  # the cookie is a login token, not the key
     with pytest.raises(HTTPException) as err:
         keys.role("r" * 20)
     assert err.value.status_code == 403

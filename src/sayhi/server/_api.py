@@ -22,7 +22,7 @@ import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.exc import DataError, SQLAlchemyError
 
 import sayhi
 from sayhi.server import _logsafe
@@ -43,6 +43,9 @@ from sayhi.server._view import ViewedService, attach_view
 __all__ = ["ROUTERS", "create_app"]
 
 log = logging.getLogger("sayhi.server")
+
+#: Seconds a client is told to wait after a database failure (503).
+DATABASE_RETRY_AFTER_S = 2
 
 #: Every router of the API, in the order of the OpenAPI document.
 ROUTERS = (
@@ -86,6 +89,8 @@ def create_app(config: ServerConfig) -> FastAPI:
             config.max_sentences,
             config.history_turns,
             config.llm_max_concurrent,
+            config.match_max_concurrent,
+            config.match_max_pending,
         )
     except Exception:
         engine.dispose()
@@ -163,9 +168,14 @@ def _add_error_handlers(app: FastAPI) -> None:
         orig = getattr(exc, "orig", None)
         cause = "" if orig is None else f" ({type(orig).__module__}.{type(orig).__name__})"
         log.error("database error: %s%s", type(exc).__name__, cause)
+        if isinstance(exc, DataError):  # this value can never be stored: a retry cannot help
+            problem = {"loc": ["body"], "msg": "the database refused a value of this request",
+                       "type": "database_refused_value"}  # fmt: skip
+            return JSONResponse({"detail": [problem]}, status_code=422)
         return JSONResponse(
             {"detail": "the database is unavailable or refused the write; try again"},
             status_code=503,
+            headers={"Retry-After": str(DATABASE_RETRY_AFTER_S)},
         )
 
     @app.exception_handler(Exception)

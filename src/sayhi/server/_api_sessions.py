@@ -50,7 +50,7 @@ def list_sessions(
         _bound(started_before),
         limit,
         offset,
-        decode_cursor(cursor, dt.datetime, str),
+        decode_cursor(cursor, dt.datetime, uuid.UUID),
     )
     return send_page(response, page)
 

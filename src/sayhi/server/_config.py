@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import stat
 import tempfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -50,6 +51,13 @@ class ServerConfig:
     llm_max_concurrent : int
         LLM calls in flight at once; one more is refused with 503 and
         ``Retry-After`` before anything is stored.
+    match_max_concurrent : int
+        Intent matches running at once, each in a worker thread on at most
+        the first 300 characters (the others wait), so a flood of long
+        questions cannot starve the event loop (``/health``) of the GIL.
+    match_max_pending : int
+        Intent matches running or waiting; one more is refused with 503 and
+        ``Retry-After: 1`` before any work.
     worker_threads : int
         Threads for the blocking database work (the event loop keeps the
         rest); fewer threads contend less with the event loop for the GIL.
@@ -89,6 +97,8 @@ class ServerConfig:
     max_sentences: int = 2
     history_turns: int = 10
     llm_max_concurrent: int = 16
+    match_max_concurrent: int = 2
+    match_max_pending: int = 64
     worker_threads: int = 16
     experiment: bool = False
     experiment_seed: int = 0
@@ -115,6 +125,8 @@ class ServerConfig:
             "max_sentences": self.max_sentences >= 1,
             "history_turns": self.history_turns >= 0,
             "llm_max_concurrent": self.llm_max_concurrent >= 1,
+            "match_max_concurrent": self.match_max_concurrent >= 1,
+            "match_max_pending": self.match_max_pending >= 1,
             "worker_threads": self.worker_threads >= 1,
             "experiment_seed": self.experiment_seed >= 0,
             "block_size": self.block_size >= 2 and self.block_size % 2 == 0,
@@ -152,18 +164,50 @@ class ServerConfig:
         return next(f.default for f in fields(cls) if f.name == name)
 
 
+#: The folder made inside a data folder that others may read or write.
+PRIVATE_SUBFOLDER = "sayhi-private"
+
+
 def private_folder(path: Path) -> Path:
-    """Create ``path`` (and parents) if missing; the folder itself is made 0700.
+    """The folder to keep the database and keys in: ``path``, or a private one inside it.
+
+    A missing ``path`` is created 0700 (parents with the default mode). An
+    existing one keeps its mode (it was forced to 0700 before, even a 1777
+    one): if only its owner can use it, it is the answer; if others may read
+    or write it, the answer is :data:`PRIVATE_SUBFOLDER` inside it, created
+    0700 or, if there, accepted only as a real folder of this user that
+    nobody else may use.
 
     Returns
     -------
     Path
-        ``path``.
+        Where the server's files go.
+
+    Raises
+    ------
+    ConfigError
+        If ``path`` is not a folder, or the private folder inside it is not
+        private (someone else's, a link, or open to others).
     """
-    path.mkdir(parents=True, exist_ok=True, mode=0o700)
-    if path.stat().st_uid == os.getuid():
-        os.chmod(path, 0o700)
-    return path
+    if not path.exists():
+        path.mkdir(parents=True, mode=0o700)
+        return path
+    if not path.is_dir():
+        raise ConfigError(f"data folder '{path}' is not a folder")
+    if not path.stat().st_mode & 0o077:
+        return path
+    inner = path / PRIVATE_SUBFOLDER
+    try:
+        inner.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    info = inner.lstat()
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o077:
+        raise ConfigError(
+            f"data folder '{path}' is open to others and '{inner}' is not a private folder "
+            "of this user (mode 0700); remove it or choose another --data-dir"
+        )
+    return inner
 
 
 def load_or_create_keys(path: Path) -> tuple[str, str]:
@@ -190,7 +234,8 @@ def load_or_create_keys(path: Path) -> tuple[str, str]:
             os.chmod(path, 0o600)  # written by an older sayhi with a looser mode
         return keys
     keys = {"robot_key": secrets.token_urlsafe(24), "admin_key": secrets.token_urlsafe(24)}
-    private_folder(path.parent)
+    if not path.parent.exists():
+        path.parent.mkdir(parents=True, mode=0o700)
     _write_private_json(path, keys)
     return keys["robot_key"], keys["admin_key"]
 

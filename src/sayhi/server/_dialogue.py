@@ -10,6 +10,7 @@ __all__ = [
     "PAPER_PROMPT",
     "Turn",
     "chat_messages",
+    "clean_text",
     "limit_chars",
     "limit_sentences",
 ]
@@ -115,7 +116,28 @@ def limit_chars(text: str, max_chars: int) -> str:
     if len(text) <= max_chars:
         return text
     cut = text[: max_chars - 1]
-    if not text[max_chars - 1].isspace():  # the cut falls inside a word: drop that word
+    if not (cut[-1:].isspace() or text[max_chars - 1].isspace()):  # inside a word: drop it
         parts = cut.rsplit(None, 1)
         cut = parts[0] if len(parts) > 1 else cut
     return cut.rstrip() + "…"
+
+
+# Control characters (tab and newline excepted), NUL among them, and lone surrogates:
+# an LLM's JSON may carry "\u0000" or "\ud800", which no database stores.
+_UNSTORABLE = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]")
+
+
+def clean_text(text: str) -> str:
+    """``text`` without NUL, other control characters (tab, newline kept) and lone surrogates.
+
+    Parameters
+    ----------
+    text : str
+        An answer from the LLM (bounded by its character cap).
+
+    Returns
+    -------
+    str
+        Text every database stores and every JSON encoder writes.
+    """
+    return _UNSTORABLE.sub("", text)

@@ -4,10 +4,13 @@ It speaks Ollama's ``POST /api/chat`` with ``stream`` on or off, asynchronously
 (a hanging model holds no worker thread). One overall deadline covers the whole
 call, connecting, waiting and reading, however slowly the bytes trickle in.
 Every answer is capped: tokens (``options.num_predict``, and by counting
-streamed chunks), characters (``max_chars``) and the bytes read. Every failure
+streamed chunks), characters (``max_chars``: cut at a word, ending in "…")
+and the bytes read. Every failure
 (down, slow, HTTP error, malformed or oversized body) becomes
 :class:`LLMUnavailable`, so the dialogue manager can answer politely and the
-session goes on.
+session goes on. No failure's message quotes what the model server sent
+(an error body can echo the prompt, that is the visitor's words): the
+messages reach the log.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 import httpx
 
 from sayhi.errors import SayhiError
+from sayhi.server._dialogue import limit_chars
 
 __all__ = ["LLMUnavailable", "OllamaClient", "OllamaOptions"]
 
@@ -98,7 +102,9 @@ class OllamaClient:
         except (TimeoutError, httpx.TimeoutException) as exc:
             raise LLMUnavailable(f"LLM took longer than {opts.timeout_s:g} s") from exc
         except httpx.HTTPError as exc:
-            raise LLMUnavailable(f"LLM server unreachable at {opts.url}: {exc}") from exc
+            raise LLMUnavailable(
+                f"LLM server unreachable at {opts.url} ({type(exc).__name__})"
+            ) from exc
         if not text.strip():
             raise LLMUnavailable("LLM gave an empty answer")
         return text
@@ -121,7 +127,7 @@ class OllamaClient:
                 raw += piece
                 if len(raw) > MAX_READ_BYTES:
                     raise LLMUnavailable(f"LLM answer is larger than {MAX_READ_BYTES} bytes")
-            return _content(_json(bytes(raw)))[: opts.max_chars]
+            return limit_chars(_content(_json(bytes(raw))), opts.max_chars)
 
     async def _read_stream(self, response: httpx.Response) -> str:
         # NDJSON: one JSON object a line (about one token each), the last with
@@ -137,9 +143,9 @@ class OllamaClient:
                 raise LLMUnavailable(f"LLM sent a line longer than {MAX_READ_BYTES} bytes")
             for line in lines:
                 if _take(line, parts, opts):
-                    return "".join(parts)[: opts.max_chars]
+                    return limit_chars("".join(parts), opts.max_chars)
         if _take(pending, parts, opts):  # a last line without its newline
-            return "".join(parts)[: opts.max_chars]
+            return limit_chars("".join(parts), opts.max_chars)
         raise LLMUnavailable("LLM stream ended without a final 'done' message")
 
 
@@ -150,7 +156,8 @@ def _take(line: bytes, parts: list[str], opts: OllamaOptions) -> bool:
     chunk = _json(line)
     parts.append(_content(chunk))
     done = chunk.get("done") is True
-    return done or len(parts) >= opts.max_tokens or sum(map(len, parts)) >= opts.max_chars
+    # One character beyond the cap: then limit_chars knows the answer was longer.
+    return done or len(parts) >= opts.max_tokens or sum(map(len, parts)) > opts.max_chars
 
 
 def _json(raw: bytes | str) -> dict:
@@ -161,7 +168,8 @@ def _json(raw: bytes | str) -> dict:
     if not isinstance(data, dict):
         raise LLMUnavailable("LLM server sent JSON that is not an object")
     if "error" in data:
-        raise LLMUnavailable(f"LLM server reported an error: {str(data['error'])[:200]}")
+        # Its text is not kept: Ollama's errors can quote the prompt (the visitor's words).
+        raise LLMUnavailable("LLM server reported an error (its message withheld)")
     return data
 
 

@@ -12,13 +12,16 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+import anyio.to_thread
+
 from sayhi.errors import SayhiError
-from sayhi.server._dialogue import Turn, chat_messages, limit_chars, limit_sentences
+from sayhi.server._dialogue import Turn, chat_messages, clean_text, limit_sentences
 from sayhi.server._kb import KnowledgeBase, KnowledgeBaseError, parse_knowledge_base
 from sayhi.server._llm import LLMUnavailable, OllamaClient
 from sayhi.server._nlu import IntentMatch, IntentMatcher
 
 __all__ = [
+    "MATCH_CHARS",
     "Answer",
     "DialogueManager",
     "LLMBusy",
@@ -29,6 +32,11 @@ __all__ = [
 ]
 
 log = logging.getLogger("sayhi.server")
+
+#: Characters of an utterance that intent matching reads (its cost grows with the
+#: length: a 2,000-character question took 26-33 ms). A knowledge-base question is
+#: short; a longer utterance is matched on its start and then goes to the LLM whole.
+MATCH_CHARS = 300
 
 
 def shipped_knowledge_base() -> Path:
@@ -77,16 +85,18 @@ class LLMBusy(SayhiError, RuntimeError):
 
 
 class LLMGate:
-    """At most ``limit`` LLM calls at once; one more is refused at once, not queued.
+    """At most ``limit`` calls at once; one more is refused at once, not queued.
 
     Used from the event loop only (no lock needed). Each reservation counts
     ``hold_s`` (the LLM deadline) from its start, which tells a refused caller
-    when the oldest call will have ended.
+    when the oldest call will have ended. The same gate bounds intent
+    matching (``what`` names the work in the refusal).
     """
 
-    def __init__(self, limit: int, hold_s: float):
+    def __init__(self, limit: int, hold_s: float, what: str = "the LLM is busy with {n} questions"):
         self.limit = limit
         self.hold_s = hold_s
+        self.what = what
         self._until: dict[object, float] = {}
 
     @property
@@ -105,10 +115,9 @@ class LLMGate:
         """
         now = time.monotonic()
         if len(self._until) >= self.limit:
-            wait = max(1, math.ceil(min(self._until.values()) - now))
+            wait = max(1, math.ceil(min(self._until.values(), default=now) - now))
             raise LLMBusy(
-                f"the LLM is busy with {len(self._until)} questions; retry in {wait} s "
-                "(nothing was stored)",
+                f"{self.what.format(n=len(self._until))}; retry in {wait} s (nothing was stored)",
                 wait,
             )
         token = object()
@@ -146,6 +155,10 @@ class DialogueManager:
         Earlier utterances passed to the LLM.
     llm_max_concurrent : int
         LLM calls in flight at once (see :class:`LLMGate`).
+    match_max_concurrent : int
+        Intent matches running at once (in worker threads); the others wait.
+    match_max_pending : int
+        Intent matches running or waiting; one more is refused (LLMBusy) before any work.
     """
 
     def __init__(
@@ -156,6 +169,8 @@ class DialogueManager:
         max_sentences: int = 2,
         history_turns: int = 10,
         llm_max_concurrent: int = 16,
+        match_max_concurrent: int = 2,
+        match_max_pending: int = 64,
     ):
         self.kb_path = Path(kb_path)
         self.llm = llm
@@ -164,6 +179,11 @@ class DialogueManager:
         self.history_turns = history_turns
         hold = llm.options.timeout_s if llm is not None else 0.0
         self.gate = LLMGate(llm_max_concurrent, hold)
+        self.match_gate = LLMGate(
+            match_max_pending, 0.0, "intent matching is busy with {n} utterances"
+        )
+        self.match_threads = match_max_concurrent
+        self._match_limiter: anyio.CapacityLimiter | None = None  # made on the event loop
         self._lock = threading.Lock()
         self._matcher = IntentMatcher(load_knowledge_base(self.kb_path))
 
@@ -185,11 +205,29 @@ class DialogueManager:
             self._matcher = matcher  # one reference swap: requests see old or new, whole
         return matcher.kb
 
+    async def plan_off_loop(self, text: str, language: str | None) -> Plan:
+        """:meth:`plan` in a worker thread, at most ``match_max_concurrent`` at once.
+
+        Raises
+        ------
+        LLMBusy
+            Before any work, if ``match_max_pending`` matches already run or wait.
+        """
+        with self.match_gate.reserve():
+            if self._match_limiter is None:
+                self._match_limiter = anyio.CapacityLimiter(self.match_threads)
+            return await anyio.to_thread.run_sync(
+                self.plan, text, language, limiter=self._match_limiter
+            )
+
     def plan(self, text: str, language: str | None) -> Plan:
-        """Match ``text`` against the knowledge base: will it need the LLM?"""
+        """Match ``text`` (its first :data:`MATCH_CHARS` characters): will it need the LLM?
+
+        Blocking CPU work: on the server, :meth:`plan_off_loop` runs it.
+        """
         started = time.perf_counter()
         matcher = self._matcher
-        match = matcher.match(text, language)
+        match = matcher.match(text[:MATCH_CHARS], language)
         needs_llm = match.intent is None and self.llm is not None
         return Plan(matcher.kb, match, needs_llm, started)
 
@@ -223,7 +261,8 @@ class DialogueManager:
             # The visitor gets the fixed answer; the operator sees why in the log.
             log.warning("LLM fallback failed, fixed answer given: %s", exc)
             return done(kb.fallback[match.language], "fallback", str(exc))
-        reply = limit_sentences(limit_chars(raw, self.llm.options.max_chars), self.max_sentences)
+        # The client cut it to max_chars; what no database stores goes before it is stored.
+        reply = limit_sentences(clean_text(raw), self.max_sentences)
         if not reply:
             return done(kb.fallback[match.language], "fallback", "LLM answer was blank")
         return done(reply, "llm")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import datetime as dt
 import json
+import uuid
 from typing import Annotated
 
 from fastapi import Query, Response
@@ -22,6 +23,11 @@ from sayhi.server._service import Page
 __all__ = ["NEXT_HEADER", "Cursor", "decode_cursor", "encode_cursor", "send_page"]
 
 NEXT_HEADER = "X-Next-Cursor"
+#: Largest ``seq`` a cursor may hold: the INTEGER column's (PostgreSQL: 4 bytes). A
+#: crafted [2**63] was a 500 on SQLite and a 503 on PostgreSQL.
+MAX_SEQ = 2**31 - 1
+_EARLIEST = dt.datetime(2000, 1, 1, tzinfo=dt.UTC)
+_LATEST = dt.datetime(2200, 1, 1, tzinfo=dt.UTC)
 
 Cursor = Annotated[
     str | None,
@@ -43,6 +49,11 @@ def encode_cursor(key: tuple) -> str:
 def decode_cursor(token: str | None, *kinds: type) -> tuple | None:
     """The row key in ``token``, its parts of the types ``kinds``.
 
+    ``int``: a ``seq`` (0 to :data:`MAX_SEQ`); ``datetime``: an aware time
+    between 2000 and 2200; ``uuid.UUID``: a session id (given back as its
+    string); ``str``: text. Anything else in a token is refused before it
+    reaches SQL (a lone surrogate or a NUL in it was a 5xx).
+
     Raises
     ------
     RequestValidationError
@@ -54,18 +65,8 @@ def decode_cursor(token: str | None, *kinds: type) -> tuple | None:
         values = json.loads(base64.urlsafe_b64decode(token + "=" * (-len(token) % 4)))
         if not isinstance(values, list) or len(values) != len(kinds):
             raise ValueError("wrong length")
-        key = []
-        for kind, value in zip(kinds, values, strict=True):
-            if kind is dt.datetime:
-                value = dt.datetime.fromisoformat(value)
-                if value.tzinfo is None:
-                    raise ValueError("no time zone")
-            elif kind is int and (type(value) is not int or value < 0):
-                raise ValueError("not a count")
-            elif kind is str and not isinstance(value, str):
-                raise ValueError("not text")
-            key.append(value)
-    except (ValueError, TypeError, UnicodeDecodeError):
+        key = [_part(kind, value) for kind, value in zip(kinds, values, strict=True)]
+    except (ValueError, TypeError, UnicodeDecodeError, OverflowError):
         problem = {
             "loc": ("query", "cursor"),
             "msg": f"not a cursor of this list (send back the {NEXT_HEADER} header)",
@@ -73,6 +74,20 @@ def decode_cursor(token: str | None, *kinds: type) -> tuple | None:
         }
         raise RequestValidationError([problem]) from None
     return tuple(key)
+
+
+def _part(kind: type, value):
+    if kind is dt.datetime:
+        value = dt.datetime.fromisoformat(value)
+        if value.tzinfo is None or not (_EARLIEST <= value <= _LATEST):
+            raise ValueError("no time zone, or out of range")
+    elif kind is int and (type(value) is not int or not 0 <= value <= MAX_SEQ):
+        raise ValueError("not a count")
+    elif kind is uuid.UUID:
+        value = str(uuid.UUID(value))  # TypeError for a non-string
+    elif kind is str and not isinstance(value, str):
+        raise ValueError("not text")
+    return value
 
 
 def send_page(response: Response, page: Page) -> list:

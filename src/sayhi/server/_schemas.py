@@ -7,7 +7,7 @@ the row and FastAPI validates it through its ``response_model``.
 from __future__ import annotations
 
 import datetime as dt
-import json
+import math
 import uuid
 from typing import Annotated, Any, Literal
 
@@ -57,15 +57,6 @@ def _no_nul(value: str) -> str:
     return value
 
 
-def _encodable(text: str) -> None:
-    # JSON may carry lone surrogates ("\ud800"); pydantic refuses them in str fields,
-    # not inside free-form data, and no database or answer could encode them.
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError as exc:
-        raise ValueError("must be valid Unicode (no lone surrogate code points)") from exc
-
-
 def _utc(value: dt.datetime) -> dt.datetime:
     if value.tzinfo is None:
         value = value.replace(tzinfo=dt.UTC)
@@ -74,15 +65,58 @@ def _utc(value: dt.datetime) -> dt.datetime:
     return value.astimezone(dt.UTC)
 
 
+#: Largest magnitude of a number in event data: 2**53, the integers a double (and the
+#: view's JavaScript) holds exactly. Beyond it a number is not read back faithfully, and
+#: 1e300 or a 400-digit integer broke the replay of its session (issue 20).
+MAX_DATA_NUMBER = 2**53
+
+
 def _json_data(value: dict[str, Any]) -> dict[str, Any]:
-    try:
-        text = json.dumps(value, allow_nan=False)
-    except (ValueError, TypeError) as exc:
-        raise ValueError("must be plain JSON (no NaN or infinity)") from exc
-    if "\\u0000" in text:
-        raise ValueError("must not contain NUL characters")
-    _encodable(json.dumps(value, ensure_ascii=False))
+    problem = data_problem(value)
+    if problem is not None:
+        raise ValueError(problem)
     return value
+
+
+def data_problem(value: Any, path: str = "data") -> str | None:
+    """Why ``value`` (free-form JSON) cannot be stored and read back faithfully; None if it can.
+
+    Refused: numbers that are not finite or beyond :data:`MAX_DATA_NUMBER`,
+    strings (also keys) with NUL or lone surrogates. The answer names where,
+    e.g. ``data.scores.wait``, never the value.
+    """
+    if isinstance(value, bool) or value is None:
+        return None
+    if isinstance(value, int | float):
+        finite = isinstance(value, int) or math.isfinite(value)
+        if not (finite and -MAX_DATA_NUMBER <= value <= MAX_DATA_NUMBER):
+            return f"{path}: numbers must be finite and within ±2**53 (9007199254740992)"
+        return None
+    if isinstance(value, str):
+        return _text_problem(value, path)
+    if isinstance(value, list):
+        parts = ((f"{path}[{k}]", v) for k, v in enumerate(value))
+    elif isinstance(value, dict):
+        for key in value:
+            if (problem := _text_problem(key, f"{path} (a key)")) is not None:
+                return problem
+        parts = ((f"{path}.{key[:64]}", v) for key, v in value.items())
+    else:
+        return f"{path}: must be plain JSON"
+    for where, item in parts:
+        if (problem := data_problem(item, where)) is not None:
+            return problem
+    return None
+
+
+def _text_problem(text: str, path: str) -> str | None:
+    if "\x00" in text:
+        return f"{path}: must not contain NUL characters"
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return f"{path}: must be valid Unicode (no lone surrogate code points)"
+    return None
 
 
 #: Letters, digits, ``. _ : -``; also the filter of ``GET /sessions`` (no NUL reaches SQL).

@@ -8,13 +8,14 @@ row (PostgreSQL ``FOR UPDATE``; SQLite's ``BEGIN IMMEDIATE`` write lock).
 Every method is blocking (run in the worker threads) except
 :meth:`Service.add_utterance`, which awaits the LLM on the event loop between
 its two transactions, so a hanging model holds no thread and no database
-connection.
+connection; its intent matching (CPU work) runs in a worker thread too.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import functools
+import json
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -183,17 +184,8 @@ class Service:
             ``idle``, ``remind_consent``, ``greet``, ``listen`` or ``decide``.
         """
         if not present:
-            now = utcnow()
             with self._tx() as db:
-                db.execute(
-                    update(Consent)
-                    .where(
-                        Consent.station_id == station_id,
-                        Consent.session_id.is_(None),
-                        Consent.expires_at > now,
-                    )
-                    .values(expires_at=now)
-                )
+                _end_open_consents(db, station_id)
             return "idle", None
         with self._tx() as db:
             consent = self._open_consent(db, station_id)
@@ -231,6 +223,8 @@ class Service:
                 assignment_index=consent.assignment_index,
             )
             consent.session_id = session.id
+            # A second press of the same visitor must not outlive their session.
+            _end_open_consents(db, station_id, keep=consent.id)
             db.add(session)
         return session
 
@@ -245,11 +239,16 @@ class Service:
         return session
 
     def end_session(self, session_id: str, reason: str) -> Session:
-        """End a session with ``reason`` (ConflictError if it already ended)."""
+        """End a session with ``reason`` (ConflictError if it already ended).
+
+        Every consent of the station not used for a session ends with it (a
+        press during the session was its visitor's): the next person presses again.
+        """
         with self._tx() as db:
             session = self._locked_session(db, session_id, active=True)
             session.ended_at = utcnow()
             session.end_reason = reason
+            _end_open_consents(db, session.station_id)
         return session
 
     def get_session(self, session_id: str) -> tuple[Session, int, int]:
@@ -321,8 +320,9 @@ class Service:
         """Store an utterance; for a user utterance, answer it and store the answer.
 
         A retry with a ``client_ref`` already stored returns the stored rows. An
-        utterance that needs the LLM while every LLM slot is taken is refused
-        (LLMBusy) before anything is stored.
+        utterance that needs the LLM while every LLM slot is taken, or a user
+        utterance while every matching slot is taken, is refused (LLMBusy)
+        before anything is stored.
 
         Returns
         -------
@@ -330,7 +330,7 @@ class Service:
             ``reply`` is the robot's stored answer row, ``answer`` its provenance
             (both None for a robot utterance).
         """
-        plan = self.dialogue.plan(text, language) if speaker == "user" else None
+        plan = await self.dialogue.plan_off_loop(text, language) if speaker == "user" else None
         with self.dialogue.reserve(plan):
             first = await _in_thread(
                 self._store_utterance,
@@ -486,7 +486,8 @@ class Service:
                     )
                 ).first()
                 if stored is not None:
-                    if (stored.type, stored.data) != (type_, data):
+                    # As JSON: in Python true == 1 == 1.0, so {"a": true} "equalled" {"a": 1}.
+                    if stored.type != type_ or _as_json(stored.data) != _as_json(data):
                         raise ConflictError(
                             f"client_ref '{client_ref}' was already used for a different event "
                             "in this session; use a new client_ref"
@@ -621,6 +622,21 @@ class Service:
             "consents": consents,
             "conditions": conditions,
         }
+
+
+def _end_open_consents(db: OrmSession, station_id: str, keep: str | None = None) -> None:
+    """End every unexpired consent of ``station_id`` not used for a session (but ``keep``)."""
+    now = utcnow()
+    stmt = update(Consent).where(
+        Consent.station_id == station_id, Consent.session_id.is_(None), Consent.expires_at > now
+    )
+    if keep is not None:
+        stmt = stmt.where(Consent.id != keep)
+    db.execute(stmt.values(expires_at=now))
+
+
+def _as_json(data) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
 def _check_active(session: Session) -> None:

@@ -21,6 +21,7 @@ import hashlib
 import hmac
 import json
 import logging
+import secrets
 import threading
 import time
 import uuid
@@ -29,6 +30,7 @@ from typing import Annotated, Literal
 from urllib.parse import parse_qs
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, status
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import (
     HTMLResponse,
     JSONResponse,
@@ -50,7 +52,7 @@ __all__ = ["ViewKeys", "ViewServer", "ViewedService", "create_view_app", "view_r
 
 log = logging.getLogger("sayhi.server.view")
 COOKIE = "sayhi_view"
-_COOKIE_SALT = b"sayhi-view-cookie:v1"
+_FIRST_DAY, _LAST_DAY = dt.date(2000, 1, 1), dt.date(2199, 12, 31)  # the stored times' range
 _STATIC = {  # name -> media type: the only files served (no paths from the request)
     "view.js": "text/javascript",
     "view.css": "text/css",
@@ -70,7 +72,14 @@ _SECURITY_HEADERS = {
 
 
 class ViewKeys:
-    """Which keys open the view (admin, viewer) and which are refused (robot).
+    """Which keys open the view (admin, viewer), which are refused (robot), and the logins.
+
+    A login (:meth:`login`) gets a random token, the cookie's value: kept
+    here only as its SHA-256, valid ``login_ttl_s`` seconds, revoked by
+    :meth:`logout`. Nobody can compute it from a key, and an old cookie dies
+    with its logout or its time (the cookie was an HMAC of the key before: the
+    same at every login, never expired). Logins live in this process's memory:
+    a restart logs everyone out.
 
     Parameters
     ----------
@@ -78,9 +87,22 @@ class ViewKeys:
         Role -> key, e.g. ``{"admin": ..., "viewer": ...}``; None values are left out.
     refused : dict
         Role -> key of keys that are valid elsewhere but may not view (403).
+    login_ttl_s : float
+        How long a login lasts.
+    max_logins : int
+        Logins kept at once; beyond, the oldest ends (a flood of logins stays bounded).
+    clock : callable
+        Seconds, monotonic (for tests).
     """
 
-    def __init__(self, allowed: dict[str, str | None], refused: dict[str, str] | None = None):
+    def __init__(
+        self,
+        allowed: dict[str, str | None],
+        refused: dict[str, str] | None = None,
+        login_ttl_s: float = 12 * 3600,
+        max_logins: int = 1000,
+        clock=time.monotonic,
+    ):
         self.allowed = {r: k for r, k in allowed.items() if k}
         self.refused = dict(refused or {})
         if not self.allowed:
@@ -88,11 +110,36 @@ class ViewKeys:
         for role, key in self.allowed.items():
             if len(key) < 16:
                 raise ConfigError(f"{role} key must be at least 16 characters long")
+        self.login_ttl_s = login_ttl_s
+        self.max_logins = max_logins
+        self._clock = clock
+        self._logins: dict[str, tuple[str, float]] = {}  # sha256(token) -> (role, expiry)
+        self._lock = threading.Lock()
 
-    @staticmethod
-    def cookie_value(key: str) -> str:
-        """The cookie that stands for ``key`` (an HMAC of it, not the key itself)."""
-        return hmac.new(key.encode(), _COOKIE_SALT, hashlib.sha256).hexdigest()
+    def login(self, role: str) -> str:
+        """A new random login token for ``role`` (the cookie's value)."""
+        token = secrets.token_urlsafe(32)
+        now = self._clock()
+        with self._lock:
+            for digest, (_, until) in list(self._logins.items()):
+                if until <= now:
+                    del self._logins[digest]
+            while len(self._logins) >= self.max_logins:
+                del self._logins[next(iter(self._logins))]  # the oldest
+            self._logins[_digest(token)] = (role, now + self.login_ttl_s)
+        return token
+
+    def logout(self, token: str | None) -> None:
+        """End the login of ``token`` (nothing if it is unknown)."""
+        with self._lock:
+            self._logins.pop(_digest(token or ""), None)
+
+    def _login_role(self, token: str | None) -> str | None:
+        if not token:
+            return None
+        with self._lock:
+            role, until = self._logins.get(_digest(token), (None, 0.0))
+        return role if until > self._clock() else None
 
     def role(self, key: str | None = None, cookie: str | None = None) -> str | None:
         """The role of a key or a login cookie; None when neither is valid.
@@ -102,17 +149,19 @@ class ViewKeys:
         HTTPException
             403 for a key of a refused role.
         """
-        given, token = (key or "").encode(), (cookie or "").encode()
+        given = (key or "").encode()
         found = None
         # compare against every key (no early exit), so timing says nothing.
         for role, k in self.allowed.items():
-            hit = hmac.compare_digest(given, k.encode())
-            hit |= hmac.compare_digest(token, self.cookie_value(k).encode())
-            found = found or (role if hit else None)
+            found = found or (role if hmac.compare_digest(given, k.encode()) else None)
         refused = [hmac.compare_digest(given, k.encode()) for k in self.refused.values()]
         if found is None and any(refused):
             raise HTTPException(status.HTTP_403_FORBIDDEN, "this key may not open the live view")
-        return found
+        return found or self._login_role(cookie)
+
+
+def _digest(token: str) -> str:
+    return hashlib.sha256(token.encode("utf-8", "replace")).hexdigest()
 
 
 def backend_keys(config) -> ViewKeys:
@@ -148,6 +197,9 @@ class ViewedService(Service):
                               "data": data, "at": at})  # fmt: skip
         except (ViewEventError, LookupError) as exc:
             log.warning("live view: %s event of session %s not shown: %s", type_, session_id, exc)
+        except Exception as exc:  # the write is stored: a view problem must not make it a 500
+            log.warning("live view: %s event of session %s not shown (%s)", type_, session_id,
+                        type(exc).__name__)  # fmt: skip
 
     def _station_of(self, session_id: str) -> str:
         with self._reader.begin() as db:
@@ -160,7 +212,7 @@ class ViewedService(Service):
     def presence(self, station_id, present):
         action, consent = super().presence(station_id, present)
         if self.hub.stations().get(station_id, {}).get("state") != "in_session":
-            self.hub.set_state(station_id, state_after_presence(action))
+            self.hub.set_state(station_id, state_after_presence(action), known=consent is not None)
         return action, consent
 
     def start_session(self, station_id):
@@ -400,7 +452,7 @@ def view_router(
 
     @router.post("/login", include_in_schema=False)
     async def login(request: Request):
-        """Check the key from the login form; set the login cookie (an HMAC of the key)."""
+        """Check the key from the login form; set the login cookie (a new random token)."""
         form = parse_qs((await request.body()).decode("utf-8", "replace"))
         key = (form.get("key") or [""])[0].strip()
         try:
@@ -410,12 +462,13 @@ def view_router(
         if role is None:
             return _login_page("That key does not open the view.")
         response = RedirectResponse("/view", status.HTTP_303_SEE_OTHER)
-        response.set_cookie(COOKIE, keys.cookie_value(key), max_age=12 * 3600, path="/view",
+        response.set_cookie(COOKIE, keys.login(role), max_age=int(keys.login_ttl_s), path="/view",
                             httponly=True, samesite="strict")  # fmt: skip
         return response
 
     @router.post("/logout", include_in_schema=False)
-    def logout():
+    def logout(request: Request):
+        keys.logout(request.cookies.get(COOKIE))  # the old cookie no longer opens anything
         response = RedirectResponse("/view", status.HTTP_303_SEE_OTHER)
         response.delete_cookie(COOKIE, path="/view")
         return response
@@ -471,6 +524,11 @@ def view_router(
         offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
     ) -> dict:
         """Stored sessions, newest first, filtered; ``total`` counts every match."""
+        if date is not None and not (_FIRST_DAY <= date <= _LAST_DAY):
+            # 9999-12-31 + 1 day overflowed: a 500 (issue 20)
+            problem = {"loc": ("query", "date"), "type": "value_error",
+                       "msg": f"must be between {_FIRST_DAY} and {_LAST_DAY}"}  # fmt: skip
+            raise RequestValidationError([problem])
         filters = {"station_id": station_id, "date": date, "condition": condition,
                    "opener": opener}  # fmt: skip
         return list_sessions(service, filters, limit, offset)

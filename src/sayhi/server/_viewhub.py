@@ -18,6 +18,7 @@ from __future__ import annotations
 import datetime as dt
 import statistics
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -63,14 +64,22 @@ class ViewHubOptions:
         Other items kept per station's current session (commits, utterances, ...).
     backlog : int
         Items kept for connected pages that fall behind; beyond it they resync.
+    max_unknown_stations : int
+        Stations kept that never had a consent or a session (only a presence
+        state); beyond, the one not heard of longest is forgotten.
+    unknown_station_ttl_s : float
+        Such a station is forgotten once not heard of for so long.
     """
 
     window_s: float = 30.0
     max_items: int = 500
     backlog: int = 5000
+    max_unknown_stations: int = 100
+    unknown_station_ttl_s: float = 600.0
 
     def __post_init__(self):
-        if not (self.window_s > 0 and self.max_items >= 1 and self.backlog >= 1):
+        ok = self.max_unknown_stations >= 1 and self.unknown_station_ttl_s > 0
+        if not (ok and self.window_s > 0 and self.max_items >= 1 and self.backlog >= 1):
             raise ViewEventError(f"invalid view options: {self}")
 
 
@@ -97,6 +106,8 @@ class _Station:
     decisions: deque = field(default_factory=deque)  # items of timing_decision
     items: deque = field(default_factory=deque)  # other session items
     latest: dict = field(default_factory=dict)  # type -> item, for _KEPT_ONE
+    known: bool = False  # had a consent or a session: never forgotten
+    heard: float = 0.0  # time.monotonic() of the last change
 
 
 class ViewHub:
@@ -134,12 +145,18 @@ class ViewHub:
 
     # --- writing --------------------------------------------------------------------
 
-    def set_state(self, station_id: str, state: str, at: str | None = None) -> None:
-        """Set a station's state (the only thing kept about a station before consent)."""
+    def set_state(
+        self, station_id: str, state: str, at: str | None = None, known: bool = False
+    ) -> None:
+        """Set a station's state (the only thing kept about a station before consent).
+
+        ``known``: the station has a consent. Stations that never had one nor
+        a session are bounded (``max_unknown_stations``, ``unknown_station_ttl_s``).
+        """
         if state not in STATION_STATES:
             raise ViewEventError(f"station state must be one of {STATION_STATES}, got {state!r}")
         with self._lock:
-            self._set_state(self._station(station_id), station_id, state, at)
+            self._set_state(self._station(station_id, known), station_id, state, at)
 
     def publish(self, event: dict[str, Any]) -> None:
         """Take one event of the live loop (docs/runtime-events.md) or one utterance.
@@ -260,8 +277,24 @@ class ViewHub:
 
     # --- internals (lock held) --------------------------------------------------------
 
-    def _station(self, station_id: str) -> _Station:
-        return self._stations.setdefault(station_id, _Station())
+    def _station(self, station_id: str, known: bool = False) -> _Station:
+        now = time.monotonic()
+        station = self._stations.get(station_id)
+        if station is None:
+            self._forget_unknown(now)
+            station = self._stations[station_id] = _Station()
+        station.known = station.known or known
+        station.heard = now
+        return station
+
+    def _forget_unknown(self, now: float) -> None:
+        # 2,000 presence calls with new station ids were all kept (a 673 KB snapshot).
+        unknown = sorted((st.heard, sid) for sid, st in self._stations.items() if not st.known)
+        too_old = now - self.options.unknown_station_ttl_s
+        over = len(unknown) - self.options.max_unknown_stations + 1
+        for k, (heard, sid) in enumerate(unknown):
+            if heard < too_old or k < over:
+                del self._stations[sid]
 
     def _item(self, station_id, session_id, type_, at, data) -> dict:
         self._seq += 1
@@ -287,6 +320,7 @@ class ViewHub:
         if st.session_id is not None:
             self._sessions.pop(st.session_id, None)
         st.session_id = session_id
+        st.known = True
         st.decisions.clear()
         st.items.clear()
         st.latest.clear()
@@ -337,9 +371,23 @@ def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat()
 
 
+#: Largest session time ``t`` (s) the view places on its clock; beyond, an item goes by
+#: its wall clock (a stored ``t`` of 1e300 made every replay of its session a 500).
+MAX_T_S = 10.0**9
+
+
+def _number(value, bound: float = 2.0**53) -> float | None:
+    """``value`` as a float if it is a finite JSON number within ``bound``, else None."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    if isinstance(value, int) and abs(value) > bound:
+        return None  # float() of a 400-digit integer raises OverflowError
+    number = float(value)
+    return number if abs(number) <= bound else None  # inf and nan fail this too
+
+
 def _t(item: dict) -> float | None:
-    t = item["data"].get("t")
-    return float(t) if isinstance(t, int | float) and not isinstance(t, bool) else None
+    return _number(item["data"].get("t"), MAX_T_S)
 
 
 # --- replay ---------------------------------------------------------------------------
@@ -398,7 +446,7 @@ def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -
             decisions["t"].append(t)
             for k in ("wait", "speak", "listen"):
                 v = scores.get(k)
-                decisions[k].append(float(v) if isinstance(v, int | float) else None)
+                decisions[k].append(_number(v))
             decisions["action"].append(d.get("action"))
             decisions["forecasted"].append(bool(d.get("forecasted", False)))
             decisions["pose2d"].append(d.get("pose2d"))
