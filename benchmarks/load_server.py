@@ -5,6 +5,7 @@ Usage::
     python benchmarks/load_server.py                  # 50 sessions x 20 utterances, SQLite
     python benchmarks/load_server.py --crash-after 3  # kill -9 the server mid-load, restart
     python benchmarks/load_server.py --hostile --sessions 200 --utterances 5
+    python benchmarks/load_server.py --hostile --llm-mode error_echo   # an LLM quoting the prompt
     python benchmarks/load_server.py \
         --database-url postgresql+psycopg://postgres@127.0.0.1:5432/test
 
@@ -24,9 +25,20 @@ commits, latency, as the live loop sends them), bad inputs mixed into the
 load (JSON nested 100 deep, a 70 KB body, ``present: "yes"``, a NUL in a
 text, a wrong key: each must get its 4xx and store nothing), and clients
 trickling request bodies one byte every 0.25 s over raw sockets (each must
-be cut off with 408). A separate process probes ``GET /health`` every 20 ms
-during the run. A 503 with ``Retry-After`` (every LLM slot taken) is waited
-out and retried, and counted apart from other 5xx answers.
+be cut off with 408). The inputs of the second review (issue 20) are mixed in
+too: a 400-digit number, ``t: 1e300`` and ``scores.wait: 10**400`` in event
+data, crafted cursors (``[10**30]``, ``[2**63]``, a session id ``"\\udc00"``
+or ``"\\u0000"``), ``/view/api/sessions?date=9999-12-31``, a reused
+``client_ref`` with other data (409), a view cookie after its logout (401),
+and a second buzzer press before a session that ends with ``user_left``
+(the next person must get ``remind_consent`` and 409, never a session).
+After the load, 2,000 ``/presence`` calls with new station ids, then the
+size of the view's snapshot; then the flood: ``--flood`` robots (30) posting
+2,000-character questions for ``--flood-seconds``, ignoring ``Retry-After``.
+A separate process probes ``GET /health`` every 20 ms during the run; its
+p99 during the flood is reported on its own (target: 100 ms). A 503 with
+``Retry-After`` (every LLM or matching slot taken) is waited out and retried
+by the robots of the load, and counted apart from other 5xx answers.
 
 At the end the database itself is read (not the API): lost and duplicated
 rows must be 0, refused inputs must have stored nothing, and the server log
@@ -38,6 +50,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import base64
+import json
 import multiprocessing
 import os
 import signal
@@ -62,6 +76,10 @@ PHRASES = [
     ("Wo ist die Garderobe?", "de"), ("Where is the exit?", "en"),
 ]  # fmt: skip
 EVENT_TYPES = ("timing_decision", "commit", "latency")
+#: The flood's question: 2,000 characters the knowledge base does not cover (needs the LLM).
+FLOOD_TEXT = ("Erzähl mir bitte ganz ausführlich von der Geschichte der Quantenphysik, "
+              "Flutfrage " * 30)[:2000].strip()  # fmt: skip
+GHOST_STATIONS = 2000  # /presence calls with new station ids after the load
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
 STANDIN = ROOT / "tests" / "server" / "ollama_standin.py"
@@ -127,6 +145,7 @@ class Tally:
     trickled: int = 0
     trickle_cut: list = field(default_factory=list)  # seconds until the 408 arrived
     trickle_wrong: int = 0
+    outlived_end: int = 0  # a session (or decide) from a consent that outlived /end
 
 
 class Robot:
@@ -182,11 +201,88 @@ async def _bad_inputs(client: httpx.AsyncClient, robot: Robot, tally: Tally) -> 
         ("wrong key", 401, "POST", f"/sessions/{sid}/events",
          {"json": {"type": "hostile_key"}, "headers": {"X-API-Key": "wrong-key-0123456789"}}),
     ]  # fmt: skip
-    for what, expected, method, url, kw in cases:
+    for what, expected, method, url, kw in cases + _review_cases(robot):
         tally.bad_sent += 1
         r = await _retrying(client, tally, method, url, **kw)
         if r.status_code != expected:
             tally.bad_unexpected.append((what, r.status_code))
+
+
+def _cursor(key: list) -> str:
+    """A cursor token as the server makes them (urlsafe base64 of a JSON array), any content."""
+    return base64.urlsafe_b64encode(json.dumps(key).encode()).decode().rstrip("=")
+
+
+def _review_cases(robot: Robot) -> list:
+    """The second review's inputs (issue 20): each must get its 4xx and store nothing."""
+    h, a = {"X-API-Key": ROBOT_KEY}, {"X-API-Key": ADMIN_KEY}
+    ev, utt = f"/sessions/{robot.session_id}/events", f"/sessions/{robot.session_id}/utterances"
+    when = "2026-12-17T10:00:00+00:00"
+    return [
+        ("400-digit number", 422, "POST", ev,
+         {"json": {"type": "hostile_digits", "data": {"t": int("9" * 400)}}, "headers": h}),
+        ("t: 1e300", 422, "POST", ev,
+         {"json": {"type": "hostile_commit", "data": {"t": 1e300}}, "headers": h}),
+        ("scores.wait: 10**400", 422, "POST", ev,
+         {"json": {"type": "hostile_scores", "data": {"scores": {"wait": 10**400}}},
+          "headers": h}),
+        ("cursor [10**30]", 422, "GET", ev, {"params": {"cursor": _cursor([10**30])}, "headers": h}),
+        ("cursor [2**63]", 422, "GET", utt, {"params": {"cursor": _cursor([2**63])}, "headers": h}),
+        ("session cursor \\udc00", 422, "GET", "/sessions",
+         {"params": {"cursor": _cursor([when, "\udc00"])}, "headers": a}),
+        ("session cursor \\u0000", 422, "GET", "/sessions",
+         {"params": {"cursor": _cursor([when, "\u0000"])}, "headers": a}),
+        ("view date 9999-12-31", 422, "GET", "/view/api/sessions",
+         {"params": {"date": "9999-12-31"}, "headers": a}),
+    ]  # fmt: skip
+
+
+async def _reused_ref(client: httpx.AsyncClient, robot: Robot, tally: Tally) -> None:
+    """An event, then the same client_ref with other data (true for 1): must be 409."""
+    h, url = {"X-API-Key": ROBOT_KEY}, f"/sessions/{robot.session_id}/events"
+    ref = f"r{robot.k}-reused"
+    first = await _retrying(client, tally, "POST", url, headers=h,
+                            json={"type": "reused_ref", "data": {"a": 1}, "client_ref": ref})  # fmt: skip
+    first.raise_for_status()
+    robot.acked_events[ref] = first.json()["id"]
+    tally.bad_sent += 1
+    again = await _retrying(client, tally, "POST", url, headers=h,
+                            json={"type": "reused_ref", "data": {"a": True}, "client_ref": ref})  # fmt: skip
+    if again.status_code != 409:
+        tally.bad_unexpected.append(("reused client_ref, other data", again.status_code))
+
+
+async def _old_view_cookie(url: str, tally: Tally) -> None:
+    """Log in to /view, log out: the old cookie must be refused (401)."""
+    async with httpx.AsyncClient(base_url=url, timeout=60, follow_redirects=False) as view:
+        login = await view.post("/view/login", data={"key": ADMIN_KEY})
+        cookie = login.cookies.get("sayhi_view")
+        await view.post("/view/logout")
+        view.cookies.clear()
+        view.cookies.set("sayhi_view", cookie or "", path="/view")
+        tally.bad_sent += 1
+        status = (await view.get("/view/api/config")).status_code
+    if status != 401:
+        tally.bad_unexpected.append(("view cookie after logout", status))
+
+
+async def _second_press(client: httpx.AsyncClient, robot: Robot, tally: Tally) -> None:
+    """Two presses, a session, /end (user_left): the next person must not get a session."""
+    h, station = {"X-API-Key": ROBOT_KEY}, {"station_id": f"{robot.station}-b"}
+    for _ in range(2):
+        await _retrying(client, tally, "POST", "/consent", json=station, headers=h)
+    r = await _retrying(client, tally, "POST", "/sessions", json=station, headers=h)
+    r.raise_for_status()
+    await _retrying(client, tally, "POST", f"/sessions/{r.json()['session_id']}/end",
+                    json={"reason": "user_left"}, headers=h)  # fmt: skip
+    nxt = await _retrying(client, tally, "POST", "/presence", headers=h,
+                          json={**station, "present": True})  # fmt: skip
+    started = await _retrying(client, tally, "POST", "/sessions", json=station, headers=h)
+    tally.outlived_end += (nxt.json().get("action") != "remind_consent") + (
+        started.status_code != 409
+    )
+    await _retrying(client, tally, "POST", "/presence", json={**station, "present": False},
+                    headers=h)  # fmt: skip
 
 
 async def _run_robot(client: httpx.AsyncClient, robot: Robot, tally: Tally, hostile: bool):
@@ -204,6 +300,9 @@ async def _run_robot(client: httpx.AsyncClient, robot: Robot, tally: Tally, host
     robot.session_id = sid = r.json()["session_id"]
     if hostile:
         await _bad_inputs(client, robot, tally)
+        await _reused_ref(client, robot, tally)
+        await _old_view_cookie(str(client.base_url), tally)
+        await _second_press(client, robot, tally)
     for i in range(robot.n):
         for j in range(robot.n_events):
             ref = f"r{robot.k}-u{i}-e{j}"
@@ -269,6 +368,57 @@ async def _trickler(url: str, tally: Tally, stop: asyncio.Event) -> None:
         else:
             tally.trickle_wrong += 1
         writer.close()
+
+
+async def _ghost_stations(url: str, n: int) -> int:
+    """``n`` /presence calls with new station ids; then the bytes of the view's snapshot."""
+    h = {"X-API-Key": ROBOT_KEY}
+    async with httpx.AsyncClient(base_url=url, timeout=60) as client:
+        for start in range(0, n, 50):
+            await asyncio.gather(*(
+                client.post("/presence", json={"station_id": f"ghost-{k}", "present": True},
+                            headers=h)
+                for k in range(start, min(n, start + 50))
+            ))  # fmt: skip
+        async with client.stream("GET", "/view/stream", headers={"X-API-Key": ADMIN_KEY}) as r:
+            first = b""
+            async for piece in r.aiter_bytes():
+                first += piece
+                if b"\n\n" in first:
+                    return len(first.split(b"\n\n", 1)[0])
+    return -1
+
+
+async def _flood(url: str, n: int, seconds: float) -> dict:
+    """``n`` robots posting FLOOD_TEXT for ``seconds``, ignoring Retry-After; answers by status."""
+    h = {"X-API-Key": ROBOT_KEY}
+    statuses: dict[str, int] = {}
+    limits = httpx.Limits(max_connections=n, max_keepalive_connections=n)
+    async with httpx.AsyncClient(base_url=url, timeout=60, limits=limits) as client:
+        sids = []
+        for k in range(n):
+            station = {"station_id": f"flood-{k}"}
+            await client.post("/consent", json=station, headers=h)
+            sids.append(
+                (await client.post("/sessions", json=station, headers=h)).json()["session_id"]
+            )
+        began = time.time()
+        deadline = time.monotonic() + seconds
+
+        async def robot(sid: str) -> None:
+            body = {"speaker": "user", "text": FLOOD_TEXT, "language": "de"}
+            while time.monotonic() < deadline:
+                try:
+                    r = await client.post(f"/sessions/{sid}/utterances", json=body, headers=h)
+                    key = str(r.status_code)
+                    if key == "503" and "Retry-After" in r.headers:
+                        key = "503+Retry-After"
+                except httpx.TransportError:
+                    key = "transport error"
+                statuses[key] = statuses.get(key, 0) + 1
+
+        await asyncio.gather(*(robot(sid) for sid in sids))
+    return {"from": began, "to": time.time(), "statuses": statuses}
 
 
 def _probe(url: str, stop, out) -> None:
@@ -390,6 +540,11 @@ def main() -> int:
     parser.add_argument(
         "--llm-max-concurrent", type=int, default=None, help="default: the server's"
     )
+    parser.add_argument("--llm-mode", default="slow",
+                        help="the LLM stand-in's mode (slow: hangs; error_echo: an error quoting "
+                        "the prompt; see tests/server/ollama_standin.py)")  # fmt: skip
+    parser.add_argument("--flood", type=int, default=30, help="robots of the flood (--hostile)")
+    parser.add_argument("--flood-seconds", type=float, default=10.0)
     args = parser.parse_args()
     if args.events is None:
         args.events = 3 if args.hostile else 0
@@ -404,7 +559,7 @@ def main() -> int:
         extra = ["--no-llm"]
         if args.hostile:
             standin = subprocess.Popen(
-                [sys.executable, str(STANDIN), "--mode", "slow", "--delay", "3600"],
+                [sys.executable, str(STANDIN), "--mode", args.llm_mode, "--delay", "3600"],
                 stdout=subprocess.PIPE, text=True,
             )  # fmt: skip
             extra = ["--llm-url", standin.stdout.readline().strip(), "--llm-timeout",
@@ -425,6 +580,10 @@ def main() -> int:
             load_from, start = time.time(), time.perf_counter()
             crash = asyncio.run(_load(server, robots, tally, args))
             wall = time.perf_counter() - start
+            snapshot_bytes, flood = -1, None
+            if args.hostile:
+                snapshot_bytes = asyncio.run(_ghost_stations(server.url, GHOST_STATIONS))
+                flood = asyncio.run(_flood(server.url, args.flood, args.flood_seconds))
             stop.set()
             probes = receive.recv()
             prober.join(timeout=30)
@@ -444,7 +603,8 @@ def main() -> int:
     )
     base_ms = _ms(base)
     idle_ms = _ms(lat for at, lat in probes if at < load_from)
-    probe_ms = _ms(lat for at, lat in probes if at >= load_from and lat != float("inf"))
+    load_to = flood["from"] if flood else float("inf")
+    probe_ms = _ms(lat for at, lat in probes if load_from <= at < load_to and lat != float("inf"))
     probe_failed = sum(lat == float("inf") for at, lat in probes if at >= load_from)
     n, n_ev = len(lat), len(ev_lat)
     db = "PostgreSQL" if url.startswith("postgresql") else "SQLite (WAL)"
@@ -478,20 +638,23 @@ def main() -> int:
     if args.hostile:
         print(
             f"  bad inputs: {tally.bad_sent} sent, {tally.bad_sent - len(tally.bad_unexpected)} "
-            f"answered as expected (422/413/401) {tally.bad_unexpected[:5] or ''}"
+            f"answered as expected (422/413/409/401) {tally.bad_unexpected[:5] or ''}"
         )
         cut = _ms(tally.trickle_cut)
         print(
             f"  trickling bodies: {tally.trickled} connections, {len(cut)} cut off with 408 "
             f"({_pct(cut)}), {tally.trickle_wrong} not cut"
         )
+    flood_ok = True
+    if args.hostile:
+        flood_ok = _report_review(args, probes, flood, snapshot_bytes, tally)
     if crash:
         print(
             f"  crash: SIGKILL after {args.crash_after:g} s with {crash['acked_before_kill']} "
             f"of {n} utterances acknowledged; restarted in {crash['restart_s']:.2f} s; "
             f"{tally.retries} requests retried"
         )
-    phrases = [p for p, _ in PHRASES] + ["hostile"]
+    phrases = [p for p, _ in PHRASES] + ["hostile", "Flutfrage"]
     leaked = [line for line in log.splitlines() if any(p in line for p in phrases)]
     print(
         f"  rows read back from the database: {result['rows']}; lost: {result['lost']}; "
@@ -508,10 +671,35 @@ def main() -> int:
         and tally.other_5xx == 0
         and not tally.bad_unexpected
         and tally.trickle_wrong == 0
+        and tally.outlived_end == 0
+        and flood_ok
         and n == args.sessions * args.utterances
     )
     print("PASS" if ok else "FAIL")
     return 0 if ok else 1
+
+
+def _report_review(args, probes: list, flood: dict, snapshot_bytes: int, tally: Tally) -> bool:
+    """Print the flood, the snapshot and the consent checks (issue 20); True if on target."""
+    statuses = flood["statuses"]
+    flood_ms = _ms(
+        lat for at, lat in probes if flood["from"] <= at <= flood["to"] and lat != float("inf")
+    )
+    p99 = float(np.percentile(flood_ms, 99)) if len(flood_ms) else float("inf")
+    print(
+        f"  flood: {args.flood} robots posting {len(FLOOD_TEXT)}-character questions for "
+        f"{args.flood_seconds:g} s, ignoring Retry-After: {sum(statuses.values())} posts, "
+        f"answers {dict(sorted(statuses.items()))}"
+    )
+    print(f"  GET /health during the flood: {_pct(flood_ms)} ({len(flood_ms)} probes; "
+          f"target p99 <= 100 ms)")  # fmt: skip
+    print(
+        f"  view snapshot after {GHOST_STATIONS} /presence calls with new station ids: "
+        f"{snapshot_bytes / 1024:.1f} KB; sessions or 'decide' from a consent that "
+        f"outlived /end: {tally.outlived_end}"
+    )
+    bad = set(statuses) - {"201", "503+Retry-After"}
+    return p99 <= 100 and not bad and 0 <= snapshot_bytes < 100 * 1024
 
 
 def _fresh_schema(base: str) -> tuple[str, str]:

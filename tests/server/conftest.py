@@ -123,9 +123,11 @@ def live_server(db_url, ollama) -> Iterator[Callable[..., str]]:
 
     servers = []
 
-    def start(**over) -> str:
+    def start(setup=None, **over) -> str:
         over.setdefault("llm_url", ollama.url)
         app = create_app(make_config(db_url, **over))
+        if setup is not None:
+            setup(app)  # e.g. a service method that fails
         config = uvicorn.Config(app, host="127.0.0.1", port=0, log_level="warning")
         server = uvicorn.Server(config)
         thread = threading.Thread(target=server.run, daemon=True)

@@ -470,3 +470,29 @@ def test_an_unconsented_station_expires():
     threading.Event().wait(0.1)
     hub.set_state("new", "waiting_consent")
     assert set(hub.stations()) == {"kept", "new"}
+
+
+# --- also seen: after a 500, the keep-alive connection was reset ----------------------------
+
+
+def test_a_500_leaves_the_keep_alive_connection_usable(live_server, caplog):
+    import http.client
+    from urllib.parse import urlsplit
+
+    def broken(*args, **kwargs):
+        raise RuntimeError(f"cannot count {SECRET}")
+
+    base = live_server(setup=lambda app: setattr(app.state.service, "stats", broken))
+    address = urlsplit(base)
+    conn = http.client.HTTPConnection(address.hostname, address.port, timeout=10)
+    caplog.set_level(logging.DEBUG)
+    try:
+        conn.request("GET", "/admin/stats", headers=ADMIN)
+        first = conn.getresponse()
+        assert first.status == 500 and b"logged as" in first.read()
+        conn.request("GET", "/health")  # the same connection
+        second = conn.getresponse()
+        assert second.status == 200, second.read()
+    finally:
+        conn.close()
+    assert "Erika" not in caplog.text and "internal error" in caplog.text

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import uuid
 from contextlib import asynccontextmanager
 
 import anyio.to_thread
@@ -34,7 +33,7 @@ from sayhi.server._api_sessions import router as sessions_router
 from sayhi.server._api_utterances import router as utterances_router
 from sayhi.server._config import ServerConfig
 from sayhi.server._db import create_db_engine, migrate
-from sayhi.server._edge import RequestGuard
+from sayhi.server._edge import RequestGuard, internal_error
 from sayhi.server._llm import OllamaClient
 from sayhi.server._manager import DialogueManager, LLMBusy, shipped_knowledge_base
 from sayhi.server._service import ConflictError, NotFoundError, Service
@@ -180,9 +179,7 @@ def _add_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(Exception)
     async def _internal(_request: Request, exc: Exception):
-        ref = uuid.uuid4().hex[:12]
-        log.error("internal error %s", ref, exc_info=exc)  # redacted by _logsafe
-        return JSONResponse({"detail": f"internal server error (logged as {ref})"}, 500)
+        return internal_error(exc)  # the edge answers the routes' errors; this, its own
 
 
 async def _purge_periodically(service: Service, every_h: float) -> None:

@@ -5,16 +5,24 @@ is 413, one not received within the time limit is 408 (a client trickling
 its body does not keep a connection), bytes that are not UTF-8 are 400, and
 JSON nested deeper than the limit is 422: all before a route runs, so nothing
 is stored. Refusals that leave unread bytes on the connection close it.
+
+An exception a route does not handle becomes a 500 here (:func:`internal_error`),
+not in Starlette's outermost middleware: that one re-raises after answering,
+and uvicorn then reset the keep-alive connection under the client's next request.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
 import re
+import uuid
 
 from fastapi.responses import JSONResponse
 
-__all__ = ["RequestGuard", "json_depth"]
+__all__ = ["RequestGuard", "internal_error", "json_depth"]
+
+log = logging.getLogger("sayhi.server")
 
 # A string, or an unterminated one up to the end (a lone final backslash too).
 # Possessive (*+) and always matching from a quote, so no input makes the scan
@@ -40,6 +48,13 @@ def json_depth(body: bytes, stop_above: int | None = None) -> int:
         else:
             depth -= 1
     return deepest
+
+
+def internal_error(exc: BaseException) -> JSONResponse:
+    """Log ``exc`` under a fresh reference (redacted by ``_logsafe``); the 500 naming it."""
+    ref = uuid.uuid4().hex[:12]
+    log.error("internal error %s", ref, exc_info=exc)
+    return JSONResponse({"detail": f"internal server error (logged as {ref})"}, 500)
 
 
 class _Refused(Exception):
@@ -81,7 +96,7 @@ class RequestGuard:
                 {"detail": refused.detail}, status_code=refused.code, headers=headers
             )
             return await response(scope, receive, send)
-        sent = False
+        sent = answering = False
 
         async def replay():
             nonlocal sent
@@ -90,7 +105,18 @@ class RequestGuard:
             sent = True
             return {"type": "http.request", "body": body, "more_body": False}
 
-        return await self.app(scope, replay, send)
+        async def watched(message):
+            nonlocal answering
+            answering = answering or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            return await self.app(scope, replay, watched)
+        except Exception as exc:
+            if answering:  # too late for a 500: the answer has begun
+                log.error("error after the answer began", exc_info=exc)
+                return None
+            return await internal_error(exc)(scope, receive, send)
 
     async def _body(self, scope, receive) -> bytes | None:
         declared = dict(scope.get("headers", [])).get(b"content-length")
