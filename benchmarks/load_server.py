@@ -370,23 +370,29 @@ async def _trickler(url: str, tally: Tally, stop: asyncio.Event) -> None:
         writer.close()
 
 
-async def _ghost_stations(url: str, n: int) -> int:
-    """``n`` /presence calls with new station ids; then the bytes of the view's snapshot."""
+async def _snapshot_bytes(client: httpx.AsyncClient) -> int:
+    """Bytes of the first message of the view's event stream (the snapshot)."""
+    async with client.stream("GET", "/view/stream", headers={"X-API-Key": ADMIN_KEY}) as r:
+        first = b""
+        async for piece in r.aiter_bytes():
+            first += piece
+            if b"\n\n" in first:
+                return len(first.split(b"\n\n", 1)[0])
+    return -1
+
+
+async def _ghost_stations(url: str, n: int) -> tuple[int, int]:
+    """The view's snapshot in bytes before and after ``n`` /presence calls with new station ids."""
     h = {"X-API-Key": ROBOT_KEY}
     async with httpx.AsyncClient(base_url=url, timeout=60) as client:
+        before = await _snapshot_bytes(client)
         for start in range(0, n, 50):
             await asyncio.gather(*(
                 client.post("/presence", json={"station_id": f"ghost-{k}", "present": True},
                             headers=h)
                 for k in range(start, min(n, start + 50))
             ))  # fmt: skip
-        async with client.stream("GET", "/view/stream", headers={"X-API-Key": ADMIN_KEY}) as r:
-            first = b""
-            async for piece in r.aiter_bytes():
-                first += piece
-                if b"\n\n" in first:
-                    return len(first.split(b"\n\n", 1)[0])
-    return -1
+        return before, await _snapshot_bytes(client)
 
 
 async def _flood(url: str, n: int, seconds: float) -> dict:
@@ -580,7 +586,7 @@ def main() -> int:
             load_from, start = time.time(), time.perf_counter()
             crash = asyncio.run(_load(server, robots, tally, args))
             wall = time.perf_counter() - start
-            snapshot_bytes, flood = -1, None
+            snapshot_bytes, flood = (-1, -1), None
             if args.hostile:
                 snapshot_bytes = asyncio.run(_ghost_stations(server.url, GHOST_STATIONS))
                 flood = asyncio.run(_flood(server.url, args.flood, args.flood_seconds))
@@ -679,7 +685,7 @@ def main() -> int:
     return 0 if ok else 1
 
 
-def _report_review(args, probes: list, flood: dict, snapshot_bytes: int, tally: Tally) -> bool:
+def _report_review(args, probes: list, flood: dict, snapshot_bytes: tuple, tally: Tally) -> bool:
     """Print the flood, the snapshot and the consent checks (issue 20); True if on target."""
     statuses = flood["statuses"]
     flood_ms = _ms(
@@ -693,13 +699,14 @@ def _report_review(args, probes: list, flood: dict, snapshot_bytes: int, tally: 
     )
     print(f"  GET /health during the flood: {_pct(flood_ms)} ({len(flood_ms)} probes; "
           f"target p99 <= 100 ms)")  # fmt: skip
+    before, after = snapshot_bytes
     print(
-        f"  view snapshot after {GHOST_STATIONS} /presence calls with new station ids: "
-        f"{snapshot_bytes / 1024:.1f} KB; sessions or 'decide' from a consent that "
-        f"outlived /end: {tally.outlived_end}"
+        f"  view snapshot: {before / 1024:.1f} KB, after {GHOST_STATIONS} /presence calls with "
+        f"new station ids {after / 1024:.1f} KB (+{(after - before) / 1024:.1f} KB); sessions "
+        f"or 'decide' from a consent that outlived /end: {tally.outlived_end}"
     )
     bad = set(statuses) - {"201", "503+Retry-After"}
-    return p99 <= 100 and not bad and 0 <= snapshot_bytes < 100 * 1024
+    return p99 <= 100 and not bad and 0 <= after - before < 50 * 1024
 
 
 def _fresh_schema(base: str) -> tuple[str, str]:

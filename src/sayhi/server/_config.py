@@ -97,7 +97,7 @@ class ServerConfig:
     max_sentences: int = 2
     history_turns: int = 10
     llm_max_concurrent: int = 16
-    match_max_concurrent: int = 2
+    match_max_concurrent: int = 1
     match_max_pending: int = 64
     worker_threads: int = 16
     experiment: bool = False

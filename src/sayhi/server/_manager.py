@@ -169,7 +169,7 @@ class DialogueManager:
         max_sentences: int = 2,
         history_turns: int = 10,
         llm_max_concurrent: int = 16,
-        match_max_concurrent: int = 2,
+        match_max_concurrent: int = 1,
         match_max_pending: int = 64,
     ):
         self.kb_path = Path(kb_path)
