@@ -370,9 +370,12 @@ async def _trickler(url: str, tally: Tally, stop: asyncio.Event) -> None:
         writer.close()
 
 
-async def _snapshot_bytes(client: httpx.AsyncClient) -> int:
-    """Bytes of the first message of the view's event stream (the snapshot)."""
-    async with client.stream("GET", "/view/stream", headers={"X-API-Key": ADMIN_KEY}) as r:
+async def _snapshot_bytes(url: str) -> int:
+    """Bytes of the first message of the view's event stream (the snapshot), on its own client."""
+    async with (
+        httpx.AsyncClient(base_url=url, timeout=60) as client,
+        client.stream("GET", "/view/stream", headers={"X-API-Key": ADMIN_KEY}) as r,
+    ):
         first = b""
         async for piece in r.aiter_bytes():
             first += piece
@@ -384,15 +387,15 @@ async def _snapshot_bytes(client: httpx.AsyncClient) -> int:
 async def _ghost_stations(url: str, n: int) -> tuple[int, int]:
     """The view's snapshot in bytes before and after ``n`` /presence calls with new station ids."""
     h = {"X-API-Key": ROBOT_KEY}
+    before = await _snapshot_bytes(url)
     async with httpx.AsyncClient(base_url=url, timeout=60) as client:
-        before = await _snapshot_bytes(client)
         for start in range(0, n, 50):
             await asyncio.gather(*(
                 client.post("/presence", json={"station_id": f"ghost-{k}", "present": True},
                             headers=h)
                 for k in range(start, min(n, start + 50))
             ))  # fmt: skip
-        return before, await _snapshot_bytes(client)
+    return before, await _snapshot_bytes(url)
 
 
 async def _flood(url: str, n: int, seconds: float) -> dict:

@@ -8,6 +8,9 @@ items: the last 30 s of timing decisions, commits, the greeting, the
 transcript, the latest latency. Before consent it keeps the station's state
 and nothing else: an item about a person needs an open session, and a
 session needs consent. Everything is in memory; nothing is written.
+Stations that never had a consent or a session are bounded in number and
+time (:class:`ViewHubOptions`), so new station ids cannot grow the memory
+or the snapshot every page gets on connecting.
 
 :func:`replay_timeline` turns a stored session (its events and utterances)
 into the arrays the page draws, on the loop's session clock ``t``.
