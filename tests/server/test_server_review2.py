@@ -447,6 +447,29 @@ def test_a_planted_private_folder_is_refused_with_one_line(tmp_path, planted):
     assert "\n" not in str(err.value)
 
 
+def test_sayhi_serve_on_a_shared_folder_keeps_its_mode_and_refuses_a_planted_one(
+    tmp_path, capsys, monkeypatch
+):
+    from sayhi.cli import main
+
+    for name in ("SAYHI_ROBOT_KEY", "SAYHI_ADMIN_KEY", "SAYHI_VIEWER_KEY", "SAYHI_DATABASE_URL"):
+        monkeypatch.delenv(name, raising=False)
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    os.chmod(shared, 0o1777)
+    missing_kb = ["--kb", str(tmp_path / "missing.yaml")]  # stops it after keys and database
+    assert main(["serve", "--data-dir", str(shared), "--no-llm", *missing_kb]) == 2
+    assert stat.S_IMODE(shared.stat().st_mode) == 0o1777
+    inner = shared / PRIVATE_SUBFOLDER
+    assert {p.name for p in shared.iterdir()} == {PRIVATE_SUBFOLDER}
+    assert {"keys.json", "sayhi.db"} <= {p.name for p in inner.iterdir()}
+    os.chmod(inner, 0o755)  # now open to others: refused, with one line
+    capsys.readouterr()
+    assert main(["serve", "--data-dir", str(shared), "--no-llm", *missing_kb]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "is not a private folder of this user" in errors[0]
+
+
 # --- 14. stations the server never saw with a consent -----------------------------------------
 
 
