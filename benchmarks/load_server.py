@@ -384,18 +384,21 @@ async def _snapshot_bytes(url: str) -> int:
     return -1
 
 
-async def _ghost_stations(url: str, n: int) -> tuple[int, int]:
-    """The view's snapshot in bytes before and after ``n`` /presence calls with new station ids."""
+async def _ghost_stations(url: str, n: int) -> tuple[int, int, dict]:
+    """``n`` /presence calls with new station ids: the snapshot's bytes before and after, answers."""
     h = {"X-API-Key": ROBOT_KEY}
-    before = await _snapshot_bytes(url)
+    before, answers = await _snapshot_bytes(url), {}
     async with httpx.AsyncClient(base_url=url, timeout=60) as client:
         for start in range(0, n, 50):
-            await asyncio.gather(*(
+            got = await asyncio.gather(*(
                 client.post("/presence", json={"station_id": f"ghost-{k}", "present": True},
                             headers=h)
                 for k in range(start, min(n, start + 50))
-            ))  # fmt: skip
-    return before, await _snapshot_bytes(url)
+            ), return_exceptions=True)  # fmt: skip
+            for r in got:
+                key = type(r).__name__ if isinstance(r, Exception) else str(r.status_code)
+                answers[key] = answers.get(key, 0) + 1
+    return before, await _snapshot_bytes(url), answers
 
 
 async def _flood(url: str, n: int, seconds: float) -> dict:
@@ -589,7 +592,7 @@ def main() -> int:
             load_from, start = time.time(), time.perf_counter()
             crash = asyncio.run(_load(server, robots, tally, args))
             wall = time.perf_counter() - start
-            snapshot_bytes, flood = (-1, -1), None
+            snapshot_bytes, flood = (-1, -1, {}), None
             if args.hostile:
                 snapshot_bytes = asyncio.run(_ghost_stations(server.url, GHOST_STATIONS))
                 flood = asyncio.run(_flood(server.url, args.flood, args.flood_seconds))
@@ -702,14 +705,16 @@ def _report_review(args, probes: list, flood: dict, snapshot_bytes: tuple, tally
     )
     print(f"  GET /health during the flood: {_pct(flood_ms)} ({len(flood_ms)} probes; "
           f"target p99 <= 100 ms)")  # fmt: skip
-    before, after = snapshot_bytes
+    before, after, ghosts = snapshot_bytes
     print(
         f"  view snapshot: {before / 1024:.1f} KB, after {GHOST_STATIONS} /presence calls with "
-        f"new station ids {after / 1024:.1f} KB (+{(after - before) / 1024:.1f} KB); sessions "
-        f"or 'decide' from a consent that outlived /end: {tally.outlived_end}"
+        f"new station ids (answers {ghosts}) {after / 1024:.1f} KB "
+        f"(+{(after - before) / 1024:.1f} KB); sessions or 'decide' from a consent that "
+        f"outlived /end: {tally.outlived_end}"
     )
     bad = set(statuses) - {"201", "503+Retry-After"}
-    return p99 <= 100 and not bad and 0 <= after - before < 50 * 1024
+    small = 0 <= after - before < 50 * 1024 and set(ghosts) == {"200"}
+    return p99 <= 100 and not bad and small
 
 
 def _fresh_schema(base: str) -> tuple[str, str]:
