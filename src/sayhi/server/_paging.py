@@ -84,7 +84,9 @@ def _part(kind: type, value):
     elif kind is int and (type(value) is not int or not 0 <= value <= MAX_SEQ):
         raise ValueError("not a count")
     elif kind is uuid.UUID:
-        value = str(uuid.UUID(value))  # TypeError for a non-string
+        if not isinstance(value, str):
+            raise ValueError("not a session id")
+        value = str(uuid.UUID(value))
     elif kind is str and not isinstance(value, str):
         raise ValueError("not text")
     return value
