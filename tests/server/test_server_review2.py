@@ -110,6 +110,9 @@ def test_a_replay_of_stored_rows_with_huge_numbers_is_200_not_500(make_client, d
     decisions = r.json()["timeline"]["decisions"]
     assert decisions["wait"] == [None, 0.5]  # the unusable score is left out, not a 500
     assert decisions["t"][1] == 1.0 and abs(decisions["t"][0]) < 60  # by its wall clock
+    assert r.json()["timeline"]["notices"] == [
+        "2 stored numbers (t or scores) are not finite numbers in range and are left out"
+    ]
 
 
 # --- 3. an LLM answer holding what no database stores ---------------------------------------

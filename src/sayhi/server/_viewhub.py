@@ -402,6 +402,18 @@ def _wall(value) -> dt.datetime:
     return value if value.tzinfo else value.replace(tzinfo=dt.UTC)
 
 
+def _unusable_numbers(events: list[dict]) -> int:
+    """How many stored ``t`` and scores the replay cannot use (not finite, out of range)."""
+    count = 0
+    for e in events:
+        d = e["data"]
+        count += d.get("t") is not None and _t(e) is None
+        scores = d.get("scores") if isinstance(d.get("scores"), dict) else {}
+        count += sum(scores.get(k) is not None and _number(scores.get(k)) is None
+                     for k in ("wait", "speak", "listen"))  # fmt: skip
+    return count
+
+
 def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -> dict:
     """A stored session as the page's replay draws it, on the loop's clock ``t``.
 
@@ -426,7 +438,8 @@ def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -
         ``decisions`` (parallel lists ``t``, ``wait``, ``speak``, ``listen``,
         ``action``, ``forecasted``, ``pose2d``), ``commits``, ``greeting``
         (or None), ``presence``, ``states``, ``latency``, ``utterances``
-        (each with ``t``), ``end`` (or None), ``duration``.
+        (each with ``t``), ``end`` (or None), ``duration``, ``notices`` (what
+        could not be used, e.g. a stored ``t`` of 1e300: placed by its wall clock).
     """
     offsets = [
         (_wall(e["at"]) - dt.timedelta(seconds=_t(e))).timestamp()
@@ -475,6 +488,9 @@ def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -
         said[u.get("id")] = t
         out["utterances"].append({"t": t, **{k: u.get(k) for k in keys}})
     out["decisions"] = decisions
+    skipped = _unusable_numbers(events)
+    out["notices"] = [f"{skipped} stored numbers (t or scores) are not finite numbers in range "
+                      "and are left out"] if skipped else []  # fmt: skip
     times = decisions["t"] + [i["t"] for i in out["utterances"]] + [c["t"] for c in out["commits"]]
     if out["end"]:
         times.append(out["end"]["t"])
