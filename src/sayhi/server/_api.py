@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import uuid
 from contextlib import asynccontextmanager
 
 import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.exc import DataError, SQLAlchemyError
 
 import sayhi
 from sayhi.server import _logsafe
@@ -34,7 +33,7 @@ from sayhi.server._api_sessions import router as sessions_router
 from sayhi.server._api_utterances import router as utterances_router
 from sayhi.server._config import ServerConfig
 from sayhi.server._db import create_db_engine, migrate
-from sayhi.server._edge import RequestGuard
+from sayhi.server._edge import RequestGuard, internal_error
 from sayhi.server._llm import OllamaClient
 from sayhi.server._manager import DialogueManager, LLMBusy, shipped_knowledge_base
 from sayhi.server._service import ConflictError, NotFoundError, Service
@@ -43,6 +42,9 @@ from sayhi.server._view import ViewedService, attach_view
 __all__ = ["ROUTERS", "create_app"]
 
 log = logging.getLogger("sayhi.server")
+
+#: Seconds a client is told to wait after a database failure (503).
+DATABASE_RETRY_AFTER_S = 2
 
 #: Every router of the API, in the order of the OpenAPI document.
 ROUTERS = (
@@ -86,6 +88,8 @@ def create_app(config: ServerConfig) -> FastAPI:
             config.max_sentences,
             config.history_turns,
             config.llm_max_concurrent,
+            config.match_max_concurrent,
+            config.match_max_pending,
         )
     except Exception:
         engine.dispose()
@@ -163,16 +167,19 @@ def _add_error_handlers(app: FastAPI) -> None:
         orig = getattr(exc, "orig", None)
         cause = "" if orig is None else f" ({type(orig).__module__}.{type(orig).__name__})"
         log.error("database error: %s%s", type(exc).__name__, cause)
+        if isinstance(exc, DataError):  # this value can never be stored: a retry cannot help
+            problem = {"loc": ["body"], "msg": "the database refused a value of this request",
+                       "type": "database_refused_value"}  # fmt: skip
+            return JSONResponse({"detail": [problem]}, status_code=422)
         return JSONResponse(
             {"detail": "the database is unavailable or refused the write; try again"},
             status_code=503,
+            headers={"Retry-After": str(DATABASE_RETRY_AFTER_S)},
         )
 
     @app.exception_handler(Exception)
     async def _internal(_request: Request, exc: Exception):
-        ref = uuid.uuid4().hex[:12]
-        log.error("internal error %s", ref, exc_info=exc)  # redacted by _logsafe
-        return JSONResponse({"detail": f"internal server error (logged as {ref})"}, 500)
+        return internal_error(exc)  # the edge answers the routes' errors; this, its own
 
 
 async def _purge_periodically(service: Service, every_h: float) -> None:
