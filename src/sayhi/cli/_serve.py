@@ -34,8 +34,10 @@ def serve(
     data_dir: Path = typer.Option(
         None,
         envvar="SAYHI_DATA_DIR",
-        help="Folder (made 0700) for the default SQLite database and generated keys "
-        "(default: $XDG_DATA_HOME/sayhi or ~/.local/share/sayhi).",
+        help="Folder for the default SQLite database and generated keys (default: "
+        "$XDG_DATA_HOME/sayhi or ~/.local/share/sayhi). A folder the server creates is "
+        "0700; an existing one keeps its mode, and if others can read or write it the files "
+        "go into a private sayhi-private/ inside it (docs/server.md).",
     ),
     robot_key: str = typer.Option(
         None, envvar="SAYHI_ROBOT_KEY", help="Robot API key (default: generated, in keys.json)."
