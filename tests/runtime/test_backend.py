@@ -359,3 +359,22 @@ def test_a_visitor_who_leaves_without_consent_is_reported_gone_once(
     assert [p for _, p in sent].count(False) == 1 and sent[-1][1] is False
     end = spans[0][1] + spans[0][2]["n_frames"] / 10
     assert sent[-1][0] >= end  # only once the visitor had left (debounced)
+
+
+def test_a_replay_does_not_wait_for_answers_from_a_back_end_known_to_be_down(tmp_path):
+    # seen in the soak: a file run as fast as possible waited sync_timeout_s (15 s) every
+    # frame for an answer a stopped back-end would never give (25 min for 10 s of visitors)
+    import time
+
+    from sayhi.runtime._machine import BackendCall
+    from sayhi.runtime.backend import HttpBackend
+
+    backend = HttpBackend(f"http://127.0.0.1:{free_port()}", ROBOT_KEY, STATION, tmp_path,
+                          notice=lambda _: None)  # fmt: skip
+    backend.call(BackendCall("start_session", {"give_consent": True}))
+    backend.wait(30.0)  # the refused connection's failed reply
+    assert [r.ok for r in backend.replies()] == [False]
+    started = time.monotonic()
+    backend.wait(60.0)  # nothing will come: it is down
+    assert time.monotonic() - started < 30.0
+    backend.close(timeout_s=0.0)

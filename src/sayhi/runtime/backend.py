@@ -147,7 +147,11 @@ class HttpBackend:
 
     def wait(self, timeout_s: float) -> None:
         """Block until a reply is there (or ``timeout_s``): a file run as fast as possible
-        sees the back-end answer within a frame, as it would in real time."""
+        sees the back-end answer within a frame, as it would in real time. Not while the
+        back-end is known to be down: its answers do not come then (the station's own
+        timeouts act), and a replay waiting ``timeout_s`` every frame would crawl."""
+        if self._down:
+            return
         try:
             reply = self._replies.get(timeout=timeout_s)
         except queue.Empty:
