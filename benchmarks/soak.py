@@ -213,13 +213,14 @@ class _Outages:
     """Stops the back-end every ``every_s`` seconds of the loop's clock for ``down_s`` of it.
 
     The loop's clock is media time for a run as fast as possible: the loop is
-    held (:class:`_Gated`) while the back-end starts again, so an outage lasts
-    ``down_s`` of the visitors' time, not the seconds a restart takes.
+    held (:class:`_Gated`, ``hold``) while the back-end starts again, so an
+    outage lasts ``down_s`` of the visitors' time, not the seconds a restart
+    takes; in real time the visitors go on meanwhile.
     """
 
-    def __init__(self, serve: Serve, clock, every_s: float, down_s: float, gate):
+    def __init__(self, serve: Serve, clock, every_s: float, down_s: float, gate, hold: bool):
         self.serve, self.clock, self.every_s, self.down_s = serve, clock, every_s, down_s
-        self.gate, self.outages = gate, 0
+        self.gate, self.hold, self.outages = gate, hold, 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -236,7 +237,8 @@ class _Outages:
             self.outages += 1
             while not self._stop.wait(0.02) and self.clock() < next_at + self.down_s:
                 pass
-            self.gate.clear()
+            if self.hold:
+                self.gate.clear()
             try:
                 self.serve.start()
             finally:
@@ -283,7 +285,9 @@ def _run(args, dataset, model, log, serve, ids, *, realtime, chaos, seed):
     sampler_stop = threading.Event()
     sampler = threading.Thread(target=sample, args=(sampler_stop,), daemon=True)
     sampler.start()
-    outage = _Outages(serve, loop.clock, args.outage_every_s, args.outage_s, gate).start()
+    outage = _Outages(
+        serve, loop.clock, args.outage_every_s, args.outage_s, gate, hold=not realtime
+    ).start()  # real time: the visitors go on meanwhile
     tracebacks = []
     try:
         summary = loop.run()
