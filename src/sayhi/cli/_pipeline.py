@@ -227,7 +227,9 @@ def evaluate(
     ),
     n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
     out: Path = typer.Option(
-        None, "--out", "-o",
+        None,
+        "--out",
+        "-o",
         help="Write results.json here (with per_interaction: what each visitor experienced).",
     ),  # fmt: skip
 ) -> None:
