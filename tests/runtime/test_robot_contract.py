@@ -183,7 +183,7 @@ class RealtimeRig(FakeRig):
         self.fake.answer_auth = False
 
 
-class RosbridgeRig:
+class RosbridgeRig(FakeRig):
     """A robot on ROS behind a rosbridge server (the protocol's fake); heartbeat every 0.1 s."""
 
     kind = "rosbridge"
@@ -191,21 +191,10 @@ class RosbridgeRig:
               "/sayhi/led": "led", "/sayhi/gesture": "gesture"}  # fmt: skip
 
     def __init__(self):
-        self.fake = FakeRosbridge()
-        self.robot = open_robot(self.fake.url, timeout_s=TIMEOUT_S, heartbeat_s=0.1,
-                                no_speech_timeout_s=2.0)  # fmt: skip
-
-    def tick(self) -> None:
-        pass
-
-    def visitor_says(self, words: str) -> None:
-        self.fake.user_says(words)
+        super().__init__(FakeRosbridge(), heartbeat_s=0.1, no_speech_timeout_s=2.0)
 
     def silence(self) -> None:
         """Nobody speaks: the listen ends after the adapter's ``no_speech_timeout_s``."""
-
-    def hold_speech(self) -> None:
-        self.fake.hold_speech = True
 
     def actions(self) -> list[tuple[str, object]]:
         with self.fake._lock:
@@ -233,16 +222,6 @@ class RosbridgeRig:
 
     def never_answer_connect(self) -> None:
         self.fake.hold()
-
-    def drop(self) -> None:
-        self.fake.drop()
-
-    def restart(self) -> None:
-        self.fake.restart()
-
-    def close(self) -> None:
-        self.robot.close()
-        self.fake.close()
 
 
 RIGS = {"console": ConsoleRig, "furhat-remote": RemoteRig, "furhat-realtime": RealtimeRig,

@@ -36,3 +36,18 @@ def make_config(db_url: str, llm_url: str | None = "http://127.0.0.1:9", **over)
     return ServerConfig(
         database_url=db_url, robot_key=ROBOT_KEY, admin_key=ADMIN_KEY, llm=llm, **over
     )
+
+
+def count_rows(db_url: str, model, **where) -> int:
+    """Rows of ``model`` in the database at ``db_url`` with the given column values."""
+    from sqlalchemy import create_engine, func, select
+
+    engine = create_engine(db_url)
+    try:
+        with engine.connect() as conn:
+            stmt = select(func.count()).select_from(model)
+            for name, value in where.items():
+                stmt = stmt.where(getattr(model, name) == value)
+            return conn.scalar(stmt)
+    finally:
+        engine.dispose()

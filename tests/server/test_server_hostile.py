@@ -18,26 +18,14 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-from server_helpers import ADMIN, ROBOT, start_session
-from sqlalchemy import create_engine, event, func, select
+from server_helpers import ADMIN, ROBOT, count_rows, start_session
+from sqlalchemy import create_engine, event
 
 from sayhi.server import create_db_engine, load_or_create_keys
 from sayhi.server._db import Consent, Event, Utterance
 
 SECRET = "Mein Name ist Erika Mustermann-4711"  # a visitor's words, never to reach a log
 UNCOVERED = "Erzähl mir etwas über Quantenphysik"
-
-
-def _count(db_url: str, model, **where) -> int:
-    engine = create_engine(db_url)
-    try:
-        with engine.connect() as conn:
-            stmt = select(func.count()).select_from(model)
-            for name, value in where.items():
-                stmt = stmt.where(getattr(model, name) == value)
-            return conn.scalar(stmt)
-    finally:
-        engine.dispose()
 
 
 def _say(client, sid, text, **extra):
@@ -66,7 +54,7 @@ def test_deeply_nested_event_data_is_refused_and_nothing_is_stored(client, db_ur
         headers={**ROBOT, "Content-Type": "application/json"},
     )  # fmt: skip
     assert arrays.status_code == 422
-    assert _count(db_url, Event) == 0
+    assert count_rows(db_url, Event) == 0
     # brackets inside strings are text, not nesting; the limit itself passes
     text = client.post(url, json={"type": "x", "data": {"s": "[{" * 100}}, headers=ROBOT)
     assert text.status_code == 201
@@ -302,7 +290,7 @@ def test_a_question_beyond_the_llm_slots_is_503_with_retry_after_and_not_stored(
     assert 1 <= int(busy.headers["Retry-After"]) <= 5
     assert covered.status_code == 201 and covered.json()["answer"]["source"] == "intent"
     assert retried.status_code == 201 and retried.json()["answer"]["source"] == "llm"
-    assert _count(db_url, Utterance, session_id=sid, client_ref="q1") == 1
+    assert count_rows(db_url, Utterance, session_id=sid, client_ref="q1") == 1
 
 
 # --- 6. events are idempotent --------------------------------------------------------
@@ -323,7 +311,7 @@ def test_a_retried_event_is_stored_once(client, db_url):
     assert late.status_code == 201 and late.json()["id"] == first.json()["id"]
     new = client.post(url, json={**body, "client_ref": "e-2"}, headers=ROBOT)
     assert new.status_code == 409  # a new event after the end is still refused
-    assert _count(db_url, Event) == 1
+    assert count_rows(db_url, Event) == 1
 
 
 # --- 7. erasure leaves only a count ---------------------------------------------------
@@ -552,4 +540,4 @@ def test_a_trickled_body_is_cut_off_at_the_deadline_not_per_byte(live_server, db
     assert answer.startswith(b"HTTP/1.1 408") or (reset and not answer)
     # cut at the 1 s deadline, long before the 6 s the whole trickle takes (slack for a busy machine)
     assert time.monotonic() - start < 5
-    assert _count(db_url, Consent) == 0
+    assert count_rows(db_url, Consent) == 0

@@ -17,8 +17,8 @@ import stat
 import threading
 
 import pytest
-from server_helpers import ADMIN, ROBOT, start_session
-from sqlalchemy import create_engine, func, insert, select
+from server_helpers import ADMIN, ROBOT, count_rows, start_session
+from sqlalchemy import create_engine, insert
 
 from sayhi.errors import ConfigError
 from sayhi.server import OllamaOptions
@@ -31,18 +31,6 @@ from sayhi.server._viewhub import ViewHub, ViewHubOptions
 SECRET = "Warum ist der Himmel blau, fragt Erika Mustermann-4711"  # never in a log
 VIEWER_KEY = "viewer-key-0123456789"
 VIEWER = {"X-API-Key": VIEWER_KEY}
-
-
-def _count(db_url: str, model, **where) -> int:
-    engine = create_engine(db_url)
-    try:
-        with engine.connect() as conn:
-            stmt = select(func.count()).select_from(model)
-            for name, value in where.items():
-                stmt = stmt.where(getattr(model, name) == value)
-            return conn.scalar(stmt)
-    finally:
-        engine.dispose()
 
 
 def _event(client, sid, data, type_="timing_decision", **extra):
@@ -80,7 +68,7 @@ def test_event_data_numbers_beyond_2_53_are_422_naming_the_field_and_not_stored(
         assert r.status_code == 422, r.text
         (problem,) = r.json()["detail"]
         assert problem["loc"] == ["body", "data"] and where in problem["msg"]
-    assert _count(db_url, Event) == 0
+    assert count_rows(db_url, Event) == 0
     assert _event(client, sid, {"t": 2.0**53, "frame": -(2**53)}).status_code == 201
 
 
@@ -130,7 +118,7 @@ def test_an_llm_answer_with_a_lone_surrogate_or_nul_is_cleaned_and_stored(
     assert r.json()["reply"]["text"] == "Gern geschehen. Bis bald!"
     listed = client.get(f"/sessions/{sid}/utterances", headers=ROBOT)
     assert listed.status_code == 200 and listed.json()[1]["text"] == "Gern geschehen. Bis bald!"
-    assert _count(db_url, Utterance, session_id=sid) == 2
+    assert count_rows(db_url, Utterance, session_id=sid) == 2
 
 
 def test_a_database_failure_is_503_with_retry_after(client, monkeypatch):
@@ -231,7 +219,7 @@ def test_the_same_client_ref_with_other_data_is_409(client, db_url, first, again
     assert r.status_code == 409, r.text
     same = _event(client, sid, {"a": first}, client_ref="e1")
     assert same.status_code == 201 and same.json()["data"] == {"a": first}
-    assert _count(db_url, Event) == 1
+    assert count_rows(db_url, Event) == 1
 
 
 # --- 9. a second buzzer press does not outlive the session ------------------------------------
@@ -249,7 +237,7 @@ def test_a_second_press_before_the_session_ends_with_it(client, db_url):
                        headers=ROBOT).status_code == 200  # fmt: skip
     assert _presence(client, "st-1") == "remind_consent"  # the next person
     assert client.post("/sessions", json={"station_id": "st-1"}, headers=ROBOT).status_code == 409
-    assert _count(db_url, Session) == 1
+    assert count_rows(db_url, Session) == 1
 
 
 def test_a_press_during_the_session_ends_with_it_and_other_stations_keep_theirs(client):
@@ -292,7 +280,7 @@ def test_a_question_beyond_the_matching_queue_is_503_before_any_work(client, db_
     r = _say(client, sid, "Wo sind die Toiletten?", client_ref="q1")
     assert r.status_code == 503 and r.headers["Retry-After"] == "1"
     assert "nothing was stored" in r.json()["detail"] and calls == []
-    assert _count(db_url, Utterance) == 0
+    assert count_rows(db_url, Utterance) == 0
 
 
 def test_matches_wait_for_a_thread_and_the_queue_refuses_beyond_its_length():
