@@ -29,10 +29,15 @@ def _notice(line: str) -> None:
 @app.command("run")
 def run(
     model: Path = typer.Option(..., "--model", help="Model folder (sayhi train)."),
-    camera: str = typer.Option(
-        None, help="Camera index (0), stream URL, or rosbridge://HOST[:PORT]/TOPIC (a ROS camera)."
+    camera: list[str] = typer.Option(
+        None,
+        help="Camera index (0), stream URL, or rosbridge://HOST[:PORT]/TOPIC (a ROS camera). "
+        "Repeatable: the first decides (features, policy), the others are read on their own "
+        "threads for presence (and recording).",
     ),
-    video: Path = typer.Option(None, help="A video file."),
+    video: list[Path] = typer.Option(
+        None, help="A video file. Repeatable, as --camera: the first decides."
+    ),  # fmt: skip
     replay: Path = typer.Option(None, help="A dataset: its feature rows past the extractor."),
     interaction: list[str] = typer.Option(
         None, help="With --replay: only this interaction (repeatable)."
@@ -126,7 +131,8 @@ def run(
             LIVE_SMOOTHING.min_dwell if min_dwell is None else min_dwell,
             LIVE_SMOOTHING.hysteresis if hysteresis is None else hysteresis,
         )
-    opts = LaunchOptions(model=model, camera=camera, video=video, replay=replay,
+    opts = LaunchOptions(model=model, camera=tuple(camera or ()) or None,
+                         video=tuple(video or ()) or None, replay=replay,
                          interactions=tuple(interaction or ()), split=split,
                          policy_smoothing=smoothing, robot=robot, server=server,
                          robot_key=robot_key, realtime=realtime, log=log,

@@ -33,7 +33,10 @@ class LaunchOptions:
     Parameters
     ----------
     camera, video, replay : one of them
-        ``camera``: index or stream URL; ``video``: a file; ``replay``: a dataset folder.
+        ``camera``: index or stream URL; ``video``: a file; ``replay``: a
+        dataset folder. ``camera`` and ``video`` may be several (a tuple,
+        ``--camera 0 --camera 1``): the first is the decision camera, the
+        others are read on their own threads, for presence and recording.
     interactions : tuple of str
         With ``replay``: only these interactions (default: all).
     split : str, optional
@@ -65,8 +68,8 @@ class LaunchOptions:
     """
 
     model: Path
-    camera: str | None = None
-    video: Path | None = None
+    camera: str | tuple[str, ...] | None = None
+    video: Path | tuple[Path, ...] | None = None
     replay: Path | None = None
     interactions: tuple[str, ...] = ()
     split: str | None = None
@@ -86,6 +89,11 @@ class LaunchOptions:
     run: RunOptions = field(default_factory=RunOptions)
 
     def __post_init__(self):
+        for name in ("camera", "video"):  # one or several: kept as a tuple, or None
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, tuple | list):
+                value = (value,)
+            object.__setattr__(self, name, tuple(value) if value else None)
         given = [x is not None for x in (self.camera, self.video, self.replay)]
         if sum(given) != 1:
             raise ConfigError(
@@ -103,16 +111,44 @@ class LaunchOptions:
         check_threads(self.threads)
 
 
+def _index(camera: str) -> int | str:
+    return int(camera) if str(camera).isdigit() else camera
+
+
 def _source(o: LaunchOptions):
+    """The decision camera's source (the first ``--camera``/``--video``), or the replay."""
     from sayhi.runtime import sources
 
     if o.camera is not None:
-        index = int(o.camera) if str(o.camera).isdigit() else o.camera
-        return sources.CameraSource(index)
+        return sources.CameraSource(_index(o.camera[0]))
     if o.video is not None:
-        return sources.VideoSource(o.video, realtime=bool(o.realtime))
+        return sources.VideoSource(o.video[0], realtime=bool(o.realtime))
     return sources.ReplaySource(o.replay, list(o.interactions) or None, split=o.split,
                                 realtime=bool(o.realtime))  # fmt: skip
+
+
+def _with_others(o: LaunchOptions, decision, clock: Clock, notice):
+    """The decision source, with the other cameras (if any) on their own threads."""
+    from sayhi.runtime._cameras import MultiSource, OtherCamera, camera_frames, video_frames
+    from sayhi.runtime.sources import open_presence
+
+    if o.camera is not None:
+        specs = [(f"camera {c}", camera_frames(_index(c), lambda: clock._t0), True)
+                 for c in o.camera[1:]]  # fmt: skip
+    elif o.video is not None:
+        specs = [(str(v), video_frames(v, realtime=bool(o.realtime)), bool(o.realtime))
+                 for v in o.video[1:]]  # fmt: skip
+    else:
+        return decision
+    if not specs:
+        return decision
+    for v in (o.video or ())[1:]:
+        if not Path(v).is_file():
+            raise ConfigError(f"--video '{v}' does not exist")
+    others = [OtherCamera(name, frames, paced=paced, notice=notice,
+                          presence=open_presence(o.presence, yolo_weights=o.yolo_weights))
+              for name, frames, paced in specs]  # fmt: skip
+    return MultiSource(decision, others)
 
 
 def _policy(o: LaunchOptions, notice):
@@ -160,6 +196,7 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     limit_threads(o.threads)  # the variables for OpenMP / BLAS loaded with the models
     policy = _policy(o, notice)
     clock = Clock(media=not source.realtime)
+    source = _with_others(o, source, clock, notice)
     if robot is None:
         options = dict(robot_options or {})
         if o.robot == "console" or o.robot.startswith("console:"):
@@ -177,7 +214,7 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     else:
         backend = LocalBackend()
         prune_sessions(log_root, retention_days=o.retention_days)
-    meta = {"station_id": o.station.station_id, "source": str(o.camera or o.video or o.replay),
+    meta = {"station_id": o.station.station_id, "source": " + ".join(map(str, o.camera or o.video or (o.replay,))),
             "model": str(o.model), "robot": o.robot.split("://")[0],
             "record_video": o.record_video, "blur_faces": o.blur_faces}  # fmt: skip
     log = SessionLog(log_root, meta, record_video=o.record_video, blur=o.blur_faces,

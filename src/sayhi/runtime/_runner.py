@@ -257,14 +257,22 @@ class LiveLoop:
             self._on_robot(self._worker.drain, self.options.sync_timeout_s)
 
     def _observe(self, frame):
+        row, present, name = self._observe_decision(frame)
+        if not present:  # the other cameras' detectors ran on their own threads
+            seen = next((v.name for v in frame.others if v.present), None)
+            if seen is not None:
+                return row, True, f"{name}@{seen}"
+        return row, present, name
+
+    def _observe_decision(self, frame):
         if self.station.needs_features:
             row, present = self.features(frame)
             return row, present, "features"
         if frame.rgb is None:
             return None, bool(frame.detected.any()), "replay"
         present = self.presence(frame.rgb, frame.t)
-        name = getattr(self.presence, "last", getattr(self.presence, "name", "presence"))
-        return None, present, name
+        return None, present, getattr(self.presence, "last", getattr(self.presence, "name",
+                                                                     "presence"))  # fmt: skip
 
     # -------------------------------------------------------------- effects
     def _carry_out(self, effects: list, features, frame) -> None:

@@ -42,13 +42,15 @@ __all__ = [
 class Frame:
     """One frame: its time on the loop's clock, and an image or a feature row.
 
-    ``row``/``detected`` are set by a replay (no image, the features are known).
+    ``row``/``detected`` are set by a replay (no image, the features are known);
+    ``others``: the other cameras' newest frames (``sayhi.runtime._cameras.View``).
     """
 
     t: float
     rgb: np.ndarray | None = None
     row: np.ndarray | None = None
     detected: np.ndarray | None = None
+    others: tuple = ()
 
 
 class _Paced:
