@@ -82,6 +82,12 @@ def run(
         _default("presence"), help="auto (HOG, then MediaPipe pose), hog, mediapipe, yolo."
     ),  # fmt: skip
     yolo_weights: Path = typer.Option(None, help="With --presence yolo: a local .pt file."),
+    audio: str = typer.Option(
+        None,
+        help="The station's microphone: an audio/video file (any container FFmpeg reads) or a "
+        "capture device (PortAudio: a number, a name, default). The visitor's voice (Silero "
+        "VAD, the robot's own speech masked out) makes the robot listen, never talk over them.",
+    ),
     record_video: bool = typer.Option(False, help="Also keep the sessions' frames (video.mp4)."),
     blur_faces: bool = typer.Option(False, help="With --record-video: blur faces."),
     reminder: str = typer.Option(_S.reminder_text, help="Said to a person without consent."),
@@ -137,7 +143,7 @@ def run(
                          policy_smoothing=smoothing, robot=robot, server=server,
                          robot_key=robot_key, realtime=realtime, log=log,
                          presence=presence,
-                         yolo_weights=yolo_weights, record_video=record_video,
+                         yolo_weights=yolo_weights, audio=audio, record_video=record_video,
                          blur_faces=blur_faces, retention_days=retention_days,
                          threads=threads, station=st)  # fmt: skip
     greeter = constant_greeter(greeting) if greeting else default_greeter()

@@ -58,6 +58,9 @@ class LaunchOptions:
     record_video, blur_faces : bool
     presence : str
         ``auto``, ``hog``, ``mediapipe``, ``yolo`` (with ``yolo_weights``).
+    audio : str, optional
+        ``--audio``: a file (any container FFmpeg reads) or a capture device;
+        Silero VAD's voice onsets go to the station as the visitor speaking.
     retention_days : float
         Local session folders older than this are deleted at start.
     threads : int
@@ -83,6 +86,7 @@ class LaunchOptions:
     blur_faces: bool = False
     presence: str = "auto"
     yolo_weights: Path | None = None
+    audio: str | None = None
     retention_days: float = 30.0
     threads: int = 1
     station: StationOptions = field(default_factory=StationOptions)
@@ -106,6 +110,8 @@ class LaunchOptions:
         if self.station.consent == "server" and not self.server:
             raise ConfigError("--consent server needs --server URL (or use --consent always "
                               "in a lab)")  # fmt: skip
+        if self.audio is not None and self.replay is not None:
+            raise ConfigError("--audio goes with --camera or --video, not --replay")
         if self.blur_faces and not self.record_video:
             raise ConfigError("--blur-faces only goes with --record-video")
         check_threads(self.threads)
@@ -192,6 +198,10 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     from sayhi.runtime.sources import Features, open_presence
 
     source = _source(o)  # first: a bad --replay/--split is told before the models load
+    if o.audio is not None:  # so is a bad --audio
+        from sayhi.runtime.audio import check_source
+
+        check_source(o.audio)
     ignore_sigprof()
     limit_threads(o.threads)  # the variables for OpenMP / BLAS loaded with the models
     policy = _policy(o, notice)
@@ -224,14 +234,29 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     station = Station(policy, greeter, o.station)
     features = Features(open_now=o.replay is None)
     threads = limit_threads(o.threads)  # what the models loaded
+    microphone = _microphone(o, notice)  # the VAD loaded and warmed before going live
     warm_up(policy, greeter, o.station.locale)
     notice(threads.notice())
     loop = LiveLoop(source, station, robot, backend, features=features, presence=presence,
-                    log=log, clock=clock, options=o.run, notice=notice)  # fmt: skip
+                    log=log, clock=clock, options=o.run, notice=notice,
+                    microphone=microphone)  # fmt: skip
     _script_the_visitors(loop, o)
     if hasattr(robot, "on_record"):  # a robot that publishes the station's records (rosbridge)
         loop.sinks.append(robot.on_record)
     return loop
+
+
+def _microphone(o: LaunchOptions, notice):
+    """``--audio``: the reader and Silero VAD (loaded and run once now), or None."""
+    if o.audio is None:
+        return None
+    from sayhi.runtime._vad import Microphone, SileroVad
+
+    mic = Microphone(o.audio, SileroVad(), realtime=bool(o.realtime) or o.camera is not None,
+                     notice=notice)  # fmt: skip
+    kind = "file" if mic.reader.is_file else "capture device"
+    notice(f"audio: {o.audio} ({kind}, 16 kHz mono), voice activity by Silero VAD")
+    return mic
 
 
 def _script_the_visitors(loop: LiveLoop, o: LaunchOptions) -> None:

@@ -37,6 +37,8 @@ __all__ = ["BackendCall", "Record", "Reply", "RobotCall", "Station", "StationOpt
 
 STATES = ("idle", "waiting_consent", "in_session", "departing")
 END_REASONS = ("finished", "user_left", "person_lost", "timeout")
+#: The ``text`` of the visitor's voice events from the station's own microphone (``--audio``).
+VOICE_ACTIVITY = "voice activity"
 
 
 @dataclass(frozen=True)
@@ -239,6 +241,11 @@ class Station:
     def session_time(self, t: float) -> float:
         """Seconds since the open session started (the ``t`` of its records)."""
         return round(t - self._t0, 3)
+
+    @property
+    def robot_speaking(self) -> bool:
+        """Whether the robot is saying something in the session (say to ``speech_done``)."""
+        return self.state == "in_session" and self._robot_speaking
 
     @property
     def needs_features(self) -> bool:
@@ -544,7 +551,8 @@ class Station:
             self._act(self._conduct.user_started(self._t))  # the visitor opens: catch the rest
         elif event.kind == "user_silent":
             self._record("user_speech", speaking=False, t=self._rel())
-            self._listen_again()
+            if event.text != VOICE_ACTIVITY:  # the station's VAD: the robot's listen goes on
+                self._listen_again()
         elif event.kind == "heard":
             self._on_heard(event)
         elif event.kind == "speech_done":

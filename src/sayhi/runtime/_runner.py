@@ -125,6 +125,9 @@ class LiveLoop:
     clock : Clock
     notice : callable
         Lines for the operator (nothing about a person).
+    microphone : Microphone, optional
+        ``--audio``: the visitor's voice (``events(t)``), the robot's masked
+        out (``mask(t, speaking)``); its threads started with the source's.
 
     Attributes
     ----------
@@ -136,8 +139,9 @@ class LiveLoop:
 
     def __init__(self, source, station: Station, robot, backend, *, features, presence, log,
                  sinks=(), clock: Clock | None = None, options: RunOptions = RunOptions(),
-                 notice: Callable[[str], None] = print):  # fmt: skip
+                 notice: Callable[[str], None] = print, microphone=None):  # fmt: skip
         self.source, self.station, self.robot, self.backend = source, station, robot, backend
+        self.microphone = microphone
         self.features, self.presence, self.log = features, presence, log
         self.sinks = list(sinks)
         self.clock = clock or Clock(media=not source.realtime)
@@ -170,6 +174,8 @@ class LiveLoop:
                                    notice=self.notice)  # fmt: skip
         self._worker.start()
         self.source.start()
+        if self.microphone is not None:
+            self.microphone.start()
         self.clock.start()
         period = 1.0 / self.options.fps
         start, k = time.monotonic(), 0
@@ -214,12 +220,16 @@ class LiveLoop:
         self._sync_robot()
         features, present, detector = self._observe(frame)
         events = self._on_robot(self._worker.events)
+        if self.microphone is not None:  # the visitor's voice: as the robot's user_speaking
+            events = [*events, *self.microphone.events(now)]
         tick = Tick(now, dt.datetime.now(dt.UTC), present, features, tuple(events),
                     tuple(self.backend.replies()), detector)  # fmt: skip
         t2, before = _timer(), self._robot_s
         effects = self.station.step(tick)
         t3 = _timer()
         self._carry_out(effects, features, frame)
+        if self.microphone is not None:  # the robot's own voice is not the visitor's
+            self.microphone.mask(now, self.station.robot_speaking)
         self._sync_robot()
         t4 = _timer()
         if not self.source.realtime and self.station.waiting_on_backend:
@@ -336,6 +346,8 @@ class LiveLoop:
             ]
             if self.presence is not None:
                 closers.append(self.presence.close)
+            if self.microphone is not None:
+                closers.append(self.microphone.close)
             for closer in closers:
                 try:
                     closer()
