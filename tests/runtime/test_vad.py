@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from audio_helpers import (
     RATE,
-    museum_noise,
     mix_at,
+    museum_noise,
     mux_with_video,
     needs_espeak,
     speak,
