@@ -112,7 +112,7 @@ def test_the_carphone_clip_runs_end_to_end_from_the_command_line(tiny_model, tmp
     rows = np.fromfile(folder / "features.f32", dtype=np.float32).reshape(-1, N_FEATURES)
     assert len(decisions) == len(rows) >= 30
     assert rows[:, :132].any()  # MediaPipe found the man's pose
-    assert (folder / "video.mp4").stat().st_size > 0
+    assert (folder / "camera-0.mp4").stat().st_size > 0
     assert [x["data"]["reason"] for x in entries if x["type"] == "session_end"] == ["person_lost"]
 
 

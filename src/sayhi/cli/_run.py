@@ -88,8 +88,12 @@ def run(
         "capture device (PortAudio: a number, a name, default). The visitor's voice (Silero "
         "VAD, the robot's own speech masked out) makes the robot listen, never talk over them.",
     ),
-    record_video: bool = typer.Option(False, help="Also keep the sessions' frames (video.mp4)."),
-    blur_faces: bool = typer.Option(False, help="With --record-video: blur faces."),
+    record_video: bool = typer.Option(
+        False,
+        help="A lab without --server: record each session (camera-K.mp4 per camera, audio.m4a "
+        "with --audio). With --server the back-end's switch for the station decides.",
+    ),
+    blur_faces: bool = typer.Option(False, help="Blur faces in recorded video, every camera."),
     reminder: str = typer.Option(_S.reminder_text, help="Said to a person without consent."),
     reminder_interval: float = typer.Option(
         _S.reminder_interval_s, help="Seconds between reminders."

@@ -56,6 +56,9 @@ class LaunchOptions:
     log : Path
         The local log folder.
     record_video, blur_faces : bool
+        A lab (no ``server``): record each session's media (``camera-K.mp4``,
+        ``audio.m4a``); with a ``server`` the back-end's switch decides at
+        each session's start. ``blur_faces``: on every camera.
     presence : str
         ``auto``, ``hog``, ``mediapipe``, ``yolo`` (with ``yolo_weights``).
     audio : str, optional
@@ -112,8 +115,9 @@ class LaunchOptions:
                               "in a lab)")  # fmt: skip
         if self.audio is not None and self.replay is not None:
             raise ConfigError("--audio goes with --camera or --video, not --replay")
-        if self.blur_faces and not self.record_video:
-            raise ConfigError("--blur-faces only goes with --record-video")
+        if self.blur_faces and not (self.record_video or self.server):
+            raise ConfigError("--blur-faces only goes with --record-video (a lab) or --server "
+                              "(the back-end switches recording on)")  # fmt: skip
         check_threads(self.threads)
 
 
@@ -221,14 +225,13 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
                               o.station.station_id, log_root, notice=notice)  # fmt: skip
         prune_sessions(log_root, retention_days=o.retention_days, exists=backend.session_exists)
         backend.resume()
-    else:
-        backend = LocalBackend()
+    else:  # a lab: --record-video records every session (and the microphone, with --audio)
+        backend = LocalBackend({"video": o.record_video, "audio": o.record_video})
         prune_sessions(log_root, retention_days=o.retention_days)
     meta = {"station_id": o.station.station_id, "source": " + ".join(map(str, o.camera or o.video or (o.replay,))),
             "model": str(o.model), "robot": o.robot.split("://")[0],
             "record_video": o.record_video, "blur_faces": o.blur_faces}  # fmt: skip
-    log = SessionLog(log_root, meta, record_video=o.record_video, blur=o.blur_faces,
-                     locate=getattr(source, "locate", None))  # fmt: skip
+    log = SessionLog(log_root, meta, locate=getattr(source, "locate", None))
     needs_detector = o.replay is None
     presence = open_presence(o.presence, yolo_weights=o.yolo_weights) if needs_detector else None
     station = Station(policy, greeter, o.station)
@@ -239,11 +242,29 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     notice(threads.notice())
     loop = LiveLoop(source, station, robot, backend, features=features, presence=presence,
                     log=log, clock=clock, options=o.run, notice=notice,
-                    microphone=microphone)  # fmt: skip
+                    microphone=microphone, media=_media(o, log_root, backend, notice))  # fmt: skip
     _script_the_visitors(loop, o)
     if hasattr(robot, "on_record"):  # a robot that publishes the station's records (rosbridge)
         loop.sinks.append(robot.on_record)
     return loop
+
+
+def _media(o: LaunchOptions, log_root: Path, backend, notice):
+    """``(session_id, recording) -> SessionMedia | None``: a consented session's recording."""
+    from sayhi.runtime._media import SessionMedia
+
+    if o.replay is not None:
+        return None  # a replay has no images or sound
+
+    def open_media(session_id: str, recording: dict | None):
+        allowed = recording or {}
+        video, audio = bool(allowed.get("video")), bool(allowed.get("audio")) and bool(o.audio)
+        if not (video or audio):
+            return None  # features only: the default
+        return SessionMedia(log_root / session_id, session_id, video=video, audio=audio,
+                            blur=o.blur_faces, on_done=backend.upload, notice=notice)  # fmt: skip
+
+    return open_media
 
 
 def _microphone(o: LaunchOptions, notice):

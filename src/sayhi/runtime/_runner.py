@@ -125,6 +125,9 @@ class LiveLoop:
     clock : Clock
     notice : callable
         Lines for the operator (nothing about a person).
+    media : callable, optional
+        ``media(session_id, recording) -> SessionMedia | None``: a session's
+        recording, opened at its start with what the back-end records then.
     microphone : Microphone, optional
         ``--audio``: the visitor's voice (``events(t)``), the robot's masked
         out (``mask(t, speaking)``); its threads started with the source's.
@@ -139,9 +142,15 @@ class LiveLoop:
 
     def __init__(self, source, station: Station, robot, backend, *, features, presence, log,
                  sinks=(), clock: Clock | None = None, options: RunOptions = RunOptions(),
-                 notice: Callable[[str], None] = print, microphone=None):  # fmt: skip
+                 notice: Callable[[str], None] = print, microphone=None,
+                 media=None):  # fmt: skip
         self.source, self.station, self.robot, self.backend = source, station, robot, backend
-        self.microphone = microphone
+        self.microphone, self.open_media = microphone, media
+        self._recording: dict[str, dict] = {}  # session id -> what the back-end records
+        self._media = None  # the open session's SessionMedia
+        self._finishing: list = []  # closed ones whose writer may still be at work
+        if microphone is not None:
+            microphone.taps.append(self._audio_tap)
         self.features, self.presence, self.log = features, presence, log
         self.sinks = list(sinks)
         self.clock = clock or Clock(media=not source.realtime)
@@ -222,8 +231,12 @@ class LiveLoop:
         events = self._on_robot(self._worker.events)
         if self.microphone is not None:  # the visitor's voice: as the robot's user_speaking
             events = [*events, *self.microphone.events(now)]
-        tick = Tick(now, dt.datetime.now(dt.UTC), present, features, tuple(events),
-                    tuple(self.backend.replies()), detector)  # fmt: skip
+        replies = tuple(self.backend.replies())
+        for reply in replies:  # the back-end's recording switch, asked at the session's start
+            if reply.op == "start_session" and reply.ok:
+                self._recording[reply.data["session_id"]] = reply.data.get("recording")
+        tick = Tick(now, dt.datetime.now(dt.UTC), present, features, tuple(events), replies,
+                    detector)  # fmt: skip
         t2, before = _timer(), self._robot_s
         effects = self.station.step(tick)
         t3 = _timer()
@@ -298,15 +311,35 @@ class LiveLoop:
         self.log(record)
         sid = record.session_id
         if sid is not None:
+            if record.type == "session_start" and self.open_media is not None:
+                self._media = self.open_media(sid, self._recording.pop(sid, None))
             if record.type == "timing_decision":
                 self.log.frame(sid, features, frame.rgb)
+                if self._media is not None:
+                    self._media.frame(frame, features)
             ended = record.type == "session_end"
             if ended:
                 self.log.close_session(sid)
+                self._close_media()
                 self.summary.sessions.append(self.station.ended[-1])
             self.backend.notify(sid, live=not ended)
         for sink in self.sinks:
             sink(record)
+
+    def _audio_tap(self, t: float, chunk) -> None:
+        media = self._media  # on the audio reader's thread
+        if media is not None:
+            media.audio(t, chunk)
+
+    def _close_media(self) -> None:
+        media, self._media = self._media, None
+        if media is not None:
+            media.close()  # its writer finishes and hands the files to the back-end
+            self._finishing = [m for m in self._finishing if m.finishing] + [media]
+
+    def _join_media(self) -> None:
+        for media in self._finishing:  # at the end: the files complete before the upload
+            media.join(self.options.robot_close_s)
 
     def _maybe_latency(self, now: float) -> None:
         if now - self._last_latency < self.options.latency_every_s:
@@ -342,6 +375,7 @@ class LiveLoop:
                 self.log.close,
                 self._close_robot,
                 self.features.close,
+                self._join_media,
                 self.backend.close,
             ]
             if self.presence is not None:

@@ -32,6 +32,7 @@ import httpx
 from sayhi._atomic import atomic_write_bytes
 from sayhi.errors import ConfigError
 from sayhi.runtime._machine import BackendCall, Reply
+from sayhi.runtime._media import CONTENT_TYPES
 
 __all__ = ["HttpBackend", "LocalBackend", "record_request"]
 
@@ -39,15 +40,27 @@ LOG_FILE = "session.jsonl"
 SENT_FILE = "sent"
 
 
-class LocalBackend:
-    """No back-end: consent must be ``always``; sessions get a local uuid4."""
+RECORDING_OFF = {"video": False, "audio": False}
 
-    def __init__(self):
+
+class LocalBackend:
+    """No back-end: consent must be ``always``; sessions get a local uuid4.
+
+    ``recording``: what a lab records of each session (``--record-video``);
+    the media stay in the session folders (:meth:`upload` keeps them).
+    """
+
+    def __init__(self, recording: dict | None = None):
         self._replies: list[Reply] = []
+        self.recording = dict(recording or RECORDING_OFF)
 
     def call(self, call: BackendCall) -> None:
         if call.op == "start_session":
-            self._replies.append(Reply("start_session", True, {"session_id": str(uuid.uuid4())}))
+            self._replies.append(Reply("start_session", True, {"session_id": str(uuid.uuid4()),
+                                                               "recording": self.recording}))  # fmt: skip
+
+    def upload(self, session_id: str, files: list) -> None:
+        pass  # a lab keeps its recordings
         # presence has no one to ask; consent "server" needs a back-end (checked by the CLI)
 
     def replies(self) -> list[Reply]:
@@ -126,6 +139,8 @@ class HttpBackend:
         self._ref_in_body = True
         self._down = False
         self.sent = 0
+        self._uploads: dict[Path, str] = {}  # media file -> session id, in order
+        self.uploaded = 0
         self._threads = [threading.Thread(target=self._control, name="backend-control",
                                           daemon=True),
                          threading.Thread(target=self._send_loop, name="backend-sender",
@@ -165,9 +180,22 @@ class HttpBackend:
             self._dirty = True
             self._wake.notify_all()
 
+    def upload(self, session_id: str, files: list) -> None:
+        """Send a finished session's media (from the recorder's thread; the sender PUTs them)."""
+        with self._wake:
+            for path in files:
+                self._uploads[Path(path)] = session_id
+            self._dirty = True
+            self._wake.notify_all()
+
     def resume(self) -> int:
-        """Queue every logged session with lines not yet acknowledged; return how many."""
+        """Queue every logged session with lines not yet acknowledged, and the media a run
+        left unsent; return how many sessions."""
         n = 0
+        for folder in sorted(p for p in self.log_root.glob("*") if (p / LOG_FILE).is_file()):
+            media = [p for p in sorted(folder.iterdir()) if p.suffix in CONTENT_TYPES]
+            if media:
+                self.upload(folder.name, media)
         for folder in sorted(p for p in self.log_root.glob("*") if (p / LOG_FILE).is_file()):
             if _count_lines(folder / LOG_FILE) > _sent(folder):
                 with self._wake:
@@ -188,8 +216,12 @@ class HttpBackend:
     def close(self, timeout_s: float = 10.0) -> None:
         """Send what is left for up to ``timeout_s`` seconds, then stop (the rest stays on disk)."""
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and (self._pending or not self._calls.empty()):
+        while time.monotonic() < deadline and (self._pending or self._uploads
+                                                or not self._calls.empty()):  # fmt: skip
             time.sleep(0.05)
+        if self._uploads:
+            self.notice(f"{len(self._uploads)} media file(s) not uploaded yet stay in "
+                        f"'{self.log_root}'; they are sent at the next start")  # fmt: skip
         if self._pending:
             self.notice(
                 f"{len(self._pending)} session(s) with records the back-end has not "
@@ -238,7 +270,23 @@ class HttpBackend:
             return Reply("start_session", False, {"status": r.status_code, "detail": r.text[:200]})
         body = r.json()
         return Reply("start_session", True, {"session_id": body["session_id"],
-                                             "condition": body.get("condition")})  # fmt: skip
+                                             "condition": body.get("condition"),
+                                             "recording": self.recording()})  # fmt: skip
+
+    def recording(self) -> dict:
+        """What the back-end records at this station now: ``{"video": bool, "audio": bool}``.
+
+        Asked at each session's start (after consent); an error, a timeout or
+        an answer of another shape is "off".
+        """
+        try:
+            r = self._client.get(f"/stations/{self.station_id}/recording")
+            body = r.json() if r.status_code == 200 else {}
+        except (httpx.HTTPError, ValueError):
+            return dict(RECORDING_OFF)
+        if not isinstance(body, dict):
+            return dict(RECORDING_OFF)
+        return {k: body.get(k) is True for k in ("video", "audio")}
 
     def _say_down(self, exc) -> None:
         if not self._down:
@@ -256,16 +304,16 @@ class HttpBackend:
                     self._wake.wait(0.5)
                 self._dirty = False
                 sessions = list(self._pending.items())
-            for sid, live in sessions:
-                try:
+            try:
+                for sid, live in sessions:
                     self._send_session(sid, live, offsets)
-                    backoff = 0.5
-                except httpx.HTTPError as exc:
-                    self._say_down(exc)
-                    time.sleep(backoff)
-                    backoff = min(backoff * 2, 2.0)
-                    self._dirty = True
-                    break
+                self._send_media()
+                backoff = 0.5
+            except httpx.HTTPError as exc:
+                self._say_down(exc)
+                time.sleep(backoff)
+                backoff = min(backoff * 2, 2.0)
+                self._dirty = True
 
     def _send_session(self, sid: str, live: bool, offsets: dict) -> None:
         folder = self.log_root / sid
@@ -291,6 +339,36 @@ class HttpBackend:
         with self._wake:
             if pos >= path.stat().st_size and not self._pending.get(sid, False):
                 self._pending.pop(sid, None)
+
+    def _send_media(self) -> None:
+        """PUT each finished media file; deleted here once stored (201) or refused (409).
+
+        A network failure or a 5xx raises (the sender retries with back-off);
+        413 (too big) and other refusals are said, and the file is left to
+        the retention.
+        """
+        while self._uploads and not self._stop:
+            with self._wake:
+                path, sid = next(iter(self._uploads.items()))
+            if path.is_file():
+                self._put_media(sid, path)
+            with self._wake:
+                self._uploads.pop(path, None)
+
+    def _put_media(self, sid: str, path: Path) -> None:
+        r = self._client.put(f"/sessions/{sid}/media/{path.name}", content=path.read_bytes(),
+                             headers={"Content-Type": CONTENT_TYPES[path.suffix]})  # fmt: skip
+        if r.status_code >= 500 or r.status_code == 429:
+            raise httpx.HTTPStatusError("server error", request=r.request, response=r)
+        if r.status_code in (201, 409):  # stored, or refused: either way not kept here
+            path.unlink(missing_ok=True)
+            self.uploaded += r.status_code == 201
+            if r.status_code == 409:
+                self.notice(f"session {sid}: the back-end refused {path.name} (no consent or "
+                            "recording off at the session's start); deleted")  # fmt: skip
+        else:
+            self.notice(f"session {sid}: {path.name} not uploaded ({r.status_code}: "
+                        f"{r.text[:120]}); kept until the retention deletes it")  # fmt: skip
 
     def _send_line(self, sid: str, line: dict, live: bool) -> bool:
         for path, body in record_request(sid, line, ref_in_body=self._ref_in_body):

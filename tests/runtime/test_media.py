@@ -1,0 +1,267 @@
+"""Recording under consent: the writer thread, the back-end's switch, the uploads."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import numpy as np
+import pytest
+from runtime_helpers import CARPHONE
+
+from sayhi.runtime._cameras import View
+from sayhi.runtime._media import SessionMedia
+from sayhi.runtime.backend import HttpBackend
+from sayhi.runtime.sources import Frame
+from sayhi.schema import N_FEATURES
+
+KEY = "robot-key-for-tests"
+
+
+class _FakeBackEnd:
+    """The back-end's recording interface on 127.0.0.1 (the real one is the other half of
+    issue 23): ``GET /stations/{id}/recording``, ``PUT /sessions/{id}/media/{name}``."""
+
+    def __init__(self, recording=b'{"video": true, "audio": false}', put_statuses=(201,)):
+        self.recording, self.put_statuses = recording, list(put_statuses)
+        self.puts: list[tuple[str, str, bytes]] = []
+        fake = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args):
+                pass
+
+            def _answer(self, status, body=b""):
+                self.send_response(status)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def do_GET(self):
+                if self.headers.get("X-API-Key") != KEY:
+                    return self._answer(401)
+                if self.path == "/stations/bonn-1/recording" and fake.recording is not None:
+                    return self._answer(200, fake.recording)
+                self._answer(500, b"boom")
+
+            def do_PUT(self):
+                body = self.rfile.read(int(self.headers["Content-Length"]))
+                status = fake.put_statuses.pop(0) if len(fake.put_statuses) > 1 else \
+                    fake.put_statuses[0]  # fmt: skip
+                if status == 201:
+                    fake.puts.append((self.path, self.headers["Content-Type"], body))
+                self._answer(status)
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}"
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()
+
+
+@pytest.fixture
+def backend_at(tmp_path):
+    made = []
+
+    def make(fake: _FakeBackEnd):
+        notes: list[str] = []
+        b = HttpBackend(fake.url, KEY, "bonn-1", tmp_path, notice=notes.append, timeout_s=2.0)
+        made.append((b, fake))
+        return b, notes
+
+    yield make
+    for b, fake in made:
+        b.close(timeout_s=0)
+        fake.close()
+
+
+@pytest.mark.parametrize(("answer", "expected"), [
+    (b'{"video": true, "audio": false}', {"video": True, "audio": False}),
+    (b'{"video": true, "audio": true}', {"video": True, "audio": True}),
+    (b'{"video": "yes"}', {"video": False, "audio": False}),  # not a bool: off
+    (b"not json", {"video": False, "audio": False}),
+    (None, {"video": False, "audio": False}),  # a 500
+])  # fmt: skip
+def test_the_recording_switch_is_read_and_anything_odd_is_off(backend_at, answer, expected):
+    backend, _ = backend_at(_FakeBackEnd(recording=answer))
+    assert backend.recording() == expected
+
+
+def test_an_unreachable_back_end_means_recording_off(tmp_path):
+    from runtime_helpers import free_port
+
+    backend = HttpBackend(f"http://127.0.0.1:{free_port()}", KEY, "bonn-1", tmp_path,
+                          notice=lambda _: None, timeout_s=0.5)  # fmt: skip
+    try:
+        assert backend.recording() == {"video": False, "audio": False}
+    finally:
+        backend.close(timeout_s=0)
+
+
+def _media_file(tmp_path, name="camera-0.mp4", data=b"\x00\x00\x00\x18ftypmp42"):
+    folder = tmp_path / "s-1"
+    folder.mkdir(exist_ok=True)
+    (folder / name).write_bytes(data)
+    return folder / name
+
+
+def _wait_until(cond, timeout_s=10.0):
+    deadline = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return cond()
+
+
+def test_a_stored_upload_is_deleted_here(backend_at, tmp_path):
+    backend, _ = backend_at(_FakeBackEnd(put_statuses=[201]))
+    video, audio = _media_file(tmp_path), _media_file(tmp_path, "audio.m4a", b"m4a-bytes")
+    backend.upload("s-1", [video, audio])
+    assert _wait_until(lambda: not video.exists() and not audio.exists())
+    assert backend.uploaded == 2
+
+
+def test_the_upload_carries_the_bytes_and_the_content_type(backend_at, tmp_path):
+    fake = _FakeBackEnd(put_statuses=[201])
+    backend, _ = backend_at(fake)
+    video = _media_file(tmp_path)
+    data = video.read_bytes()
+    backend.upload("s-1", [video, _media_file(tmp_path, "audio.m4a", b"aac")])
+    assert _wait_until(lambda: len(fake.puts) == 2)
+    assert fake.puts == [("/sessions/s-1/media/camera-0.mp4", "video/mp4", data),
+                         ("/sessions/s-1/media/audio.m4a", "audio/mp4", b"aac")]  # fmt: skip
+
+
+def test_a_refused_upload_is_deleted_and_said(backend_at, tmp_path):
+    backend, notes = backend_at(_FakeBackEnd(put_statuses=[409]))
+    video = _media_file(tmp_path)
+    backend.upload("s-1", [video])
+    assert _wait_until(lambda: not video.exists())
+    assert any("refused camera-0.mp4" in n for n in notes) and backend.uploaded == 0
+
+
+def test_a_too_big_upload_is_kept_and_said(backend_at, tmp_path):
+    backend, notes = backend_at(_FakeBackEnd(put_statuses=[413]))
+    video = _media_file(tmp_path)
+    backend.upload("s-1", [video])
+    assert _wait_until(lambda: any("413" in n for n in notes))
+    assert video.exists()
+
+
+def test_a_back_end_failing_for_a_while_gets_the_upload_later(backend_at, tmp_path):
+    fake = _FakeBackEnd(put_statuses=[503, 503, 201])
+    backend, notes = backend_at(fake)
+    video = _media_file(tmp_path)
+    backend.upload("s-1", [video])
+    assert _wait_until(lambda: not video.exists())
+    assert len(fake.puts) == 1 and any("unreachable" in n for n in notes)
+
+
+def test_media_left_by_an_earlier_run_are_sent_at_the_next_start(backend_at, tmp_path):
+    fake = _FakeBackEnd(put_statuses=[201])
+    video = _media_file(tmp_path)
+    (tmp_path / "s-1" / "session.jsonl").write_text("")
+    backend, _ = backend_at(fake)
+    backend.resume()
+    assert _wait_until(lambda: not video.exists()) and len(fake.puts) == 1
+
+
+# ------------------------------------------------------------------ the writer
+
+
+def _frames(n, others=1):
+    rng = np.random.default_rng(0)
+    for k in range(n):
+        rgb = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
+        views = tuple(View(f"c{j}", k / 10, rgb, False) for j in range(1, others + 1))
+        yield Frame(k / 10, rgb, others=views)
+
+
+def test_one_file_per_camera_and_the_audio_are_written_and_handed_on(tmp_path):
+    import av
+
+    done = []
+    media = SessionMedia(tmp_path, "s-1", video=True, audio=True, queue_size=1000,
+                         on_done=lambda sid, files: done.append((sid, files)))  # fmt: skip
+    for frame in _frames(20, others=2):
+        media.frame(frame, np.zeros(N_FEATURES, np.float32))
+        media.audio(frame.t, np.zeros(1600, np.float32))
+    media.close()
+    media.join()
+    ((sid, files),) = done
+    assert sid == "s-1"
+    assert sorted(p.name for p in files) == ["audio.m4a", "camera-0.mp4", "camera-1.mp4",
+                                              "camera-2.mp4"]  # fmt: skip
+    with av.open(str(tmp_path / "camera-1.mp4")) as c:
+        assert c.streams.video[0].codec_context.name == "h264"
+        assert sum(1 for _ in c.decode(video=0)) == 20 and media.dropped == 0
+    with av.open(str(tmp_path / "audio.m4a")) as c:
+        assert c.streams.audio[0].codec_context.name == "aac"
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_a_writer_that_cannot_keep_up_drops_recorded_frames_and_counts_them(tmp_path):
+    media = SessionMedia(tmp_path, "s-1", video=True, audio=False, queue_size=2)
+    for frame in _frames(40, others=0):
+        media.frame(frame, None)  # never blocks: the loop's frame goes on
+    media.close()
+    media.join()
+    with __import__("av").open(str(tmp_path / "camera-0.mp4")) as c:
+        written = sum(1 for _ in c.decode(video=0))
+    assert media.dropped > 0 and written + media.dropped == 40
+
+
+def test_video_off_writes_no_file(tmp_path):  # features only: the default
+    done = []
+    media = SessionMedia(tmp_path, "s-1", video=False, audio=False,
+                         on_done=lambda sid, files: done.append(files))  # fmt: skip
+    for frame in _frames(5):
+        media.frame(frame, None)
+    media.close()
+    media.join()
+    assert done == [[]] and not list(tmp_path.iterdir())
+
+
+def test_faces_on_another_camera_are_blurred(tmp_path):
+    import cv2
+
+    from sayhi.runtime._media import haar_blur
+
+    photo = cv2.imread("/usr/share/doc/opencv-doc/examples/data/messi5.jpg")
+    if photo is None:
+        pytest.skip("opencv-doc's sample photos are not installed (.ci/run installs them)")
+    rgb = cv2.cvtColor(photo, cv2.COLOR_BGR2RGB)
+    out = haar_blur()(rgb)
+    face = (slice(100, 125), slice(232, 258))  # Messi's face (the cascade finds it there)
+    assert np.abs(out[face].astype(int) - rgb[face]).mean() > 2.0
+    assert np.array_equal(out[250:, :100], rgb[250:, :100])  # the lawn: untouched
+
+
+def _run(args):
+    return subprocess.run([sys.executable, "-m", "sayhi.cli", "run", *args],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+def test_a_lab_records_each_camera_of_a_consented_session(tiny_model, tmp_path):
+    log = tmp_path / "log"
+    proc = _run(["--model", str(tiny_model), "--video", str(CARPHONE), "--video", str(CARPHONE),
+                 "--greeting", "Hallo!", "--log", str(log), "--record-video", "--blur-faces"])  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (folder,) = [p for p in log.iterdir() if (p / "session.jsonl").is_file()]
+    assert sorted(p.name for p in folder.glob("*.mp4")) == ["camera-0.mp4", "camera-1.mp4"]
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["record_video"] is True
+
+
+def test_features_only_is_the_default(tiny_model, tmp_path):  # the control
+    log = tmp_path / "log"
+    proc = _run(["--model", str(tiny_model), "--video", str(CARPHONE), "--video", str(CARPHONE),
+                 "--greeting", "Hallo!", "--log", str(log)])  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (folder,) = [p for p in log.iterdir() if (p / "session.jsonl").is_file()]
+    assert not list(folder.glob("*.mp4")) and not list(folder.glob("*.m4a"))
