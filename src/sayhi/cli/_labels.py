@@ -1,4 +1,4 @@
-"""Label commands: ``sayhi labels import``, ``sayhi labels apply``, ``sayhi labels export``."""
+"""Label commands: ``sayhi labels import``, ``apply``, ``export``, ``from-audio``."""
 
 from __future__ import annotations
 
@@ -261,3 +261,97 @@ def export(
     written = export_eaf(source, out, columns=column, media=media, interaction=interaction)
     for path in written:
         out_console.print(f"-> {path}")
+
+
+@labels_app.command("from-audio")
+def from_audio(
+    videos: list[Path] = typer.Argument(
+        ...,
+        help="Recordings with sound (any container FFmpeg reads): session recordings "
+        "(camera-0.mp4 / audio.m4a in a session folder of sayhi run) or any video.",
+    ),  # fmt: skip
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for the .eaf files (made if new)."),
+    lead: float = typer.Option(
+        2.0, help="Seconds before the opening labelled listen (the visitor opens) or speak."
+    ),  # fmt: skip
+) -> None:
+    """Propose labels from the audio, one ELAN .eaf per recording, for a person to check.
+
+    Silero VAD finds the visitor's first speech onset (outside the robot's own
+    speech, which a session folder's log gives); the opener is the visitor
+    when their voice comes first, else the robot. The last --lead seconds
+    before the opening are listen/speak, the rest wait. A session recording's
+    file is named for its interaction (session-<id>.eaf, as `sayhi dataset
+    from-sessions` names it), any other for the video's stem, so that
+    `sayhi labels apply` finds the interaction.
+    """
+    from rich.progress import Progress
+
+    from sayhi.data.annotations import write_eaf
+    from sayhi.data.annotations._audio import propose_labels
+    from sayhi.errors import AnnotationError
+    from sayhi.runtime._vad import SileroVad, speech_onsets
+    from sayhi.runtime.audio import AudioError, read_audio
+
+    if lead < 0:
+        raise AnnotationError(f"--lead must be 0 or more seconds, got {lead}")
+    missing = [str(v) for v in videos if not v.is_file()]
+    if missing:
+        raise AnnotationError(f"no such recording(s): {missing}")
+    vad = SileroVad()
+    out.mkdir(parents=True, exist_ok=True)
+    failed = 0
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("finding speech", total=len(videos))
+        for video in videos:
+            bar.update(task, description=video.name)
+            try:
+                samples = read_audio(video)
+            except AudioError as exc:
+                console.print(f"[red]failed[/] {exc}", highlight=False)
+                failed += 1
+                continue
+            robot = _robot_speech(video.parent)
+            masked = lambda t, robot=robot: any(a <= t <= b for a, b in robot)  # noqa: E731
+            proposal = propose_labels(speech_onsets(samples, vad, masked=masked), robot,
+                                      lead_s=lead)  # fmt: skip
+            name = _interaction_name(video)
+            path = write_eaf(out / f"{name}.eaf", {"label": list(proposal.segments)}, media=video)
+            opened = f"{proposal.opener} opens at {proposal.opening_s:.2f} s" \
+                if proposal.opener else "nobody speaks"  # fmt: skip
+            out_console.print(f"{video}: {opened} -> {path}", highlight=False)
+            bar.update(task, advance=1)
+    if failed:
+        raise AnnotationError(f"{failed} recording(s) could not be read (listed above)")
+
+
+def _interaction_name(video: Path) -> str:
+    """``session-<id>`` for a file in a session folder of ``sayhi run``, else the stem."""
+    if (video.parent / "session.jsonl").is_file():
+        return f"session-{video.parent.name}"
+    return video.stem
+
+
+def _robot_speech(folder: Path) -> list[tuple[float, float]]:
+    """The robot's speech spans (session seconds) from a session folder's log, if any.
+
+    A robot ``utterance`` is logged when its say is over, with ``t`` when it
+    began: its end is the time of the record logged before it.
+    """
+    import json
+
+    log = folder / "session.jsonl"
+    if not log.is_file():
+        return []
+    spans, last_t = [], 0.0
+    for raw in log.read_text(encoding="utf-8").splitlines():
+        try:
+            line = json.loads(raw)
+        except json.JSONDecodeError:
+            continue  # a line being written
+        data = line.get("data", {})
+        if line.get("type") == "utterance" and data.get("speaker") == "robot":
+            spans.append((float(data["t"]), max(float(data["t"]), last_t)))
+        elif isinstance(data.get("t"), int | float):
+            last_t = float(data["t"])
+    return spans
