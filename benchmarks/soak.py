@@ -87,6 +87,7 @@ class ChaosRobot(ConsoleRobot):
         self.chaos = chaos
         self.faults: Counter = Counter()
         self.unheard_up = 0  # visitor lines unheard, the robot up, quiet, answering: deaf
+        self.deaf_at: list[float] = []  # the clock times those lines began (to find them)
         self.unheard_over = 0  # unheard while the robot talked or hung (talked over / a fault)
         self._disturbed = False
         self._down_until = -1.0
@@ -152,6 +153,7 @@ class ChaosRobot(ConsoleRobot):
                 self.unheard_over += 1
             else:
                 self.unheard_up += 1  # the station did not listen: deaf
+                self.deaf_at.append(talk[0].t)
         if talk is None and self._talk is not None:  # a line starts
             line = self._talk[0]
             # late (a hang held the polls) or over the robot's own speech: not the station's doing
@@ -396,6 +398,8 @@ def _print(title: str, summary, robot, notices, tracebacks, memory, wall, sessio
           f"collisions {sessions['collisions']}; deaf sessions {robot.unheard_up} "
           f"(unheard over the robot's speech, a hang or a drop: {robot.unheard_over}); "
           f"tracebacks {len(tracebacks)}")  # fmt: skip
+    if robot.deaf_at:
+        print("deaf lines began at clock s: " + ", ".join(f"{t:.1f}" for t in robot.deaf_at[:20]))
     print("stage      median ms   p99 ms")
     for name, st in stages.items():
         print(

@@ -378,3 +378,18 @@ def test_a_replay_does_not_wait_for_answers_from_a_back_end_known_to_be_down(tmp
     backend.wait(60.0)  # nothing will come: it is down
     assert time.monotonic() - started < 30.0
     backend.close(timeout_s=0.0)
+
+
+def test_plain_events_go_in_batches_and_utterances_and_ends_alone(tmp_path):
+    from sayhi.runtime.backend import BATCH_LINES, _chunks
+
+    kinds = ["timing_decision"] * (BATCH_LINES + 3) + ["utterance", "latency", "session_end"]
+    path = tmp_path / "session.jsonl"
+    lines = [json.dumps({"type": k, "n": n, "at": "x", "data": {}}) + "\n"
+             for n, k in enumerate(kinds)]  # fmt: skip
+    path.write_text("".join(lines) + '{"type": "lat')  # a line still being written
+    chunks = list(_chunks(path, 0))
+    assert [[x["type"] for x in run] for run, _ in chunks][1:] == [
+        ["timing_decision"] * 3, ["utterance"], ["latency"], ["session_end"]]  # fmt: skip
+    assert len(chunks[0][0]) == BATCH_LINES
+    assert sum(size for _, size in chunks) == sum(len(x.encode()) for x in lines)

@@ -497,9 +497,14 @@ def _raw_request(base: str, body_sent: bytes, declared: int) -> socket.socket:
 
 
 def _read_all(sock: socket.socket) -> bytes:
+    """What the server sent until it closed; a reset ends it too (the bytes read so far
+    stand: a byte of ours that reached the closed socket makes the kernel reset it)."""
     data = b""
-    while chunk := sock.recv(4096):  # b"" once the server closed the connection
-        data += chunk
+    try:
+        while chunk := sock.recv(4096):  # b"" once the server closed the connection
+            data += chunk
+    except ConnectionResetError:
+        pass
     return data
 
 

@@ -124,6 +124,7 @@ class HttpBackend:
         self._stop = False
         self._dirty = False
         self._ref_in_body = True
+        self._batch = True  # plain events go in batches where the server has the route
         self._down = False
         self.sent = 0
         self._threads = [threading.Thread(target=self._control, name="backend-control",
@@ -274,17 +275,15 @@ class HttpBackend:
             self._pending.pop(sid, None)
             return
         done, pos = offsets.get(sid) or _skip(path, _sent(folder))
-        with path.open("rb") as f:
-            f.seek(pos)
-            for raw in iter(f.readline, b""):
-                if not raw.endswith(b"\n"):
-                    break  # a line being written
-                line = json.loads(raw)
-                if not self._send_line(sid, line, live):
+        try:
+            for lines, size in _chunks(path, pos):
+                if not self._send_lines(sid, lines, live):
                     return  # the session was erased on the server
-                done, pos = done + 1, pos + len(raw)
-                atomic_write_bytes(folder / SENT_FILE, f"{done}\n".encode())
+                done, pos = done + len(lines), pos + size
                 offsets[sid] = (done, pos)
+        finally:  # what was acknowledged, once per pass (a resend is answered from the store)
+            if (folder / LOG_FILE).is_file() and offsets.get(sid):
+                atomic_write_bytes(folder / SENT_FILE, f"{offsets[sid][0]}\n".encode())
         if self._down:
             self._down = False
             self.notice(f"back-end {self.url} reachable again")
@@ -292,30 +291,53 @@ class HttpBackend:
             if pos >= path.stat().st_size and not self._pending.get(sid, False):
                 self._pending.pop(sid, None)
 
+    def _send_lines(self, sid: str, lines: list[dict], live: bool) -> bool:
+        """One line as its requests, or several plain events as one batch."""
+        if len(lines) == 1 or not self._batch:
+            return all(self._send_line(sid, line, live) for line in lines)
+        events = [record_request(sid, line, ref_in_body=self._ref_in_body)[0][1] for line in lines]
+        r = self._client.post(f"/sessions/{sid}/events/batch", json={"events": events})
+        if r.status_code in (404, 405) and r.json().get("detail") in (
+            "Not Found",
+            "Method Not Allowed",
+        ):
+            self._batch = False  # a server without the batch route
+            return self._send_lines(sid, lines, live)
+        if r.status_code == 422 and "client_ref" in r.text and self._ref_in_body:
+            self._ref_in_body = False
+            return self._send_lines(sid, lines, live)
+        if not self._accepted(sid, r, f"{len(lines)} event records"):
+            return False
+        self.sent += len(lines)
+        return True
+
     def _send_line(self, sid: str, line: dict, live: bool) -> bool:
         for path, body in record_request(sid, line, ref_in_body=self._ref_in_body):
             r = self._client.post(path, json=body)
             if r.status_code == 422 and "client_ref" in r.text and self._ref_in_body:
                 self._ref_in_body = False  # this server has no client_ref on events yet
                 return self._send_line(sid, line, live)
-            if r.status_code == 404:
-                self.notice(f"session {sid} is gone from the back-end (erased or purged); "
-                            "deleting its local recording")  # fmt: skip
-                shutil.rmtree(self.log_root / sid, ignore_errors=True)
-                self._pending.pop(sid, None)
+            if not self._accepted(sid, r, f"{line['type']} record"):
                 return False
-            if r.status_code >= 500 or r.status_code == 429:
-                raise httpx.HTTPStatusError("server error", request=r.request, response=r)
-            if r.status_code == 409:
-                pass  # the session has ended there already (a resend after a crash): done
-            elif r.status_code >= 400:
-                self.notice(
-                    f"back-end refused a {line['type']} record of session {sid} "
-                    f"({r.status_code}: {r.text[:120]}); kept in the local log only"
-                )
-            elif path.endswith("/utterances") and live and body["speaker"] == "user":
+            if r.status_code < 300 and path.endswith("/utterances") and live \
+                    and body["speaker"] == "user":  # fmt: skip
                 self._deliver_answer(r, body["client_ref"])
             self.sent += 1
+        return True
+
+    def _accepted(self, sid: str, r: httpx.Response, what: str) -> bool:
+        """False: the session is gone there (deleted here too); raises on a server error."""
+        if r.status_code == 404:
+            self.notice(f"session {sid} is gone from the back-end (erased or purged); "
+                        "deleting its local recording")  # fmt: skip
+            shutil.rmtree(self.log_root / sid, ignore_errors=True)
+            self._pending.pop(sid, None)
+            return False
+        if r.status_code >= 500 or r.status_code == 429:
+            raise httpx.HTTPStatusError("server error", request=r.request, response=r)
+        if r.status_code >= 400 and r.status_code != 409:  # 409: ended there already (a resend)
+            self.notice(f"back-end refused a {what} of session {sid} "
+                        f"({r.status_code}: {r.text[:120]}); kept in the local log only")  # fmt: skip
         return True
 
     def _deliver_answer(self, r: httpx.Response, client_ref: str) -> None:
@@ -327,6 +349,43 @@ class HttpBackend:
                                                      "client_ref": client_ref}))  # fmt: skip
         else:
             self._replies.put(Reply("answer", False, {"client_ref": client_ref}))
+
+
+#: Most records, and bytes of them, in one batch of events.
+BATCH_LINES, BATCH_BYTES = 100, 32 * 1024
+
+
+def _chunks(path: Path, pos: int):
+    """``(lines, bytes)`` from ``pos``: runs of plain events together, anything else alone.
+
+    Stops before a line still being written (no newline yet).
+    """
+    run, size = [], 0
+    with path.open("rb") as f:
+        f.seek(pos)
+        for raw in iter(f.readline, b""):
+            if not raw.endswith(b"\n"):
+                break
+            line = json.loads(raw)
+            plain = line["type"] not in ("utterance", "session_end")
+            if run and (not plain or len(run) >= BATCH_LINES or size + len(raw) > BATCH_BYTES):
+                yield run, size
+                run, size = [], 0
+            if plain:
+                run.append(line)
+                size += len(raw)
+            else:
+                yield [line], len(raw)
+    if run:
+        yield run, size
+
+
+def _detail(r: httpx.Response):
+    try:
+        body = r.json()
+    except ValueError:
+        return None
+    return body.get("detail") if isinstance(body, dict) else None
 
 
 def _sent(folder: Path) -> int:

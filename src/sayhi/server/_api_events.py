@@ -11,7 +11,7 @@ from sayhi.server._api_sessions import CONFLICT, MISSING
 from sayhi.server._auth import AnyKey, RobotKey, ServiceDep
 from sayhi.server._db import Event
 from sayhi.server._paging import Cursor, decode_cursor, send_page
-from sayhi.server._schemas import EventIn, EventOut
+from sayhi.server._schemas import EventBatchIn, EventIn, EventOut
 
 __all__ = ["router"]
 
@@ -28,6 +28,21 @@ router = APIRouter()
 def post_event(session_id: uuid.UUID, body: EventIn, service: ServiceDep, _: RobotKey) -> Event:
     """Append an event; a retry with the same ``client_ref`` returns the stored one."""
     return service.add_event(str(session_id), body.type, body.data, body.at, body.client_ref)
+
+
+@router.post(
+    "/sessions/{session_id}/events/batch",
+    status_code=201,
+    tags=["robot"],
+    responses={**MISSING, **CONFLICT},
+    response_model=list[EventOut],
+)
+def post_events(
+    session_id: uuid.UUID, body: EventBatchIn, service: ServiceDep, _: RobotKey
+) -> list[Event]:
+    """Append several events in order, all or none; each as ``POST .../events`` stores one."""
+    events = [(e.type, e.data, e.at, e.client_ref) for e in body.events]
+    return service.add_events(str(session_id), events)
 
 
 @router.get(

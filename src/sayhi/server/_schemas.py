@@ -261,6 +261,10 @@ class UtterancePosted(_Out):
     reply: UtteranceOut | None = None
 
 
+#: Most events in one ``POST /sessions/{id}/events/batch``.
+MAX_EVENT_BATCH = 500
+
+
 class EventIn(_In):
     """A time-stamped event: ``timing_decision``, ``presence``, ``greeting``, ..."""
 
@@ -268,6 +272,12 @@ class EventIn(_In):
     at: Timestamp | None = None
     data: Annotated[dict[str, Any], AfterValidator(_json_data)] = Field(default_factory=dict)
     client_ref: ClientRef | None = None
+
+
+class EventBatchIn(_In):
+    """Events of one session in the order they happened (a station catching up)."""
+
+    events: list[EventIn] = Field(min_length=1, max_length=MAX_EVENT_BATCH)
 
 
 class EventOut(_Out):

@@ -477,33 +477,44 @@ class Service:
         (also after the session ended); the same ``client_ref`` with another
         type or data is a ConflictError.
         """
+        return self.add_events(session_id, [(type_, data, at, client_ref)])[0]
+
+    def add_events(self, session_id: str, events: list[tuple]) -> list[Event]:
+        """Append ``(type, data, at, client_ref)`` events in order, in one transaction.
+
+        Each is stored as :meth:`add_event` stores one; any refusal refuses them all.
+        """
         with self._tx() as db:
             session = self._locked_session(db, session_id, active=False)
-            if client_ref is not None:
-                stored = db.scalars(
-                    select(Event).where(
-                        Event.session_id == session_id, Event.client_ref == client_ref
-                    )
-                ).first()
-                if stored is not None:
-                    # As JSON: in Python true == 1 == 1.0, so {"a": true} "equalled" {"a": 1}.
-                    if stored.type != type_ or _as_json(stored.data) != _as_json(data):
-                        raise ConflictError(
-                            f"client_ref '{client_ref}' was already used for a different event "
-                            "in this session; use a new client_ref"
-                        )
-                    return stored
-            _check_active(session)
-            event = Event(
-                session_id=session_id,
-                seq=self._next_seq(db, Event, session_id),
-                type=type_,
-                at=at or utcnow(),
-                data=data,
-                client_ref=client_ref,
+            seq = self._next_seq(db, Event, session_id)
+            out = []
+            for type_, data, at, client_ref in events:
+                stored = self._stored_event(db, session_id, type_, data, client_ref)
+                if stored is None:
+                    _check_active(session)
+                    stored = Event(session_id=session_id, seq=seq, type=type_,
+                                   at=at or utcnow(), data=data, client_ref=client_ref)  # fmt: skip
+                    db.add(stored)
+                    seq += 1
+                out.append(stored)
+        return out
+
+    @staticmethod
+    def _stored_event(db: OrmSession, session_id: str, type_: str, data: dict,
+                      client_ref: str | None) -> Event | None:  # fmt: skip
+        """The event already stored under ``client_ref`` (a retry), if it is the same one."""
+        if client_ref is None:
+            return None
+        stored = db.scalars(
+            select(Event).where(Event.session_id == session_id, Event.client_ref == client_ref)
+        ).first()
+        # As JSON: in Python true == 1 == 1.0, so {"a": true} "equalled" {"a": 1}.
+        if stored is not None and (stored.type != type_ or _as_json(stored.data) != _as_json(data)):
+            raise ConflictError(
+                f"client_ref '{client_ref}' was already used for a different event "
+                "in this session; use a new client_ref"
             )
-            db.add(event)
-        return event
+        return stored
 
     def events(self, session_id: str, after: int = 0, limit: int = 500) -> Page:
         """The session's events in order, those with ``seq > after``, a page at a time.
