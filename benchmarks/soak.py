@@ -215,9 +215,9 @@ class _Outages:
     """Stops the back-end every ``every_s`` seconds of the loop's clock for ``down_s`` of it.
 
     The loop's clock is media time for a run as fast as possible: the loop is
-    held (:class:`_Gated`, ``hold``) while the back-end starts again, so an
-    outage lasts ``down_s`` of the visitors' time, not the seconds a restart
-    takes; in real time the visitors go on meanwhile.
+    held (:class:`_Gated`, ``hold``) while the back-end stops and starts again,
+    so an outage lasts ``down_s`` of the visitors' time, not the seconds a
+    restart takes; in real time the visitors go on meanwhile.
     """
 
     def __init__(self, serve: Serve, clock, every_s: float, down_s: float, gate, hold: bool):
@@ -235,17 +235,21 @@ class _Outages:
         while not self._stop.wait(0.02):
             if self.clock() < next_at:
                 continue
-            self.serve.stop()
+            self._held(self.serve.stop)  # held: the outage starts at next_at, not later
             self.outages += 1
             while not self._stop.wait(0.02) and self.clock() < next_at + self.down_s:
                 pass
-            if self.hold:
-                self.gate.clear()
-            try:
-                self.serve.start()
-            finally:
-                self.gate.set()
+            self._held(self.serve.start)
             next_at += self.every_s
+
+    def _held(self, fn):
+        """``fn`` with the loop held (as fast as possible: the clock stops meanwhile)."""
+        if self.hold:
+            self.gate.clear()
+        try:
+            fn()
+        finally:
+            self.gate.set()
 
     def stop(self):
         self._stop.set()

@@ -41,7 +41,7 @@ def _loop(dataset, model, log, script, server_url, ids, *, source_wrap=None, **s
         log=log,
         server=server_url,
         robot_key=ROBOT_KEY,
-        station=StationOptions(station_id=STATION, consent="server", **station),
+        station=StationOptions(**{"station_id": STATION, "consent": "server", **station}),
     )
     notices: list[str] = []
     out = io.StringIO()
@@ -183,6 +183,38 @@ def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
     finally:
         if serve.proc is None:
             serve.start()  # for the tests after this one
+
+
+def test_with_consent_always_a_back_end_down_does_not_stop_the_session_it_gets_it_later(
+    serve, sim_dataset, tiny_model, tmp_path
+):
+    try:
+        ids = _user_opened(sim_dataset)
+        spans = _spans(sim_dataset, ids)
+        script = visitor_script(spans, tmp_path / "v.txt")
+        t0, spoken = spans[0][1], spans[0][1] + spans[0][2]["utterance_s"]
+        loop, notices, out = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url,
+                                   ids, consent="always")  # fmt: skip
+        down = lambda: any("unreachable" in n for n in notices)  # noqa: E731
+        loop.source = _Outage(loop.source, serve, t0, spoken + 1.0, down)  # down from the start
+        loop.run()
+        folder, local = _local(tmp_path / "log")
+        (start,) = [x for x in local if x["type"] == "session_start"]
+        assert start["data"]["offline"] is True
+        heard = [x["data"]["text"] for x in local if x["type"] == "utterance"
+                 and x["data"]["speaker"] == "user"]  # fmt: skip
+        assert heard and "] say " in out.getvalue()  # the visitor was heard and answered
+        robot = serve.client()
+        stored = robot.get(f"/sessions/{folder.name}").json()  # opened there with its id
+        assert stored["ended_at"] is not None
+        assert stored["started_at"][:19] == start["data"]["at"][:19]
+        events = robot.get(f"/sessions/{folder.name}/events").json()
+        assert [e["type"] for e in events] == [x["type"] for x in local if x["type"] != "utterance"]
+        said = robot.get(f"/sessions/{folder.name}/utterances").json()
+        assert [u["text"] for u in said if u["speaker"] == "user"] == heard
+    finally:
+        if serve.proc is None:
+            serve.start()
 
 
 def test_a_back_end_that_is_down_from_the_start_means_no_session_and_a_quiet_robot(

@@ -22,6 +22,7 @@ the visitor is silent.
 from __future__ import annotations
 
 import datetime as dt
+import uuid
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -347,8 +348,13 @@ class Station:
                 self._emit(BackendCall("start_session", {"give_consent": False}))
         elif reply.op == "start_session":
             self._starting = False
-            if reply.ok and self.state in ("waiting_consent", "idle"):
-                self._begin(reply.data["session_id"], reply.data.get("condition"))
+            offline = not reply.ok and reply.data.get("unreachable") \
+                and self.options.consent == "always"  # fmt: skip
+            if (reply.ok or offline) and self.state in ("waiting_consent", "idle"):
+                # back-end down, consent "always": the station opens the session itself; the
+                # sender opens it there with this id when it is back (docs/runtime.md)
+                sid = reply.data["session_id"] if reply.ok else str(uuid.uuid4())
+                self._begin(sid, reply.data.get("condition"), offline=offline)
                 if self.state == "in_session" and self._gone():
                     self._end("person_lost")  # gone while the session was being opened
         elif reply.op == "answer" and self.state == "in_session":
@@ -361,7 +367,7 @@ class Station:
                 self._robot("say", self.options.reminder_text, self.options.locale)
 
     # -------------------------------------------------------------- session
-    def _begin(self, session_id: str, condition: str | None) -> None:
+    def _begin(self, session_id: str, condition: str | None, offline: bool = False) -> None:
         self.session_id, self.condition = session_id, condition
         self._t0 = self._t
         self._frame = 0
@@ -379,9 +385,10 @@ class Station:
         self.policy.reset()
         self._conduct.reset(self._policy_greets)
         self._set_state("in_session")
+        extra = {"offline": True} if offline else {}
         self._record("session_start", t=0.0, station_id=self.options.station_id,
                       condition=condition, at=self._wall.isoformat(),
-                      clock_t=round(self._t, 3))  # fmt: skip
+                      clock_t=round(self._t, 3), **extra)  # fmt: skip
 
     def _in_session(self, tick: Tick) -> None:
         if tick.features is not None:

@@ -19,6 +19,7 @@ Two threads, so the 10 fps loop never waits on the network:
 
 from __future__ import annotations
 
+import itertools
 import json
 import queue
 import shutil
@@ -223,7 +224,7 @@ class HttpBackend:
                     self.notice(f"back-end {self.url} reachable again")
             except httpx.HTTPError as exc:
                 self._say_down(exc)
-                reply = Reply(call.op, False, {"detail": str(exc)})
+                reply = Reply(call.op, False, {"detail": str(exc), "unreachable": True})
             if answer:  # nobody waits for "the person has gone"
                 self._replies.put(reply)
 
@@ -236,7 +237,8 @@ class HttpBackend:
             self._client.post("/consent", json=station).raise_for_status()
         r = self._client.post("/sessions", json=station)
         if r.status_code != 201:
-            return Reply("start_session", False, {"status": r.status_code, "detail": r.text[:200]})
+            return Reply("start_session", False, {"status": r.status_code, "detail": r.text[:200],
+                                                  "unreachable": r.status_code >= 500})  # fmt: skip
         body = r.json()
         return Reply("start_session", True, {"session_id": body["session_id"],
                                              "condition": body.get("condition")})  # fmt: skip
@@ -275,6 +277,8 @@ class HttpBackend:
             self._pending.pop(sid, None)
             return
         done, pos = offsets.get(sid) or _skip(path, _sent(folder))
+        if done == 0 and (start := _offline_start(path)) and not self._open_offline(sid, start):
+            return
         try:
             for lines, size in _chunks(path, pos):
                 if not self._send_lines(sid, lines, live):
@@ -325,6 +329,23 @@ class HttpBackend:
             self.sent += 1
         return True
 
+    def _open_offline(self, sid: str, data: dict) -> bool:
+        """Open at the back-end a session the station opened while it was down (consent
+        ``always``: the station gives it, as it does for every session)."""
+        body = {"station_id": data["station_id"], "session_id": sid, "started_at": data["at"]}
+        r = self._client.post("/sessions", json=body)
+        if r.status_code == 409:  # not there yet: the station's consent first
+            self._client.post("/consent", json={"station_id": data["station_id"]})
+            r = self._client.post("/sessions", json=body)
+        if r.status_code >= 500 or r.status_code == 429:
+            raise httpx.HTTPStatusError("server error", request=r.request, response=r)
+        if r.status_code in (200, 201):
+            return True
+        self.notice(f"back-end refused to open session {sid}, opened while it was down "
+                    f"({r.status_code}: {r.text[:120]}); kept in the local log only")  # fmt: skip
+        self._pending.pop(sid, None)
+        return False
+
     def _accepted(self, sid: str, r: httpx.Response, what: str) -> bool:
         """False: the session is gone there (deleted here too); raises on a server error."""
         if r.status_code == 404:
@@ -367,7 +388,7 @@ def _chunks(path: Path, pos: int):
             if not raw.endswith(b"\n"):
                 break
             line = json.loads(raw)
-            plain = line["type"] not in ("utterance", "session_end")
+            plain = line["type"] not in ("utterance", "session_start", "session_end")
             if run and (not plain or len(run) >= BATCH_LINES or size + len(raw) > BATCH_BYTES):
                 yield run, size
                 run, size = [], 0
@@ -378,6 +399,16 @@ def _chunks(path: Path, pos: int):
                 yield [line], len(raw)
     if run:
         yield run, size
+
+
+def _offline_start(path: Path) -> dict | None:
+    """The ``session_start`` data of a session the station opened while the back-end was down."""
+    with path.open("rb") as f:
+        for raw in itertools.islice(f, 5):  # it is among the first lines (after "state")
+            line = json.loads(raw) if raw.endswith(b"\n") else {}
+            if line.get("type") == "session_start":
+                return line["data"] if line["data"].get("offline") else None
+    return None
 
 
 def _detail(r: httpx.Response):

@@ -22,9 +22,19 @@ router = APIRouter()
 
 
 @router.post("/sessions", status_code=201, tags=["robot"], responses=CONFLICT)
-def start_session(body: SessionIn, service: ServiceDep, _: RobotKey) -> SessionOut:
-    """Start a session; needs the station's consent (409 without it)."""
-    return SessionOut.of(service.start_session(body.station_id))
+def start_session(
+    body: SessionIn, response: Response, service: ServiceDep, _: RobotKey
+) -> SessionOut:
+    """Start a session; needs the station's consent (409 without it).
+
+    With ``session_id`` (and ``started_at``): the session a station opened while the
+    back-end was down; 200 with the stored one if it exists already.
+    """
+    sid = str(body.session_id) if body.session_id else None
+    session, created = service.start_session(body.station_id, sid, body.started_at)
+    if not created:
+        response.status_code = 200
+    return SessionOut.of(session)
 
 
 @router.get("/sessions", tags=["maintenance"], response_model=list[SessionOut])

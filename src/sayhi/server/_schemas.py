@@ -193,6 +193,10 @@ class PresenceOut(BaseModel):
 
 class SessionIn(_In):
     station_id: StationId
+    #: A session the station opened while the back-end was down (consent ``always``),
+    #: with the id and start it gave it; asked again, the stored one is answered (200).
+    session_id: uuid.UUID | None = None
+    started_at: Timestamp | None = None
 
 
 class SessionOut(_Out):

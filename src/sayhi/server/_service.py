@@ -197,15 +197,25 @@ class Service:
 
     # --- sessions ---------------------------------------------------------------------
 
-    def start_session(self, station_id: str) -> Session:
-        """Start a session on the station's open consent.
+    def start_session(self, station_id: str, session_id: str | None = None,
+                      started_at: dt.datetime | None = None) -> tuple[Session, bool]:  # fmt: skip
+        """Start a session on the station's open consent; ``(session, created)``.
+
+        ``session_id`` / ``started_at``: a session the station opened itself while
+        the back-end was down (consent ``always``), sent when it is back; asking
+        again for one that exists returns it (``created`` False).
 
         Raises
         ------
         ConflictError
-            If no unused, unexpired consent exists at the station.
+            If no unused, unexpired consent exists at the station, or the id is
+            another station's session.
         """
         with self._tx() as db:
+            if session_id is not None and (known := db.get(Session, session_id)) is not None:
+                if known.station_id != station_id:
+                    raise ConflictError(f"session '{session_id}' belongs to another station")
+                return known, False
             consent = self._open_consent(db, station_id)
             if consent is None:
                 raise ConflictError(
@@ -213,11 +223,12 @@ class Service:
                     "(POST /consent) before a session can start"
                 )
             self._assign(db, consent)
+            now = utcnow()
             session = Session(
-                id=str(uuid.uuid4()),
+                id=session_id or str(uuid.uuid4()),
                 station_id=station_id,
                 consent_id=consent.id,
-                started_at=utcnow(),
+                started_at=min(as_utc(started_at), now) if started_at else now,
                 condition=consent.condition,
                 experiment_seed=consent.experiment_seed,
                 assignment_index=consent.assignment_index,
@@ -226,7 +237,7 @@ class Service:
             # A second press of the same visitor must not outlive their session.
             _end_open_consents(db, station_id, keep=consent.id)
             db.add(session)
-        return session
+        return session, True
 
     def _locked_session(self, db: OrmSession, session_id: str, active: bool) -> Session:
         session = db.scalars(

@@ -215,12 +215,13 @@ class ViewedService(Service):
             self.hub.set_state(station_id, state_after_presence(action), known=consent is not None)
         return action, consent
 
-    def start_session(self, station_id):
-        session = super().start_session(station_id)
+    def start_session(self, station_id, session_id=None, started_at=None):
+        session, created = super().start_session(station_id, session_id, started_at)
         self._stations[session.id] = station_id
-        self._publish(session.id, "session_start", {"condition": session.condition},
-                      as_utc(session.started_at))  # fmt: skip
-        return session
+        if created:
+            self._publish(session.id, "session_start", {"condition": session.condition},
+                          as_utc(session.started_at))  # fmt: skip
+        return session, created
 
     def end_session(self, session_id, reason):
         session = super().end_session(session_id, reason)
