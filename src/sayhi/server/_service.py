@@ -197,15 +197,25 @@ class Service:
 
     # --- sessions ---------------------------------------------------------------------
 
-    def start_session(self, station_id: str) -> Session:
-        """Start a session on the station's open consent.
+    def start_session(self, station_id: str, session_id: str | None = None,
+                      started_at: dt.datetime | None = None) -> tuple[Session, bool]:  # fmt: skip
+        """Start a session on the station's open consent; ``(session, created)``.
+
+        ``session_id`` / ``started_at``: a session the station opened itself while
+        the back-end was down (consent ``always``), sent when it is back; asking
+        again for one that exists returns it (``created`` False).
 
         Raises
         ------
         ConflictError
-            If no unused, unexpired consent exists at the station.
+            If no unused, unexpired consent exists at the station, or the id is
+            another station's session.
         """
         with self._tx() as db:
+            if session_id is not None and (known := db.get(Session, session_id)) is not None:
+                if known.station_id != station_id:
+                    raise ConflictError(f"session '{session_id}' belongs to another station")
+                return known, False
             consent = self._open_consent(db, station_id)
             if consent is None:
                 raise ConflictError(
@@ -213,11 +223,12 @@ class Service:
                     "(POST /consent) before a session can start"
                 )
             self._assign(db, consent)
+            now = utcnow()
             session = Session(
-                id=str(uuid.uuid4()),
+                id=session_id or str(uuid.uuid4()),
                 station_id=station_id,
                 consent_id=consent.id,
-                started_at=utcnow(),
+                started_at=min(as_utc(started_at), now) if started_at else now,
                 condition=consent.condition,
                 experiment_seed=consent.experiment_seed,
                 assignment_index=consent.assignment_index,
@@ -226,7 +237,7 @@ class Service:
             # A second press of the same visitor must not outlive their session.
             _end_open_consents(db, station_id, keep=consent.id)
             db.add(session)
-        return session
+        return session, True
 
     def _locked_session(self, db: OrmSession, session_id: str, active: bool) -> Session:
         session = db.scalars(
@@ -477,33 +488,44 @@ class Service:
         (also after the session ended); the same ``client_ref`` with another
         type or data is a ConflictError.
         """
+        return self.add_events(session_id, [(type_, data, at, client_ref)])[0]
+
+    def add_events(self, session_id: str, events: list[tuple]) -> list[Event]:
+        """Append ``(type, data, at, client_ref)`` events in order, in one transaction.
+
+        Each is stored as :meth:`add_event` stores one; any refusal refuses them all.
+        """
         with self._tx() as db:
             session = self._locked_session(db, session_id, active=False)
-            if client_ref is not None:
-                stored = db.scalars(
-                    select(Event).where(
-                        Event.session_id == session_id, Event.client_ref == client_ref
-                    )
-                ).first()
-                if stored is not None:
-                    # As JSON: in Python true == 1 == 1.0, so {"a": true} "equalled" {"a": 1}.
-                    if stored.type != type_ or _as_json(stored.data) != _as_json(data):
-                        raise ConflictError(
-                            f"client_ref '{client_ref}' was already used for a different event "
-                            "in this session; use a new client_ref"
-                        )
-                    return stored
-            _check_active(session)
-            event = Event(
-                session_id=session_id,
-                seq=self._next_seq(db, Event, session_id),
-                type=type_,
-                at=at or utcnow(),
-                data=data,
-                client_ref=client_ref,
+            seq = self._next_seq(db, Event, session_id)
+            out = []
+            for type_, data, at, client_ref in events:
+                stored = self._stored_event(db, session_id, type_, data, client_ref)
+                if stored is None:
+                    _check_active(session)
+                    stored = Event(session_id=session_id, seq=seq, type=type_,
+                                   at=at or utcnow(), data=data, client_ref=client_ref)  # fmt: skip
+                    db.add(stored)
+                    seq += 1
+                out.append(stored)
+        return out
+
+    @staticmethod
+    def _stored_event(db: OrmSession, session_id: str, type_: str, data: dict,
+                      client_ref: str | None) -> Event | None:  # fmt: skip
+        """The event already stored under ``client_ref`` (a retry), if it is the same one."""
+        if client_ref is None:
+            return None
+        stored = db.scalars(
+            select(Event).where(Event.session_id == session_id, Event.client_ref == client_ref)
+        ).first()
+        # As JSON: in Python true == 1 == 1.0, so {"a": true} "equalled" {"a": 1}.
+        if stored is not None and (stored.type != type_ or _as_json(stored.data) != _as_json(data)):
+            raise ConflictError(
+                f"client_ref '{client_ref}' was already used for a different event "
+                "in this session; use a new client_ref"
             )
-            db.add(event)
-        return event
+        return stored
 
     def events(self, session_id: str, after: int = 0, limit: int = 500) -> Page:
         """The session's events in order, those with ``seq > after``, a page at a time.
