@@ -79,6 +79,8 @@ def test_voice_onsets_at_10db_snr_in_museum_noise_are_within_150ms_p95(vad):
         found = [a for a, b in speech_onsets(x, vad) if b is None or b > truth]
         errors.append(found[0] - truth if found else np.inf)
     errors = np.abs(errors)
+    print(f"voice onset error at 10 dB SNR over {len(errors)} utterances: p95 "
+          f"{np.percentile(errors, 95) * 1000:.0f} ms, max {errors.max() * 1000:.0f} ms")  # fmt: skip
     assert np.percentile(errors, 95) <= 0.150, np.round(errors, 3)
 
 
