@@ -36,10 +36,9 @@ HERE = Path(__file__).resolve().parent
 
 def _clip(tmp: Path, repeat: int) -> Path:
     sys.path[:0] = [str(HERE.parent / "tests" / "runtime"), str(HERE.parent / "tests")]
-    from audio_helpers import RATE, museum_noise, mix_at, mux_with_video, speak
-    from runtime_helpers import CARPHONE
-
     import av
+    from audio_helpers import RATE, mix_at, museum_noise, mux_with_video, speak
+    from runtime_helpers import CARPHONE
 
     long_video = tmp / "long.mp4"
     with av.open(str(CARPHONE)) as src, av.open(str(long_video), "w") as out:
