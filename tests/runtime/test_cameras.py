@@ -16,7 +16,7 @@ from sayhi.runtime._cameras import MultiSource, OtherCamera
 from sayhi.runtime.sources import Frame
 
 
-def _grid(n, *, fail_at=None, presence_from=None):
+def _grid(n, *, fail_at=None):
     """``frames`` of a file on the 10 fps grid: n frames, an error at frame ``fail_at``."""
 
     def frames():

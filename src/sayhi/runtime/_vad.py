@@ -300,5 +300,5 @@ class Microphone:
         self.voice.mask(t, robot_speaking)
 
     def close(self) -> None:
+        self.voice.close()  # first: a reader waiting to hand a chunk on is let go
         self.reader.close()
-        self.voice.close()
