@@ -247,6 +247,7 @@ def _run(args):
                           capture_output=True, text=True, timeout=300)  # fmt: skip
 
 
+@pytest.mark.slow  # a sayhi run of its own, over 20 s
 def test_a_lab_records_each_camera_of_a_consented_session(tiny_model, tmp_path):
     log = tmp_path / "log"
     proc = _run(["--model", str(tiny_model), "--video", str(CARPHONE), "--video", str(CARPHONE),
@@ -258,6 +259,7 @@ def test_a_lab_records_each_camera_of_a_consented_session(tiny_model, tmp_path):
     assert meta["record_video"] is True
 
 
+@pytest.mark.slow  # a sayhi run of its own, over 20 s
 def test_features_only_is_the_default(tiny_model, tmp_path):  # the control
     log = tmp_path / "log"
     proc = _run(["--model", str(tiny_model), "--video", str(CARPHONE), "--video", str(CARPHONE),

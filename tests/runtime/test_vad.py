@@ -130,6 +130,7 @@ def _session_lines(log):
     return [json.loads(x) for x in (folder / "session.jsonl").read_text().splitlines()]
 
 
+@pytest.mark.slow  # a sayhi run of its own, over 20 s
 @needs_espeak
 def test_the_visitors_voice_makes_the_robot_listen_at_once(tiny_model, tmp_path):
     speech = speak("Hello, where is the cafe?")
@@ -156,6 +157,7 @@ def test_the_visitors_voice_makes_the_robot_listen_at_once(tiny_model, tmp_path)
     assert all(not (speech_on[0] <= g <= onset + 1.5) for g in greetings)  # not over them
 
 
+@pytest.mark.slow  # a sayhi run of its own, over 20 s
 @needs_espeak
 def test_without_audio_the_same_clip_has_no_voice(tiny_model, tmp_path):  # the control
     speech = speak("Hello, where is the cafe?")
