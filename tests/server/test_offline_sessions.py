@@ -36,9 +36,34 @@ def test_a_start_in_the_future_is_taken_as_now_and_another_stations_id_is_409(cl
         _open(client, str(uuid.uuid4()), started_at="2999-01-01T00:00:00+00:00").status_code == 422
     )
     sid = str(uuid.uuid4())
-    ahead = dt.datetime.now(dt.timezone.utc) + dt.timedelta(minutes=2)  # a station clock ahead
+    ahead = dt.datetime.now(dt.UTC) + dt.timedelta(minutes=2)  # a station clock ahead
     r = _open(client, sid, started_at=ahead.isoformat())
     assert r.status_code == 201, r.text
     assert dt.datetime.fromisoformat(r.json()["started_at"]) < ahead - dt.timedelta(minutes=1)
     client.post("/consent", json={"station_id": "st-2"}, headers=ROBOT)
     assert _open(client, sid, station="st-2").status_code == 409
+
+
+def test_utterances_are_in_the_order_they_were_spoken_whatever_order_they_arrive_in(client):
+    """A station sends the robot's say when it is over: words heard meanwhile come first."""
+    from server_helpers import start_session
+
+    sid = start_session(client)
+
+    def say(speaker, text, at, ref):
+        body = {"speaker": speaker, "text": text, "at": at, "client_ref": ref}
+        r = client.post(f"/sessions/{sid}/utterances", json=body, headers=ROBOT)
+        assert r.status_code == 201, r.text
+
+    base = dt.datetime.now(dt.UTC) - dt.timedelta(minutes=1)
+    at = lambda s: (base + dt.timedelta(seconds=s)).isoformat()  # noqa: E731
+    say("user", "Hallo, wo ist das Café?", at(6.0), "u2")  # heard at 6 s, sent first
+    say("robot", "Guten Tag!", at(5.0), "u1")  # the robot's greeting, begun at 5 s
+    say("robot", "Bis bald!", at(9.0), "u4")  # after the words, before the answer (now)
+    listed = client.get(f"/sessions/{sid}/utterances", headers=ROBOT).json()
+    texts = [u["text"] for u in listed]
+    assert texts[:3] == ["Guten Tag!", "Hallo, wo ist das Café?", "Bis bald!"]
+    assert listed[3]["speaker"] == "robot" and len(texts) == 4  # the back-end's answer
+    assert [u["seq"] for u in listed] == [1, 2, 3, 4]
+    spoken = [u["spoken_at"] for u in listed]
+    assert spoken == sorted(spoken)

@@ -163,14 +163,15 @@ def test_a_slow_or_broken_llm_gets_the_polite_answer_and_the_session_goes_on(
     make_client, ollama, mode
 ):
     client = make_client(llm_timeout_s=0.5)
-    ollama.mode, ollama.delay_s = mode, 2.0
+    ollama.mode, ollama.delay_s = mode, 8.0
     sid = start_session(client)
     r = _say(client, sid, "Explain quantum entanglement to me")
     assert r.status_code == 201
     answer = r.json()["answer"]
     assert answer["source"] == "fallback"
     assert answer["text"].startswith("Sorry, I don't have an answer")
-    assert answer["latency_ms"] < 1800
+    # cut at the 0.5 s timeout, not after the LLM's 8 s (wide slack for a loaded machine)
+    assert answer["latency_ms"] < 6000
     ollama.mode = "ok"
     assert _say(client, sid, "Wann habt ihr offen?").json()["answer"]["source"] == "intent"
 

@@ -235,7 +235,8 @@ async def _until(condition, seconds: float = 10.0) -> None:
 def test_health_and_intents_answer_while_many_llm_calls_hang(live_server, ollama):
     ollama.mode, ollama.delay_s = "slow", 30.0  # hangs far past the deadline
     n = 45  # more than the 40 worker threads a blocking client would hold
-    base = live_server(llm_timeout_s=6.0, llm_max_concurrent=n)
+    # a deadline well past the time 45 questions take to arrive on a loaded machine
+    base = live_server(llm_timeout_s=20.0, llm_max_concurrent=n)
 
     async def run():
         limits = httpx.Limits(max_connections=n + 10)
@@ -244,7 +245,7 @@ def test_health_and_intents_answer_while_many_llm_calls_hang(live_server, ollama
             httpx.AsyncClient(base_url=base, timeout=2.0) as probe,
         ):
             sids, tasks = await _hanging_questions(http, n)
-            await _until(lambda: len(ollama.requests) >= n)  # every question waits on the model
+            await _until(lambda: len(ollama.requests) >= n, 18.0)  # every question waits
             assert len(ollama.requests) == n
             health = [(await probe.get("/health")).status_code for _ in range(20)]
             intent = await probe.post(

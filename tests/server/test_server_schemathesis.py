@@ -25,6 +25,7 @@ OPERATIONS = [
     "POST /sessions", "GET /sessions", "GET /sessions/{session_id}",
     "POST /sessions/{session_id}/end", "POST /sessions/{session_id}/utterances",
     "GET /sessions/{session_id}/utterances", "POST /sessions/{session_id}/events",
+    "POST /sessions/{session_id}/events/batch",
     "GET /sessions/{session_id}/events", "GET /admin/stats", "POST /admin/kb/reload",
     "POST /admin/purge", "POST /admin/erase", "GET /admin/audit",
     "GET /view/api/config", "GET /view/api/sessions", "GET /view/api/sessions/{session_id}/replay",

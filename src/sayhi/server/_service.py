@@ -318,6 +318,24 @@ class Service:
         top = db.scalar(select(func.max(model.seq)).where(model.session_id == session_id))
         return (top or 0) + 1
 
+    @staticmethod
+    def _seq_by_time(db: OrmSession, session_id: str, spoken_at: dt.datetime) -> int:
+        """The seq of an utterance spoken at ``spoken_at``: after those spoken before it.
+
+        A station sends a say once it is over, so a visitor's words heard meanwhile
+        arrive first: the later ones move up by one (the session is locked).
+        """
+        where = (Utterance.session_id == session_id,)
+        later = db.scalar(select(func.min(Utterance.seq)).where(
+            *where, Utterance.spoken_at > as_utc(spoken_at)))  # fmt: skip
+        if later is None:
+            return Service._next_seq(db, Utterance, session_id)
+        # in two steps, so that no two rows share a seq on the way (a unique constraint)
+        db.execute(update(Utterance).where(*where, Utterance.seq >= later)
+                   .values(seq=-(Utterance.seq + 1)))  # fmt: skip
+        db.execute(update(Utterance).where(*where, Utterance.seq < 0).values(seq=-Utterance.seq))
+        return later
+
     async def add_utterance(
         self,
         session_id: str,
@@ -395,7 +413,7 @@ class Service:
             else:
                 utterance = Utterance(
                     session_id=session_id,
-                    seq=self._next_seq(db, Utterance, session_id),
+                    seq=self._seq_by_time(db, session_id, at or now),
                     speaker=speaker,
                     text=text,
                     spoken_at=at or now,
@@ -433,13 +451,14 @@ class Service:
             ).first()
             if earlier is not None:
                 return earlier
+            now = utcnow()
             reply = Utterance(
                 session_id=session_id,
-                seq=self._next_seq(db, Utterance, session_id),
+                seq=self._seq_by_time(db, session_id, now),
                 speaker="robot",
                 text=answer.text,
-                spoken_at=utcnow(),
-                received_at=utcnow(),
+                spoken_at=now,
+                received_at=now,
                 language=answer.language,
                 source=answer.source,
                 intent=answer.intent,

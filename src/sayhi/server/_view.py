@@ -231,26 +231,27 @@ class ViewedService(Service):
             self._stations.pop(session_id, None)
         return session
 
-    def _fresh(self, session_id: str, kind: str, seq: int) -> bool:
+    def _fresh(self, session_id: str, kind: str, row_id: int) -> bool:
         # A retried (idempotent) write answers with the stored row: show it once.
-        # A set, not the highest seq: an answered utterance may finish after a later one.
+        # By row id, not seq: an utterance that arrives late takes its place by time.
         with self._guard:
             seen = self._shown.setdefault(session_id, set())
-            if (kind, seq) in seen:
+            if (kind, row_id) in seen:
                 return False
-            seen.add((kind, seq))
+            seen.add((kind, row_id))
             return True
 
-    def add_event(self, session_id, type_, data, *args, **kwargs):
-        event = super().add_event(session_id, type_, data, *args, **kwargs)
-        if self._fresh(session_id, "event", event.seq):
-            self._publish(session_id, event.type, event.data, as_utc(event.at))
-        return event
+    def add_events(self, session_id, events):
+        stored = super().add_events(session_id, events)  # add_event comes here too
+        for event in stored:
+            if self._fresh(session_id, "event", event.id):
+                self._publish(session_id, event.type, event.data, as_utc(event.at))
+        return stored
 
     async def add_utterance(self, session_id, *args, **kwargs):
         utterance, reply, answer = await super().add_utterance(session_id, *args, **kwargs)
         for u in (utterance, reply):
-            if u is not None and self._fresh(session_id, "utterance", u.seq):
+            if u is not None and self._fresh(session_id, "utterance", u.id):
                 self._publish(session_id, "utterance", utterance_dict(u), as_utc(u.spoken_at))
         return utterance, reply, answer
 

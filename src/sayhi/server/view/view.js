@@ -193,7 +193,11 @@
       case "commit": st.commits.push({ t: num(d.t), action: d.action, frame: d.frame }); break;
       case "greeting": st.greeting = d; break;
       case "utterance":
-        if (!st.utterances.some((u) => u.seq === d.seq)) st.utterances.push(d);
+        // by id: a late utterance takes its place by time and moves the later seqs up
+        if (!st.utterances.some((u) => u.id === d.id)) {
+          st.utterances.push(d);
+          st.utterances.sort((a, b) => Date.parse(a.spoken_at) - Date.parse(b.spoken_at));
+        }
         break;
       case "latency": st.latency = d; break;
       case "presence": st.presence = d; break;
