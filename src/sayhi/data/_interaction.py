@@ -10,7 +10,7 @@ import pyarrow as pa
 
 from sayhi.schema import DETECTION_COLUMNS, FEATURE_COLUMNS, FPS, LABELS, PARTS
 
-__all__ = ["Interaction", "detected_from_features"]
+__all__ = ["Interaction", "arrow_rows", "detected_from_features"]
 
 
 def detected_from_features(features: np.ndarray) -> np.ndarray:
@@ -24,6 +24,31 @@ def detected_from_features(features: np.ndarray) -> np.ndarray:
         [np.any(features[:, [idx[c] for c in cols]] != 0, axis=1) for cols in PARTS.values()],
         axis=1,
     )
+
+
+def arrow_rows(start: int, features, labels, timestamps, detected) -> pa.Table:
+    """Rows ``start, start+1, ...`` of an interaction table, as on disk.
+
+    META_COLUMNS then FEATURE_COLUMNS, built column by column from the arrays
+    (1,700+ columns: much faster than through pandas). ``timestamps`` None:
+    ``frame / FPS``. A whole table is ``start=0``; a streamed one is written
+    in such pieces.
+    """
+    n = len(features)
+    frames = np.arange(start, start + n, dtype=np.int64)
+    ts = frames / FPS if timestamps is None else np.asarray(timestamps, dtype=np.float64)
+    cols = {
+        "frame": pa.array(frames),
+        "timestamp_s": pa.array(ts),
+        "label": pa.array([None if v is None or v is pd.NA else str(v) for v in labels],
+                          type=pa.string()),
+    }  # fmt: skip
+    for j, c in enumerate(DETECTION_COLUMNS):
+        cols[c] = pa.array(np.asarray(detected[:, j], dtype=bool))
+    feats = np.ascontiguousarray(np.asarray(features, dtype=np.float32).T)  # -> (C, N)
+    for j, c in enumerate(FEATURE_COLUMNS):
+        cols[c] = pa.array(feats[j])
+    return pa.table(cols)
 
 
 @dataclass(frozen=True)
@@ -89,25 +114,8 @@ class Interaction:
         return "unknown"
 
     def to_arrow(self) -> pa.Table:
-        """The on-disk table of this interaction: META_COLUMNS then FEATURE_COLUMNS.
-
-        Built column by column from the arrays (1,700+ columns: much faster
-        than through pandas).
-        """
-        n = len(self)
-        ts = self.timestamps if self.timestamps is not None else np.arange(n) / FPS
-        cols = {
-            "frame": pa.array(np.arange(n, dtype=np.int64)),
-            "timestamp_s": pa.array(np.asarray(ts, dtype=np.float64)),
-            "label": pa.array([None if v is None or v is pd.NA else str(v) for v in self.labels],
-                              type=pa.string()),
-        }  # fmt: skip
-        for j, c in enumerate(DETECTION_COLUMNS):
-            cols[c] = pa.array(np.asarray(self.detected[:, j], dtype=bool))
-        feats = np.ascontiguousarray(np.asarray(self.features, dtype=np.float32).T)  # -> (C, N)
-        for j, c in enumerate(FEATURE_COLUMNS):
-            cols[c] = pa.array(feats[j])
-        return pa.table(cols)
+        """The on-disk table of this interaction: META_COLUMNS then FEATURE_COLUMNS."""
+        return arrow_rows(0, self.features, self.labels, self.timestamps, self.detected)
 
     def to_table(self) -> pd.DataFrame:
         """The on-disk table of this interaction, as a DataFrame."""

@@ -6,8 +6,11 @@ so an interrupted or failed write leaves the previous state, never half a file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
+import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -16,7 +19,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from sayhi._atomic import atomic_write_bytes, staged_file, staged_folder
+from sayhi._atomic import atomic_write_bytes, publish_mode, staged_folder
 from sayhi.data._format import (
     MANIFEST_COLUMNS,
     DatasetInfo,
@@ -25,21 +28,17 @@ from sayhi.data._format import (
     check_rows,
     valid_interaction_id,
 )
-from sayhi.data._interaction import Interaction
+from sayhi.data._interaction import Interaction, arrow_rows
 from sayhi.errors import DatasetError
 from sayhi.schema import DETECTION_COLUMNS, FEATURE_COLUMNS, FeatureSelection
 
-__all__ = ["Dataset", "DatasetWriter", "open_dataset", "write_dataset", "read_table"]
+__all__ = [
+    "Dataset", "DatasetWriter", "TableWriter", "open_dataset", "write_dataset", "read_table",
+]  # fmt: skip
 
 INFO_FILE = "info.json"
 MANIFEST_FILE = "manifest.csv"
 INTERACTIONS_DIR = "interactions"
-
-
-def _write_parquet(path: Path, table: pa.Table) -> None:
-    with staged_file(path) as tmp:
-        # 1,700+ float columns: statistics and dictionaries cost more than they save
-        pq.write_table(table, tmp, use_dictionary=["label"], write_statistics=False)
 
 
 def read_table(path: str | os.PathLike) -> pd.DataFrame:
@@ -228,19 +227,75 @@ def _check_file(root: Path, row, require_labels: bool) -> list[str]:
     return problems
 
 
+class TableWriter:
+    """One interaction's table, streamed: row groups go to a temporary file as they come.
+
+    Made by :meth:`DatasetWriter.table`; each :meth:`write` is validated
+    (labels, feature shape, finite values) and written at once, so memory
+    stays flat however long the interaction is. The table appears in the
+    dataset only when the ``with`` block ends without error.
+    """
+
+    def __init__(self, tmp: Path, where: str, require_labels: bool):
+        self._tmp, self._where, self._require_labels = tmp, where, require_labels
+        self._pq: pq.ParquetWriter | None = None
+        self.n_rows = 0
+
+    def write(self, features, labels, detected, timestamps=None) -> None:
+        """Append rows (features (n, 1714), labels (n,), detected (n, 4))."""
+        problems = _chunk_problems(features, labels, self._where, self._require_labels)
+        if problems:
+            raise DatasetError("; ".join(problems))
+        table = arrow_rows(self.n_rows, features, labels, timestamps, detected)
+        if self._pq is None:
+            # 1,700+ float columns: statistics and dictionaries cost more than they save
+            self._pq = pq.ParquetWriter(
+                self._tmp, table.schema, use_dictionary=["label"], write_statistics=False
+            )
+        self._pq.write_table(table)
+        self.n_rows += table.num_rows
+
+    def _close(self) -> None:
+        if self._pq is not None:
+            self._pq.close()
+            self._pq = None
+
+
+def _chunk_problems(features, labels, where: str, require_labels: bool) -> list[str]:
+    problems = check_rows(None, labels, where, require_labels=require_labels)
+    features = np.asarray(features)
+    if features.ndim != 2 or features.shape[1] != len(FEATURE_COLUMNS):
+        problems.append(f"{where}: features must be (N, {len(FEATURE_COLUMNS)}), got "
+                        f"{features.shape}")  # fmt: skip
+    elif not np.isfinite(features).all():
+        problems.append(f"{where}: {int((~np.isfinite(features)).sum())} NaN or infinite "
+                        "feature value(s); missing parts must be 0.0")  # fmt: skip
+    if len(labels) != len(features):
+        problems.append(f"{where}: {len(labels)} labels for {len(features)} frames")
+    return problems
+
+
 class DatasetWriter:
     """Adds interactions to a dataset folder one at a time, atomically.
 
-    Each interaction's table is validated, written to a temporary file and
+    Each interaction's table is validated, streamed to a temporary file and
     renamed; the manifest is rewritten (atomically) after each one. A crash
     leaves a valid dataset holding every interaction added before it, which is
     what makes ``sayhi extract`` resumable.
+
+    A folder that does not exist yet is only created with its first
+    interaction (built in a hidden sibling folder and renamed into place): a
+    run that writes nothing, or fails or is killed before its first table is
+    complete, leaves nothing at ``root``.
     """
 
     def __init__(self, root: str | os.PathLike, info: DatasetInfo):
         self.root = Path(root)
         self.info = info
-        self.root.mkdir(parents=True, exist_ok=True)
+        self._manifest: list[dict] = []
+        self._stage: Path | None = None  # the folder that becomes a new root
+        if not self.root.exists():
+            return
         info_path = self.root / INFO_FILE
         if info_path.exists():
             existing = DatasetInfo.from_json(json.loads(info_path.read_text()))
@@ -260,8 +315,7 @@ class DatasetWriter:
                 na_values={"utterance_s": [""]},
             ).to_dict("records")
         else:
-            self._manifest = []
-            self._write_manifest()  # a dataset with no interaction yet is still valid
+            self._write_manifest(self.root)  # a dataset with no interaction yet is still valid
 
     @property
     def rows(self) -> list[dict]:
@@ -271,52 +325,98 @@ class DatasetWriter:
     def has(self, interaction_id: str) -> bool:
         return any(r["interaction_id"] == interaction_id for r in self._manifest)
 
+    @property
+    def scratch(self) -> Path:
+        """A folder for temporary files on the dataset's file system (renames stay atomic)."""
+        if self.root.exists():
+            return self.root
+        if self._stage is None:
+            self.root.parent.mkdir(parents=True, exist_ok=True)
+            self._stage = Path(tempfile.mkdtemp(dir=self.root.parent,
+                                                prefix=f".{self.root.name}.", suffix=".tmp"))  # fmt: skip
+        return self._stage
+
     def add(self, interaction: Interaction, *, require_labels: bool = True) -> Path:
         """Validate and write one interaction; replaces one with the same id.
 
         ``require_labels=False`` accepts frames without a label (None): an
         extracted video that is not annotated yet.
         """
-        if not valid_interaction_id(interaction.interaction_id):
-            raise DatasetError(
-                f"interaction id {interaction.interaction_id!r} is not a valid file name"
-            )
-        path = self.root / INTERACTIONS_DIR / f"{interaction.interaction_id}.parquet"
-        where = f"'{path}'"
-        problems = check_rows(np.arange(len(interaction)), interaction.labels, where,
-                              require_labels=require_labels)  # fmt: skip
         features = np.asarray(interaction.features)
-        if features.ndim != 2 or features.shape[1] != len(FEATURE_COLUMNS):
-            problems.append(f"{where}: features must be (N, {len(FEATURE_COLUMNS)}), got "
-                            f"{features.shape}")  # fmt: skip
-        elif not np.isfinite(features).all():
-            problems.append(f"{where}: {int((~np.isfinite(features)).sum())} NaN or infinite "
-                            "feature value(s); missing parts must be 0.0")  # fmt: skip
+        where = f"'{self.root / INTERACTIONS_DIR / f'{interaction.interaction_id}.parquet'}'"
+        problems = check_rows(np.arange(len(interaction)), None, where)
+        problems += _chunk_problems(features, interaction.labels, where, require_labels)
         if problems:
             raise DatasetError("; ".join(problems))
-        _write_parquet(path, interaction.to_arrow())
-        row = {c: interaction.meta.get(c, "") for c in MANIFEST_COLUMNS}
-        row["interaction_id"] = interaction.interaction_id
-        row["n_frames"] = len(interaction)
+        with self.table(interaction.interaction_id, interaction.meta,
+                        require_labels=require_labels) as table:  # fmt: skip
+            table.write(features, interaction.labels, interaction.detected,
+                        interaction.timestamps)  # fmt: skip
+        return self.root / INTERACTIONS_DIR / f"{interaction.interaction_id}.parquet"
+
+    @contextlib.contextmanager
+    def table(
+        self, interaction_id: str, meta: dict, *, require_labels: bool = True
+    ) -> Iterator[TableWriter]:
+        """Stream one interaction's rows; it is added (replacing one of the same id)
+        when the block ends without error, and nothing of it is left otherwise."""
+        if not valid_interaction_id(interaction_id):
+            raise DatasetError(f"interaction id {interaction_id!r} is not a valid file name")
+        path = self.root / INTERACTIONS_DIR / f"{interaction_id}.parquet"
+        fd, tmp = tempfile.mkstemp(dir=self.scratch, prefix=f".{path.name}.", suffix=".tmp")
+        os.close(fd)
+        tmp = Path(tmp)
+        writer = TableWriter(tmp, f"'{path}'", require_labels)
+        try:
+            yield writer
+            writer._close()
+            problems = check_rows(np.arange(writer.n_rows), None, f"'{path}'")
+            if problems:
+                raise DatasetError("; ".join(problems))
+            self._commit(tmp, interaction_id, writer.n_rows, meta)
+        finally:
+            writer._close()
+            tmp.unlink(missing_ok=True)
+
+    def _commit(self, tmp: Path, interaction_id: str, n_rows: int, meta: dict) -> None:
+        row = {c: meta.get(c, "") for c in MANIFEST_COLUMNS}
+        row["interaction_id"] = interaction_id
+        row["n_frames"] = n_rows
         for key, default in (("split", ""), ("gender", "unknown"), ("opener", "unknown")):
             row[key] = row[key] if row[key] not in (None, "") else default
-        ut = interaction.meta.get("utterance_s")
+        ut = meta.get("utterance_s")
         row["utterance_s"] = "" if ut is None or (isinstance(ut, float) and np.isnan(ut)) else ut
-        self._manifest = [r for r in self._manifest if r["interaction_id"] != row["interaction_id"]]
+        self._manifest = [r for r in self._manifest if r["interaction_id"] != interaction_id]
         self._manifest.append(row)
-        self._write_manifest()
-        return path
+        folder = self.scratch  # the root, or the stage that becomes it
+        (folder / INTERACTIONS_DIR).mkdir(exist_ok=True)
+        publish_mode(tmp)
+        os.replace(tmp, folder / INTERACTIONS_DIR / f"{interaction_id}.parquet")
+        if folder == self.root:
+            self._write_manifest(self.root)
+            return
+        atomic_write_bytes(folder / INFO_FILE, json.dumps(self.info.to_json(), indent=2).encode())
+        self._write_manifest(folder)
+        publish_mode(folder, folder=True)
+        os.replace(folder, self.root)
+        self._stage = None
+
+    def discard(self) -> None:
+        """Remove the hidden folder of a new dataset that got no interaction (if any)."""
+        if self._stage is not None:
+            shutil.rmtree(self._stage, ignore_errors=True)
+            self._stage = None
 
     def set_splits(self, splits: dict[str, str]) -> None:
         """Set the split of interactions by id."""
         for r in self._manifest:
             if r["interaction_id"] in splits:
                 r["split"] = splits[r["interaction_id"]]
-        self._write_manifest()
+        self._write_manifest(self.root)
 
-    def _write_manifest(self) -> None:
+    def _write_manifest(self, folder: Path) -> None:
         frame = pd.DataFrame(self._manifest, columns=list(MANIFEST_COLUMNS))
-        atomic_write_bytes(self.root / MANIFEST_FILE, frame.to_csv(index=False).encode())
+        atomic_write_bytes(folder / MANIFEST_FILE, frame.to_csv(index=False).encode())
 
 
 def write_dataset(
