@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import queue as queue_mod
 import re
-import shutil
 import time
 import uuid
 from collections import Counter
@@ -27,7 +26,7 @@ from pathlib import Path
 
 from sayhi.data import DatasetInfo, DatasetWriter, open_dataset
 from sayhi.errors import ConfigError, DatasetError, SayhiError
-from sayhi.features._checks import CheckOptions, CheckResult, run_checks
+from sayhi.features._checks import CheckOptions, CheckResult, run_checks_on
 from sayhi.features._pipeline import (
     Labeler,
     VideoExtraction,
@@ -150,9 +149,18 @@ def assign_ids(paths: Sequence[Path]) -> list[str]:
 
 
 def _run_one(
-    path: Path, interaction_id: str, options: VideoOptions, labeler: Labeler | None, sink
+    path: Path,
+    interaction_id: str,
+    options: VideoOptions,
+    labeler: Labeler | None,
+    sink,
+    portable: bool = False,
 ) -> tuple[str, VideoExtraction | str]:
-    """One task: extract a video; never raises, so one bad video cannot stop a batch."""
+    """One task: extract a video; never raises, so one bad video cannot stop a batch.
+
+    ``portable``: the rows travel in the result, not in a temporary file (a
+    Dask worker's files are on another machine).
+    """
 
     def progress(done: int, total: int) -> None:
         if sink is not None and (done == 1 or done % _PROGRESS_EVERY == 0):
@@ -162,6 +170,8 @@ def _run_one(
         result = extract_video(
             path, options, interaction_id=interaction_id, labeler=labeler, on_progress=progress
         )
+        if portable:
+            result.spool.to_memory()
         return "ok", result
     except SayhiError as exc:
         return "error", str(exc)
@@ -189,7 +199,7 @@ def _written_as(existing: dict[str, str], iid: str) -> str | None:
 def _remove_stale_temporaries(out: Path) -> None:
     # A process killed while writing leaves its temporary file (never a
     # half-written table: tables only appear by rename); tidy them away.
-    for tmp in (out / "interactions").glob(".*.tmp"):
+    for tmp in [*out.glob(".*.parquet.*.tmp"), *(out / "interactions").glob(".*.tmp")]:
         tmp.unlink(missing_ok=True)
 
 
@@ -233,14 +243,13 @@ def extract_batch(
     paths = [Path(p) for p in inputs]
     ids = assign_ids(paths)
     existing = _existing_sources(out)
-    created = not out.exists()
+    # a new --out only appears with its first interaction (DatasetWriter)
     writer = DatasetWriter(out, DatasetInfo(name=options.name, description="sayhi extract"))
     _remove_stale_temporaries(out)
     try:
         reports = _run_batch(paths, ids, out, existing, writer, options, labeler, events)
     finally:
-        if created and not writer.rows:
-            shutil.rmtree(out, ignore_errors=True)  # a new --out that got nothing: leave none
+        writer.discard()  # the hidden folder of a new --out that got nothing
     return BatchReport(out, tuple(reports[i] for i in range(len(paths))), time.perf_counter() - t0)
 
 
@@ -275,7 +284,10 @@ def _run_batch(
             reports[i] = VideoReport(path, iid, "failed", str(payload))
         else:
             split = options.video.people == "all"
-            reports[i] = _write(writer, iid, payload, options.checks, split)
+            try:
+                reports[i] = _write(writer, iid, payload, options.checks, split)
+            finally:
+                payload.close()  # its rows on disk
         events.finished(reports[i])
 
     runner = _run_dask if options.scheduler else (_run_pool if options.workers > 1 else _run_here)
@@ -301,23 +313,23 @@ def _write(
     if checks is not None:
         if split:  # each interaction is one person: single_user is what splitting answers
             checks = replace(checks, enabled=tuple(c for c in checks.enabled if c != "single_user"))
-        for inter in result.interactions:
-            verdicts = tuple(run_checks(inter.features, inter.detected, result.n_seen, checks))
+        for k, iid_k in enumerate(result.interaction_ids):
+            verdicts = tuple(run_checks_on(result.chunks(k), result.n_seen, checks))
             failed = [c for c in verdicts if not c.passed]
             if failed:
                 why = "; ".join(f"{c.name}: {c.reason}" for c in failed)
                 if split:
-                    why = f"{inter.interaction_id}: {why}"
+                    why = f"{iid_k}: {why}"
                 return VideoReport(result.path, iid, "rejected", why, checks=verdicts, **common)
     try:
-        for inter in result.interactions:
-            writer.add(inter, require_labels=all(v is not None for v in inter.labels))
+        for k in range(len(result.interaction_ids)):
+            result.write(writer, k)
     except DatasetError as exc:
         return VideoReport(result.path, iid, "failed", str(exc), **common)
     notes = []
     if split:
-        notes.append(f"{len(result.interactions)} people: " + ", ".join(
-            i.interaction_id for i in result.interactions))  # fmt: skip
+        notes.append(f"{len(result.interaction_ids)} people: " + ", ".join(
+            result.interaction_ids))  # fmt: skip
     elif len(result.people) > 1:
         notes.append(
             f"person {result.person_ids[0]} of {len(result.people)} tracked "
@@ -329,7 +341,7 @@ def _write(
         notes.append("grayscale")
     return VideoReport(
         result.path, iid, "done", "; ".join(notes), checks=verdicts,
-        interaction_ids=tuple(i.interaction_id for i in result.interactions), **common,
+        interaction_ids=result.interaction_ids, **common,
     )  # fmt: skip
 
 
@@ -435,7 +447,7 @@ def _run_dask(jobs, options: BatchOptions, labeler, events: BatchEvents, finish:
         for i, path, iid in jobs:
             events.started(path, iid)
             fut = client.submit(
-                _run_one, path, iid, options.video, labeler, sink, pure=False,
+                _run_one, path, iid, options.video, labeler, sink, True, pure=False,
                 key=f"sayhi-extract-{iid}-{uuid.uuid4().hex[:8]}",
             )  # fmt: skip
             futures[fut] = i

@@ -12,6 +12,7 @@ frames; each returns whether it passed and, if not, why, with the numbers.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from sayhi.errors import ConfigError
 from sayhi.schema import FPS, PARTS, POSE_LANDMARKS, POSE_SLICE, VISIBILITY_THRESHOLD, distance_m
 
-__all__ = ["CheckOptions", "CheckResult", "run_checks", "CHECKS"]
+__all__ = ["CheckOptions", "CheckResult", "run_checks", "run_checks_on", "CHECKS"]
 
 CHECKS = ("single_user", "fully_visible", "entrance_at_start")
 
@@ -106,15 +107,18 @@ def _single_user(n_people: np.ndarray, o: CheckOptions) -> CheckResult:
     return CheckResult("single_user", ok, reason)
 
 
-def _fully_visible(features: np.ndarray, detected: np.ndarray, o: CheckOptions) -> CheckResult:
+def _visible(features: np.ndarray, detected: np.ndarray, o: CheckOptions) -> np.ndarray:
+    """(frames with a pose, landmarks): each of ``visible_landmarks`` visible and inside."""
     has_pose = detected[:, list(PARTS).index("pose")]
-    if not has_pose.any():
-        return CheckResult("fully_visible", False, "no body pose was found in any frame")
     pose = features[has_pose][:, POSE_SLICE].reshape(-1, 33, 4)  # -> (N, 33, xyzv)
-    idx = [POSE_LANDMARKS.index(n) for n in o.visible_landmarks]
-    sel = pose[:, idx]
+    sel = pose[:, [POSE_LANDMARKS.index(n) for n in o.visible_landmarks]]
     inside = (sel[..., 0] >= 0) & (sel[..., 0] <= 1) & (sel[..., 1] >= 0) & (sel[..., 1] <= 1)
-    visible = (sel[..., 3] >= o.visibility_threshold) & inside
+    return (sel[..., 3] >= o.visibility_threshold) & inside
+
+
+def _fully_visible(visible: np.ndarray, o: CheckOptions) -> CheckResult:
+    if not len(visible):
+        return CheckResult("fully_visible", False, "no body pose was found in any frame")
     full = visible.all(axis=1)
     frac = float(full.mean())
     ok = frac >= o.min_fully_visible_fraction
@@ -162,9 +166,33 @@ def run_checks(
     -------
     list of CheckResult, in ``options.enabled`` order
     """
+    return run_checks_on([(features, detected)], n_people, options)
+
+
+def run_checks_on(
+    chunks: Iterable[tuple[np.ndarray, np.ndarray]], n_people: np.ndarray, options: CheckOptions
+) -> list[CheckResult]:
+    """:func:`run_checks` on a video's (features, detected) in consecutive pieces.
+
+    Keeps a few bytes per frame, not the rows: a long video streamed from
+    disk is checked in flat memory.
+    """
+    n_head = max(1, int(round(options.start_window_s * FPS)))
+    visible, head, head_det = [], [], []
+    seen = 0
+    for features, detected in chunks:
+        visible.append(_visible(features, detected, options))
+        if seen < n_head:
+            head.append(features[: n_head - seen])
+            head_det.append(detected[: n_head - seen])
+        seen += len(features)
+    k = len(options.visible_landmarks)
+    vis = np.concatenate(visible) if visible else np.zeros((0, k), dtype=bool)
     runners = {
         "single_user": lambda: _single_user(np.asarray(n_people), options),
-        "fully_visible": lambda: _fully_visible(features, detected, options),
-        "entrance_at_start": lambda: _entrance_at_start(features, detected, options),
+        "fully_visible": lambda: _fully_visible(vis, options),
+        "entrance_at_start": lambda: _entrance_at_start(
+            np.concatenate(head), np.concatenate(head_det), options
+        ),
     }
     return [runners[name]() for name in options.enabled]
