@@ -105,8 +105,10 @@ def test_a_failed_run_leaves_a_new_folder_absent_and_an_existing_one_as_it_was(t
     report = extract_batch([bad], tmp_path / "new")
     assert report.videos[0].status == "failed" and not (tmp_path / "new").exists()
     old = tmp_path / "old"
+    old.mkdir()
     DatasetWriter(old, DatasetInfo(name="x", description="made before"))  # an empty dataset
     before = sorted((p.name, p.read_bytes()) for p in old.rglob("*") if p.is_file())
+    assert [n for n, _ in before] == ["info.json", "manifest.csv"]
     assert extract_batch([bad], old).videos[0].status == "failed"
     assert sorted((p.name, p.read_bytes()) for p in old.rglob("*") if p.is_file()) == before
 
