@@ -171,3 +171,29 @@ def test_video_writer_is_atomic(tmp_path):
     with VideoWriter(tmp_path / "empty.mp4", 10.0, (80, 64)):
         pass
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o.mp4"]  # no leftovers
+
+
+def test_an_avi_whose_header_says_0_fps_is_noted_with_the_rate_used(
+    tmp_path, clip, clip_frames, write_video
+):
+    import struct
+
+    from sayhi.features._batch import extract_batch
+    from sayhi.features.video import avi_header_fps
+
+    good = write_video(tmp_path / "good.avi", clip_frames(clip, 30), 10.0, fourcc="MJPG")
+    data = bytearray(good.read_bytes())
+    at = data.find(b"strh")
+    assert data[at + 8 : at + 12] == b"vids" and avi_header_fps(bytes(data)) == 10.0
+    struct.pack_into("<I", data, at + 32, 0)  # the stream's dwRate = 0
+    struct.pack_into("<I", data, data.find(b"avih") + 8, 0)  # and no frame time either
+    zero = tmp_path / "zero.avi"
+    zero.write_bytes(bytes(data))
+    assert avi_header_fps(bytes(data)) == 0.0 and avi_header_fps(b"\x00" * 64) is None
+    report = extract_batch([good, zero], tmp_path / "ds")
+    by_name = {v.path.name: v for v in report.videos}
+    assert by_name["good.avi"].status == "done" and "0 fps" not in by_name["good.avi"].message
+    note = by_name["zero.avi"].message
+    assert by_name["zero.avi"].status == "done", note
+    assert "the AVI header says 0 fps; timed at 25 fps, FFmpeg's guess" in note
+    assert by_name["zero.avi"].n_frames == 12  # 30 frames at 25 fps = 1.2 s, at 10 fps

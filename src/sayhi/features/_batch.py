@@ -335,6 +335,7 @@ def _write(
             f"person {result.person_ids[0]} of {len(result.people)} tracked "
             f"(more than one in {len(result.multi_person_frames())} frames)"
         )
+    notes.extend(result.notes)
     if result.variable_rate:
         notes.append("variable frame rate (resampled by timestamp)")
     if result.grayscale:

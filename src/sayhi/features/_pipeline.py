@@ -141,6 +141,8 @@ class VideoExtraction:
     spool : RowSpool
     span : (int, int)
         The extracted frames kept (trimming): output frame 0 is ``span[0]``.
+    notes : tuple of str
+        What the file said that the user should know (a header with no frame rate).
     """
 
     path: Path
@@ -160,6 +162,7 @@ class VideoExtraction:
     ms_per_frame: dict
     spool: RowSpool
     span: tuple
+    notes: tuple = ()
 
     @property
     def n_frames(self) -> int:
@@ -325,7 +328,7 @@ def _finish(path, run: _Run, options: VideoOptions, interaction_id, labeler, met
         source_fps=float(run.fps), n_source_frames=int(run.n_source),
         variable_rate=bool(run.variable), grayscale=bool(run.grayscale),
         elapsed_s=time.perf_counter() - t_start, ms_per_frame=run.timings.medians(),
-        spool=run.spool, span=(lo, hi),
+        spool=run.spool, span=(lo, hi), notes=run.notes,
     )  # fmt: skip
 
 
@@ -366,6 +369,7 @@ class _Run:
     n_source: int = 0
     variable: bool = False
     grayscale: bool = False
+    notes: tuple = ()
 
     def add(self, ff: FrameFeatures, time_s: float) -> None:
         k = len(self.times)
@@ -385,6 +389,8 @@ def _run_frames(path: Path, options: VideoOptions, on_progress) -> _Run:
             _extract_all(video, sampler, options, run, on_progress)
             run.n_source, run.fps = video.n_read, video.info.fps
             run.variable, run.grayscale = video.variable_rate, video.grayscale
+            note = getattr(video.info, "rate_note", "")
+            run.notes = (note,) if note else ()
         if not len(run.times):
             raise VideoError(f"video '{path}' has no frames between the start and end times given")
         run.spool.seal()

@@ -12,6 +12,7 @@ Decoding is OpenCV's (FFmpeg backend). Every failure is translated into a
 from __future__ import annotations
 
 import os
+import struct
 import threading
 import time
 from collections.abc import Iterator
@@ -46,6 +47,8 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".g
 #: Frames smaller than this on either side are refused: MediaPipe finds nobody
 #: in them and a "valid" all-zero table would hide the problem.
 MIN_SIDE_PX = 32
+#: An AVI's headers (hdrl) come first; its stream header lies in this many bytes.
+_AVI_HEAD_BYTES = 16384
 
 
 @dataclass(frozen=True)
@@ -57,10 +60,38 @@ class VideoInfo:
     height: int
     fps: float
     n_frames: int
+    header_fps: float | None = None
 
     @property
     def duration_s(self) -> float:
         return self.n_frames / self.fps if self.fps > 0 else float("nan")
+
+    @property
+    def rate_note(self) -> str:
+        """One line when the container's header gives no frame rate (else empty)."""
+        if self.header_fps != 0.0:
+            return ""
+        used = f"timed at {self.fps:g} fps, FFmpeg's guess" if self.fps > 0 else "no rate"
+        return f"the AVI header says 0 fps; {used} (if wrong, re-mux it with its real rate)"
+
+
+def avi_header_fps(head: bytes) -> float | None:
+    """The frame rate the first video stream header (``strh``) of an AVI gives.
+
+    ``head`` is the file's first bytes (the headers come first). Returns
+    dwRate / dwScale, 0.0 where either is 0, None when ``head`` is not an
+    AVI or holds no video stream header.
+    """
+    if head[:4] != b"RIFF" or head[8:12] != b"AVI ":
+        return None
+    at = head.find(b"strh")
+    while at >= 0 and head[at + 8 : at + 12] != b"vids":
+        at = head.find(b"strh", at + 4)
+    if at < 0 or len(head) < at + 36:
+        return None
+    # strh, size; then type, handler, flags, priority+language, initial frames, scale, rate
+    scale, rate = struct.unpack_from("<II", head, at + 28)
+    return rate / scale if scale and rate else 0.0
 
 
 def _cv2():
@@ -126,7 +157,12 @@ def probe_video(path: str | os.PathLike, *, min_side_px: int = MIN_SIDE_PX) -> V
             f"video '{path}' is too small ({w}x{h}); frames must be at least "
             f"{min_side_px} px on each side"
         )
-    return VideoInfo(path, int(w), int(h), fps if np.isfinite(fps) else 0.0, max(n, 0))
+    header = None
+    if path.suffix.lower() == ".avi":
+        with open(path, "rb") as fh:
+            header = avi_header_fps(fh.read(_AVI_HEAD_BYTES))
+    fps = fps if np.isfinite(fps) else 0.0
+    return VideoInfo(path, int(w), int(h), fps, max(n, 0), header)
 
 
 class VideoReader:
