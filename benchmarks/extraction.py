@@ -40,7 +40,11 @@ frames with a face, old path against new.
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] 2>/dev/null
+    .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] [--only hands] 2>/dev/null
+
+OpenMP and OpenCV run one thread (``OMP_NUM_THREADS=1``, ``cv2.setNumThreads(1)``)
+besides the pinning. Every table row gives median and p99 per part and the ratio
+of each path's median to the old path's, timed in the same process.
 
 (MediaPipe logs its start-up to stderr.)
 """
@@ -55,7 +59,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy / OpenCV start their pools
+
+import numpy as np  # noqa: E402
 
 BUDGET_MS = 60.0
 OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
@@ -316,17 +322,27 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=1, help="CPU cores to pin to (default 1)")
     parser.add_argument("--repeat", type=int, default=2, help="passes over each footage")
     parser.add_argument("--steps", type=int, default=10, help="approach: distance steps")
+    parser.add_argument("--only", action="append", default=None, metavar="FOOTAGE",
+                        help="time only this footage (carphone, hands, two people, vtest);"
+                             " repeatable")  # fmt: skip
+    parser.add_argument("--no-approach", action="store_true", help="skip face-by-distance")
     args = parser.parse_args()
+    import cv2
+
+    cv2.setNumThreads(1)
     cores = sorted(os.sched_getaffinity(0))[: args.cores]
     os.sched_setaffinity(0, cores)  # before MediaPipe starts its threads
     print(f"pinned to core(s) {cores}; load average {os.getloadavg()[0]:.1f}")
 
     footage = _footage()
     for name, frames in footage.items():
+        if args.only and name not in args.only:
+            continue
         size = f"{frames[0].shape[1]}x{frames[0].shape[0]}"
         _print_speed(f"{name} ({size}, {len(frames)} frames)", _time_paths(frames, args.repeat))
     _print_walkers()
-    _print_approach(args.steps, 3)
+    if not args.no_approach:
+        _print_approach(args.steps, 3)
 
 
 if __name__ == "__main__":
