@@ -294,8 +294,33 @@ def _print_approach(steps: int, per_step: int) -> None:
               f"{np.mean(r['new']):10.0%} {np.mean(r['pose']):10.0%}")  # fmt: skip
 
 
+def _other_walker_detectors():
+    """OpenCV's two other people detectors, tried for far walkers (not used by sayhi)."""
+    import cv2
+
+    from sayhi.features._people import Box, non_max_suppression
+
+    daimler = cv2.HOGDescriptor((48, 96), (16, 16), (8, 8), (8, 8), 9)
+    daimler.setSVMDetector(cv2.HOGDescriptor_getDaimlerPeopleDetector())
+    cascade = cv2.CascadeClassifier(cv2.data.haarcascades + "haarcascade_fullbody.xml")
+
+    def by_daimler(rgb):
+        h, w = rgb.shape[:2]
+        rects, scores = daimler.detectMultiScale(rgb, winStride=(8, 8), padding=(8, 8), scale=1.1)
+        boxes = [(Box(x / w, y / h, (x + bw) / w, (y + bh) / h), float(s))
+                 for (x, y, bw, bh), s in zip(rects, np.ravel(scores), strict=True) if s >= 1.0]  # fmt: skip
+        return non_max_suppression(boxes, 0.3)
+
+    def by_cascade(rgb):
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        return cascade.detectMultiScale(gray, scaleFactor=1.1, minNeighbors=3)
+
+    return {"Daimler HOG (48x96, score >= 1)": by_daimler,
+            "full-body Haar cascade (minNeighbors 3)": by_cascade}  # fmt: skip
+
+
 def _print_walkers(every: int = 20) -> None:
-    """What the person detector finds on vtest.avi: walkers per run, and its cost."""
+    """What the person detectors find on vtest.avi: walkers per run, and their cost."""
     path = OPENCV_SAMPLES / "vtest.avi"
     if not path.is_file():
         print("\nwalkers: vtest.avi not installed (apt-get install opencv-doc)")
@@ -303,18 +328,21 @@ def _print_walkers(every: int = 20) -> None:
     from sayhi.features._detector import PersonDetector
     from sayhi.features.video import VideoReader
 
-    detector = PersonDetector()
-    counts, cpu = [], []
     with VideoReader(path) as video:
         frames = [rgb for k, _, rgb in video if k % every == 0]
-    for rgb in frames:
-        c0 = time.process_time()
-        counts.append(len(detector.detect(rgb)))
-        cpu.append((time.process_time() - c0) * 1000)
-    print(f"\nwalkers on vtest.avi (768x576), HOG person detector on every {every}th frame"
-          f" ({len(counts)} runs): median {np.median(counts):.0f} a frame (min {min(counts)},"
-          f" max {max(counts)}), {np.median(cpu):.0f} ms cpu a run"
-          f" ({np.median(cpu) / every:.0f} ms a frame spread over the stride)")  # fmt: skip
+    print(f"\nwalkers on vtest.avi (768x576), every {every}th frame ({len(frames)} runs);"
+          " cost apart from the per-frame table:")  # fmt: skip
+    detectors = {"sayhi: default HOG (64x128), frame upscaled 1.5x": PersonDetector().detect}
+    detectors.update(_other_walker_detectors())
+    for name, detect in detectors.items():
+        counts, cpu = [], []
+        for rgb in frames:
+            c0 = time.process_time()
+            counts.append(len(detect(rgb)))
+            cpu.append((time.process_time() - c0) * 1000)
+        print(f"  {name:44} median {np.median(counts):.0f} a frame (min {min(counts)},"
+              f" max {max(counts)}), {np.median(cpu):.0f} ms cpu a run"
+              f" ({np.median(cpu) / every:.0f} ms a frame over a stride of {every})")  # fmt: skip
 
 
 def main() -> None:
