@@ -125,6 +125,30 @@ def test_the_hand_model_runs_only_at_a_wrist_in_view(clip, clip_frames, monkeypa
     assert "hand" not in calls and "other" in calls
 
 
+def test_the_face_scan_and_the_body_scan_never_share_a_frame(clip, clip_frames, monkeypatch):
+    """Each runs on every 5th frame, the body scan halfway between two face scans:
+    the slowest frame (the p99) pays for one of them, not both."""
+    frames = clip_frames(clip, 12)
+    ran = {"faces": [], "bodies": []}
+    with FeatureExtractor() as ex:
+        scan_faces, other_bodies = ex._scan_faces, ex._other_bodies
+        k = 0
+
+        def faces(rgb):
+            ran["faces"].append(k)
+            return scan_faces(rgb)
+
+        def bodies(rgb, poses):
+            ran["bodies"].append(k)
+            return other_bodies(rgb, poses)
+
+        monkeypatch.setattr(ex, "_scan_faces", faces)
+        monkeypatch.setattr(ex, "_other_bodies", bodies)
+        for k, rgb in enumerate(frames):  # noqa: B007 (read by the closures)
+            assert ex.process(rgb, k / 10).person_id is not None
+    assert ran == {"faces": [0, 5, 10], "bodies": [2, 7]}
+
+
 def test_public_names():
     import sayhi.features as f
 

@@ -124,8 +124,9 @@ class ExtractorOptions:
         enough to reach across the first is found by their body, so both
         arms compete for the hands between them). In ``"video"`` mode the
         tracking PoseLandmarker follows one body and the others are looked
-        for on the face scan's frames (``scan_every``) by a second one in
-        IMAGE mode, then followed on crops of their boxes.
+        for on every ``scan_every``-th frame, halfway between two face scans
+        (so that no frame pays for both), by a second one in IMAGE mode, then
+        followed on crops of their boxes.
     hands : HandOptions
         How hands found in the wrists' crops are given to people's arms.
     detect_people_every : int, optional
@@ -589,9 +590,11 @@ class FeatureExtractor:
         lap("pose")
         faces, extra = [], []
         scan = not video or self._n_frames % o.scan_every == 0
+        # the body scan runs halfway between two face scans: no frame pays for both
+        bodies = not video or self._n_frames % o.scan_every == o.scan_every // 2
         if o.find_faces:
             faces = self._scan_faces(rgb) if scan else self._last_faces
-        if scan and "bodies" in self._tasks:
+        if bodies and "bodies" in self._tasks:
             extra = self._other_bodies(rgb, poses)
         lap("scan")
         every, fresh = o.people_stride, []
