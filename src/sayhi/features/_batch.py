@@ -6,6 +6,8 @@ cluster (``scheduler="tcp://host:8786"``); they send progress through a
 queue and return their :class:`VideoExtraction` (or an error message) to this
 process, the only one that writes the dataset, so the manifest has one writer
 and cluster nodes need no shared output folder (they do need to read the videos).
+A local process hands over its temporary file of rows with the result; a Dask
+task, on another machine, sends the rows themselves.
 
 Resuming: a video whose interaction is already in the dataset's manifest (same
 id, same source file) is skipped. A video interrupted halfway left nothing in

@@ -1,8 +1,11 @@
 """One video or rosbag → one interaction table: reader, 10 fps sampler, extractor, labels.
 
 This is the glue between the I/O edge (:mod:`sayhi.features.video`) and the
-pure parts (sampler, extractor rows, checks). Its output is exactly a
-:class:`sayhi.data.Interaction`, written as is by :class:`sayhi.data.DatasetWriter`.
+pure parts (sampler, extractor rows, checks). Every person's row goes to a
+temporary file as it is extracted (:class:`~sayhi.features._spool.RowSpool`):
+memory stays flat in video length. The result streams the chosen person's
+rows to :class:`sayhi.data.DatasetWriter` (:meth:`VideoExtraction.write`), or
+gives them as :class:`sayhi.data.Interaction` objects for small videos.
 
 Labels come in through one seam, a :data:`Labeler`: a function that gets the
 video's path and the source time of every output frame and returns one label
