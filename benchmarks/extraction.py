@@ -40,7 +40,11 @@ frames with a face, old path against new.
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] 2>/dev/null
+    .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] [--only hands] 2>/dev/null
+
+OpenMP and OpenCV run one thread (``OMP_NUM_THREADS=1``, ``cv2.setNumThreads(1)``)
+besides the pinning. Every table row gives median and p99 per part and the ratio
+of each path's median to the old path's, timed in the same process.
 
 (MediaPipe logs its start-up to stderr.)
 """
@@ -55,7 +59,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy / OpenCV start their pools
+
+import numpy as np  # noqa: E402
 
 BUDGET_MS = 60.0
 OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
@@ -288,8 +294,33 @@ def _print_approach(steps: int, per_step: int) -> None:
               f"{np.mean(r['new']):10.0%} {np.mean(r['pose']):10.0%}")  # fmt: skip
 
 
+def _other_walker_detectors():
+    """OpenCV's two other people detectors, tried for far walkers (not used by sayhi)."""
+    import cv2
+
+    from sayhi.features._people import Box, non_max_suppression
+
+    daimler = cv2.HOGDescriptor((48, 96), (16, 16), (8, 8), (8, 8), 9)
+    daimler.setSVMDetector(cv2.HOGDescriptor_getDaimlerPeopleDetector())
+    cascade = cv2.CascadeClassifier(cv2.data.haarcascades + "haarcascade_fullbody.xml")
+
+    def by_daimler(rgb):
+        h, w = rgb.shape[:2]
+        rects, scores = daimler.detectMultiScale(rgb, winStride=(8, 8), padding=(8, 8), scale=1.1)
+        boxes = [(Box(x / w, y / h, (x + bw) / w, (y + bh) / h), float(s))
+                 for (x, y, bw, bh), s in zip(rects, np.ravel(scores), strict=True) if s >= 1.0]  # fmt: skip
+        return non_max_suppression(boxes, 0.3)
+
+    def by_cascade(rgb):
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        return cascade.detectMultiScale(gray, scaleFactor=1.1, minNeighbors=3)
+
+    return {"Daimler HOG (48x96, score >= 1)": by_daimler,
+            "full-body Haar cascade (minNeighbors 3)": by_cascade}  # fmt: skip
+
+
 def _print_walkers(every: int = 20) -> None:
-    """What the person detector finds on vtest.avi: walkers per run, and its cost."""
+    """What the person detectors find on vtest.avi: walkers per run, and their cost."""
     path = OPENCV_SAMPLES / "vtest.avi"
     if not path.is_file():
         print("\nwalkers: vtest.avi not installed (apt-get install opencv-doc)")
@@ -297,18 +328,21 @@ def _print_walkers(every: int = 20) -> None:
     from sayhi.features._detector import PersonDetector
     from sayhi.features.video import VideoReader
 
-    detector = PersonDetector()
-    counts, cpu = [], []
     with VideoReader(path) as video:
         frames = [rgb for k, _, rgb in video if k % every == 0]
-    for rgb in frames:
-        c0 = time.process_time()
-        counts.append(len(detector.detect(rgb)))
-        cpu.append((time.process_time() - c0) * 1000)
-    print(f"\nwalkers on vtest.avi (768x576), HOG person detector on every {every}th frame"
-          f" ({len(counts)} runs): median {np.median(counts):.0f} a frame (min {min(counts)},"
-          f" max {max(counts)}), {np.median(cpu):.0f} ms cpu a run"
-          f" ({np.median(cpu) / every:.0f} ms a frame spread over the stride)")  # fmt: skip
+    print(f"\nwalkers on vtest.avi (768x576), every {every}th frame ({len(frames)} runs);"
+          " cost apart from the per-frame table:")  # fmt: skip
+    detectors = {"sayhi: default HOG (64x128), frame upscaled 1.5x": PersonDetector().detect}
+    detectors.update(_other_walker_detectors())
+    for name, detect in detectors.items():
+        counts, cpu = [], []
+        for rgb in frames:
+            c0 = time.process_time()
+            counts.append(len(detect(rgb)))
+            cpu.append((time.process_time() - c0) * 1000)
+        print(f"  {name:44} median {np.median(counts):.0f} a frame (min {min(counts)},"
+              f" max {max(counts)}), {np.median(cpu):.0f} ms cpu a run"
+              f" ({np.median(cpu) / every:.0f} ms a frame over a stride of {every})")  # fmt: skip
 
 
 def main() -> None:
@@ -316,17 +350,27 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=1, help="CPU cores to pin to (default 1)")
     parser.add_argument("--repeat", type=int, default=2, help="passes over each footage")
     parser.add_argument("--steps", type=int, default=10, help="approach: distance steps")
+    parser.add_argument("--only", action="append", default=None, metavar="FOOTAGE",
+                        help="time only this footage (carphone, hands, two people, vtest);"
+                             " repeatable")  # fmt: skip
+    parser.add_argument("--no-approach", action="store_true", help="skip face-by-distance")
     args = parser.parse_args()
+    import cv2
+
+    cv2.setNumThreads(1)
     cores = sorted(os.sched_getaffinity(0))[: args.cores]
     os.sched_setaffinity(0, cores)  # before MediaPipe starts its threads
     print(f"pinned to core(s) {cores}; load average {os.getloadavg()[0]:.1f}")
 
     footage = _footage()
     for name, frames in footage.items():
+        if args.only and name not in args.only:
+            continue
         size = f"{frames[0].shape[1]}x{frames[0].shape[0]}"
         _print_speed(f"{name} ({size}, {len(frames)} frames)", _time_paths(frames, args.repeat))
     _print_walkers()
-    _print_approach(args.steps, 3)
+    if not args.no_approach:
+        _print_approach(args.steps, 3)
 
 
 if __name__ == "__main__":
