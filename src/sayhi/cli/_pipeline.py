@@ -31,20 +31,27 @@ def _simulation_defaults():
 
 
 def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test: int,
-                 overwrite: bool) -> Path:  # fmt: skip
-    from dataclasses import replace
-
+                 overwrite: bool, variant: str | None = None,
+                 user_opens_share: float | None = None) -> Path:  # fmt: skip
     from sayhi.data import DatasetInfo, write_dataset
-    from sayhi.simulate import Behaviour, SimulationOptions, simulate
+    from sayhi.simulate import SUITE_VERSION, simulate, variant_options
+    from sayhi.simulate import variant as get_variant
 
-    behaviour = Behaviour() if separation is None else replace(Behaviour(), separation=separation)
-    opts = SimulationOptions(n_interactions=n, seed=seed, behaviour=behaviour, n_test=n_test)
-    opts.check()
+    v = get_variant(variant or "default")
+    opts = variant_options(v, seed, n, n_test, separation=separation,
+                           user_opens_share=user_opens_share)  # fmt: skip
     info = DatasetInfo(
-        name=f"simulated-{n}-seed{seed}",
+        name=f"simulated-{n}-seed{seed}" + (f"-{v.name}" if variant else ""),
         description="Simulated single-user museum interactions (sayhi.simulate); not real data.",
         simulated=True,
-        extra={"seed": seed, "separation": behaviour.separation, "n_test": n_test},
+        extra={
+            "seed": seed,
+            "separation": opts.behaviour.separation,
+            "n_test": n_test,
+            "variant": v.name,
+            "suite": SUITE_VERSION,
+            "user_opens_share": opts.user_opens_share,
+        },  # fmt: skip
     )
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=console, transient=True) as bar:  # fmt: skip
@@ -68,7 +75,18 @@ def simulate(
     n_test: int = typer.Option(_SIM.n_test, help="Test interactions, gender balanced (paper: 22)."),
     seed: int = typer.Option(_SIM.seed, help="Random seed: the same seed gives the same dataset."),
     separation: float = typer.Option(
-        None, help="Difficulty: how much users who open differ from those who wait (0..1)."
+        None,
+        help="Difficulty: how much users who open differ from those who wait (0..1); "
+        "overrides the variant's.",
+    ),
+    variant: str = typer.Option(
+        None,
+        help="A named simulator variant of the frozen suite (default, no-cue, weak-cue, "
+        "late-cue, tablet, separation-0.4, separation-0.6, openers-40, openers-75; "
+        "docs/simulator.md).",
+    ),
+    user_opens_share: float = typer.Option(
+        None, help="Share of visitors who open (0..1; default 0.59); overrides the variant's."
     ),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing folder."),
 ) -> None:
@@ -76,13 +94,14 @@ def simulate(
 
     Calibrated to the paper's dataset: 201 interactions, 88 female / 113 male,
     the user opening in 59 %, ~26,700 frames at 10 fps. Every figure computed
-    on it is a figure on simulated data.
+    on it is a figure on simulated data. ``--variant`` picks a named variant
+    of the frozen suite (its knobs; explicit knobs override them).
     """
     from sayhi.errors import DatasetError
 
     if out.exists() and not overwrite:
         raise DatasetError(f"'{out}' already exists; pass --overwrite or choose another --out")
-    path = _simulate_to(out, n, seed, separation, n_test, overwrite)
+    path = _simulate_to(out, n, seed, separation, n_test, overwrite, variant, user_opens_share)
     console.print(f"dataset written to [bold]{path}[/bold]")
 
 

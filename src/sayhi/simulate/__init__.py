@@ -22,8 +22,16 @@ from sayhi.errors import ConfigError
 from sayhi.simulate._body import face_templates
 from sayhi.simulate._render import Camera, render
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
+from sayhi.simulate._variants import (
+    SUITE_VERSION,
+    SUITES,
+    Variant,
+    variant,
+    variant_options,
+)
 
-__all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario"]
+__all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario",
+           "SUITES", "SUITE_VERSION", "Variant", "variant", "variant_options"]  # fmt: skip
 
 
 @dataclass(frozen=True)

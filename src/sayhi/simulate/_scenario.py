@@ -59,6 +59,9 @@ class Behaviour:
     #: Length (s) and jawOpen amplitude of one such movement (uniform ranges).
     cue_s: tuple[float, float] = (0.2, 0.5)
     cue_amp: tuple[float, float] = (0.05, 0.22)
+    #: Show those movements only in the last ``cue_last_s`` seconds before the
+    #: first word (None: from the moment the visitor attends; the default).
+    cue_last_s: float | None = None
     #: Annotator's "close enough" distance, metres (mean, sd across interactions).
     close_m: tuple[float, float] = (2.3, 0.5)
     #: Distance at which a visitor's gaze turns to the robot, drawn independently.
@@ -322,7 +325,7 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
             rng.uniform(0.04, 0.25)
             * np.hanning(length + 2)[1:-1][: len(jaw[start : start + length])]
         )
-    jaw += _mouth_cues(rng, v, b, near * (np.arange(n) < end_close))
+    jaw += _mouth_cues(rng, v, b, near * _cue_span(n, end_close, utter_i, b.cue_last_s))
     if user:
         pre = int(round(v.mouth_pre_s * FPS))
         s0 = max(0, utter_i - pre)
@@ -373,6 +376,15 @@ def _reading(rng, v: Visitor, look: np.ndarray, walking: np.ndarray, dist: np.nd
     standing = (walking == 0) & (dist < 2.0)
     reads = (look > 0) * _markov_gaze(rng, len(look), v.read_share, dwell_s=2.0) * standing
     return _ema(reads, 0.4)
+
+
+def _cue_span(n: int, end_close: int, utter_i: int, last_s: float | None) -> np.ndarray:
+    """1 where the brief mouth movements may come: until the end of the close phase,
+    or only in the last ``last_s`` seconds before the first word."""
+    t = np.arange(n)
+    if last_s is None:
+        return (t < end_close).astype(float)
+    return ((t >= utter_i - round(last_s * FPS)) & (t < utter_i)).astype(float)
 
 
 def _mouth_cues(rng, v: Visitor, b: Behaviour, attending: np.ndarray) -> np.ndarray:
