@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,7 +20,10 @@ def benchmark(
         help="Model folders (either kind); the first is the reference of the paired differences.",
     ),
     seeds: list[int] = typer.Option(
-        [1, 2, 3], "--seed", help="Seeds of the held-out datasets (repeat the option)."
+        [1, 2, 3],
+        "--seed",
+        help="Seeds of the held-out datasets (repeat the option; default: the development "
+        "seeds 1-3; --suite uses each variant's own TEST seeds instead).",
     ),
     n: int = typer.Option(60, help="Interactions per held-out dataset."),
     train: Path = typer.Option(
@@ -39,6 +43,39 @@ def benchmark(
     ),
     n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
     out: Path = typer.Option(None, "--out", "-o", help="Write the comparison as JSON here."),
+    variant: str = typer.Option(
+        None,
+        help="Simulate the held-out datasets with this variant of the frozen suite "
+        "(`sayhi simulate --help`); --separation / --user-opens-share override its knobs.",
+    ),
+    separation: float = typer.Option(None, help="Simulator difficulty (0..1) of the datasets."),
+    user_opens_share: float = typer.Option(None, help="Share of visitors who open (0..1)."),
+    suite: str = typer.Option(
+        None,
+        help="Run every policy kind on every variant of this frozen suite (v1) on the "
+        "variants' TEST seeds: the model folders given (or, without any, every kind trained "
+        "on the default variant's training set) on each variant, every kind with the same "
+        "commit-rule tuning, and a trade-off curve each. Progress on stderr.",
+    ),
+    train_each: bool = typer.Option(
+        False,
+        "--train-each",
+        help="--suite: also train every kind on each variant's own training set (in-domain; "
+        "beside the default-trained models run on it: shift). Full run: about 2 hours on "
+        "2 cores (docs/policy.md).",
+    ),
+    quick: bool = typer.Option(
+        False, "--quick", help="--suite: tiny (few interactions, 1 test seed, small training)."
+    ),
+    only: list[str] = typer.Option(
+        None, "--only", help="--suite: only these variants (repeat the option)."
+    ),
+    scheduler: str = typer.Option(
+        None, help="--suite: Dask scheduler address; the variants run on its workers."
+    ),
+    figure: Path = typer.Option(
+        None, help="--suite: write the trade-off curves here (PNG; default: beside --out)."
+    ),
 ) -> None:
     """Policies side by side with 95 % intervals: over held-out simulated datasets, or k-fold.
 
@@ -53,10 +90,15 @@ def benchmark(
     from sayhi.errors import ConfigError
     from sayhi.evaluate import compare, comparison_rows, kfold_comparison, standard_rules
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
-    from sayhi.simulate import SimulationOptions, simulate
+    from sayhi.simulate import simulate, variant_options
+    from sayhi.simulate import variant as get_variant
     from sayhi.timing import load_policy
 
     models = models or []
+    if suite is not None:
+        return _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figure)
+    if train_each or quick or only or scheduler or figure:
+        raise ConfigError("--train-each, --quick, --only, --scheduler and --figure need --suite")
     if dataset is not None:
         if models:
             raise ConfigError("give either model folders or --dataset (k-fold), not both")
@@ -81,17 +123,84 @@ def benchmark(
             raise ConfigError("model folders must have different names (they label the rows)")
         policies = {m.name: load_policy(m) for m in models}
         train_inters = list(open_dataset(train).interactions("train")) if train else None
-        held = {f"seed {s}": list(simulate(SimulationOptions(n_interactions=n, n_test=1, seed=s)))
+        v = get_variant(variant or "default")
+        held = {f"seed {s}": list(simulate(variant_options(v, s, n, separation=separation,
+                                                           user_opens_share=user_opens_share)))
                 for s in seeds}  # fmt: skip
         result = compare(held, standard_rules(policies, train_inters), models[0].name, n_boot)
-        title = f"Held-out simulated datasets: {len(seeds)} seeds x {n} interactions"
+        result["variant"] = v.name
+        title = (f"Held-out simulated datasets ({v.name} variant): {len(seeds)} seeds x {n} "
+                 "interactions")  # fmt: skip
         note = SIMULATED_NOTE
     cols, rows = comparison_rows(result)
     console.print(Table(title, cols, rows, note + " Value [95 % bootstrap interval]; rates in %, "
                         "times in s; mean over datasets / folds.").rich())  # fmt: skip
+    _write_json(result, out)
+
+
+def _write_json(result: dict, out: Path | None) -> None:
     if out:
         from sayhi._atomic import atomic_write_bytes
 
         out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(out, json.dumps(result, indent=1).encode())
         console.print(f"results written to [bold]{out}[/bold]")
+
+
+def _folder_policies(models: list[Path]) -> dict:
+    """Model folders as scored policies: a window policy with its own commit rule; the
+    paper's pipeline with the default rule (its folder holds none; the curves sweep it)."""
+    from sayhi.evaluate._suite import ScoredPolicy, _PaperScores
+    from sayhi.timing import CommitRule, WindowPolicy, load_policy
+
+    out = {}
+    for m in models:
+        pol = load_policy(m)
+        if isinstance(pol, WindowPolicy):
+            out[m.name] = ScoredPolicy(pol.classifier, pol.rule, {"folder": m.name})
+        else:
+            out[m.name] = ScoredPolicy(_PaperScores(pol), CommitRule(), {
+                "folder": m.name, "commit_rule": "the default (not tuned: the folder has none)"})  # fmt: skip
+    return out
+
+
+def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figure) -> None:
+    import sys
+    from dataclasses import replace
+
+    from rich.console import Console
+
+    from sayhi.errors import ConfigError
+    from sayhi.evaluate._plots import suite_curves_plot
+    from sayhi.evaluate._suite import QUICK, SuiteOptions, run_suite, suite_rows
+    from sayhi.evaluate.tables import SIMULATED_NOTE, Table
+    from sayhi.simulate import SUITES, variant
+    from sayhi.simulate._sources import SOURCES
+
+    if suite not in SUITES:
+        raise ConfigError(f"--suite: unknown suite {suite!r}; known: {', '.join(SUITES)}")
+    for name in only or []:
+        variant(name, suite)
+    opts = replace(QUICK if quick else SuiteOptions(), suite=suite, train_each=train_each,
+                   variants=tuple(only) if only else None,
+                   n_boot=QUICK.n_boot if quick else n_boot)  # fmt: skip
+    given = _folder_policies(models) if models else None
+    err, t0 = Console(stderr=True), time.perf_counter()
+    result = run_suite(opts, lambda m: err.print(f"{time.perf_counter() - t0:7.1f}s {m}"),
+                       scheduler, given)  # fmt: skip
+    cols, rows = suite_rows(result)
+    console.print(Table(f"Suite {suite}{' (quick)' if quick else ''}: TEST seeds of every variant",
+                        cols, rows, SIMULATED_NOTE + " Value [95 % bootstrap interval]; rates in "
+                        "%, times in s; every policy with the same commit-rule tuning on its "
+                        "training set.").rich())  # fmt: skip
+    console.print(Table("Where the simulator's behaviours come from", ["behaviour", "source",
+                        "figures it drives (assumptions)"],
+                        [[s.behaviour, f"{s.kind}: {s.detail}", s.drives] for s in SOURCES]
+                        ).rich())  # fmt: skip
+    _write_json(result, out)
+    figure = figure or (out.with_suffix(".png") if out else None)
+    if figure:
+        figure.parent.mkdir(parents=True, exist_ok=True)
+        suite_curves_plot(result, figure)
+        console.print(f"trade-off curves written to [bold]{figure}[/bold]")
+    sys.stderr.flush()

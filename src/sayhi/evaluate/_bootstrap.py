@@ -242,4 +242,5 @@ def paired_difference(a: RuleRecords, b: RuleRecords, n_boot: int = 1000, seed: 
     _check_same([a, b])
     counts = _counts(a, n_boot, seed)
     ra, rb = _replicates(a, counts), _replicates(b, counts)
-    return {k: _interval(ra[k] - rb[k]) for k in FIGURES}
+    with np.errstate(invalid="ignore"):  # never - never (both missed most greetings): no number
+        return {k: _interval(ra[k] - rb[k]) for k in FIGURES}

@@ -123,3 +123,36 @@ def all_plots(fig_data: dict, timelines: list, folder: Path) -> dict[str, str]:
         out["timelines"] = "timelines.png"
         timeline_plot(timelines, folder / out["timelines"], sim)
     return out
+
+
+def _delay_x(point: dict, never: float) -> float:
+    d = point["median_delay_s"]
+    return never if d == "never" else min(float(d), never)
+
+
+def suite_curves_plot(result: dict, path: Path, never_s: float = 12.0) -> None:
+    """Each policy's trade-off curve (collisions against median delay, one point per
+    commit threshold) per variant; "never" (most greetings missed) at the right edge."""
+    names = list(result["variants"])
+    cols = 3
+    rows = (len(names) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names, strict=False):
+        rec = result["variants"][name]
+        part = rec.get("in_domain") or rec["shift"]
+        for kind, curve in part["curves"].items():
+            xs = [_delay_x(p, never_s) for p in curve]
+            ys = [100 * (p["collision_rate"] or 0.0) for p in curve]
+            ax.plot(xs, ys, marker=".", label=kind)
+        ax.set_title(f"{name} ({'own' if 'in_domain' in rec else 'default'} training)",
+                     fontsize=9)  # fmt: skip
+        ax.set_xlim(-0.5, never_s + 0.5)
+        ax.set_xlabel(f"median robot-opened delay, s ({never_s:.0f} = never)", fontsize=8)
+        ax.set_ylabel("collisions, %", fontsize=8)
+    for ax in list(axes.flat)[len(names) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(f"Suite {result['suite']}: trade-off per commit threshold" + SIM, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

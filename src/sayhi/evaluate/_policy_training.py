@@ -46,6 +46,7 @@ __all__ = [
     "out_of_fold_scores",
     "rule_figures",
     "train_policy",
+    "tune_and_fit",
     "tune_commit_rule",
 ]
 
@@ -133,24 +134,69 @@ def grouped_folds(interactions: Sequence, k: int, seed: int = 0) -> list[np.ndar
     return [order[i::k] for i in range(k)]
 
 
+def _window_fit(options: PolicyOptions) -> Callable:
+    return lambda inters: fit_window_classifier(inters, options.window)
+
+
 def out_of_fold_scores(interactions: Sequence, options: PolicyOptions = PolicyOptions(),
-                       progress: Callable[[str], None] = print) -> list[np.ndarray]:  # fmt: skip
-    """Scores (N_k, 3) of every interaction from a classifier fitted on the other folds."""
+                       progress: Callable[[str], None] = print,
+                       fit: Callable | None = None) -> list[np.ndarray]:  # fmt: skip
+    """Scores (N_k, 3) of every interaction from a classifier fitted on the other folds.
+
+    ``fit(interactions)`` returns a fitted model with ``scores(features)``;
+    by default the window classifier of ``options``.
+    """
+    fit = fit or _window_fit(options)
     interactions = list(interactions)
     oof: list = [None] * len(interactions)
     for k, held in enumerate(grouped_folds(interactions, options.folds, options.window.seed)):
-        progress(f"window classifier, fold {k + 1} of {options.folds} (for the commit rule)")
+        progress(f"classifier, fold {k + 1} of {options.folds} (for the commit rule)")
         held_set = set(held.tolist())
-        fit_on = [i for j, i in enumerate(interactions) if j not in held_set]
-        model = fit_window_classifier(fit_on, options.window)
+        model = fit([i for j, i in enumerate(interactions) if j not in held_set])
         for j in held:
             oof[j] = model.scores(interactions[j].features)
     return oof
 
 
+def tune_and_fit(interactions: Sequence, fit: Callable, options: PolicyOptions = PolicyOptions(),
+                 progress: Callable[[str], None] = print) -> tuple[object, CommitRule, dict]:  # fmt: skip
+    """Tune a commit rule on out-of-fold scores of ``fit``'s models, then fit on all.
+
+    The one tuning every policy kind gets (sayhi's policy, the shortcut
+    baselines, the paper's pipeline in ``sayhi benchmark --suite``): the
+    same folds, grid and objective. Returns ``(model, rule, record)``.
+
+    Raises
+    ------
+    ConfigError
+        If the options cannot train (checked before any training), or there
+        are fewer interactions than folds.
+    """
+    options.check()
+    interactions = list(interactions)
+    if len(interactions) < options.folds:
+        raise ConfigError(f"policy: {len(interactions)} training interactions for "
+                          f"{options.folds} folds")  # fmt: skip
+    t0 = time.perf_counter()
+    oof = out_of_fold_scores(interactions, options, progress, fit)
+    rule, tuned = tune_commit_rule(interactions, oof, options)
+    t_tune = time.perf_counter() - t0
+    progress(f"classifier on all {len(interactions)} training interactions")
+    t0 = time.perf_counter()
+    model = fit(interactions)
+    record = {
+        "n_interactions": len(interactions),
+        "n_frames": int(sum(len(i) for i in interactions)), "folds": options.folds,
+        "commit_rule_tuning": tuned,
+        "seconds": {"folds_and_tuning": round(t_tune, 1),
+                    "final_fit": round(time.perf_counter() - t0, 1)},
+    }  # fmt: skip
+    return model, rule, record
+
+
 def train_policy(interactions: Sequence, options: PolicyOptions = PolicyOptions(),
                  progress: Callable[[str], None] = print) -> tuple[WindowPolicy, dict]:  # fmt: skip
-    """Train the window policy on training interactions only.
+    """Train the window policy on training interactions only (:func:`tune_and_fit`).
 
     Returns
     -------
@@ -165,23 +211,5 @@ def train_policy(interactions: Sequence, options: PolicyOptions = PolicyOptions(
         If the options cannot train (checked before any training), or there
         are fewer interactions than folds.
     """
-    options.check()
-    interactions = list(interactions)
-    if len(interactions) < options.folds:
-        raise ConfigError(f"policy: {len(interactions)} training interactions for "
-                          f"{options.folds} folds")  # fmt: skip
-    t0 = time.perf_counter()
-    oof = out_of_fold_scores(interactions, options, progress)
-    rule, tuned = tune_commit_rule(interactions, oof, options)
-    t_tune = time.perf_counter() - t0
-    progress(f"window classifier on all {len(interactions)} training interactions")
-    t0 = time.perf_counter()
-    model = fit_window_classifier(interactions, options.window)
-    record = {
-        "policy": "window", "n_interactions": len(interactions),
-        "n_frames": int(sum(len(i) for i in interactions)), "folds": options.folds,
-        "commit_rule_tuning": tuned,
-        "seconds": {"folds_and_tuning": round(t_tune, 1),
-                    "final_fit": round(time.perf_counter() - t0, 1)},
-    }  # fmt: skip
-    return WindowPolicy(model, rule), record
+    model, rule, record = tune_and_fit(interactions, _window_fit(options), options, progress)
+    return WindowPolicy(model, rule), {"policy": "window", **record}

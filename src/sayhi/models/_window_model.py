@@ -62,6 +62,8 @@ class WindowOptions:
     frame_step: int = 2
     threads: int = 1
     seed: int = 0
+    #: Histogram bins per feature of the boosting (fewer: a faster fit, for quick runs).
+    max_bins: int = 255
 
     def check(self) -> None:
         """Raise ConfigError for settings that cannot train."""
@@ -76,6 +78,8 @@ class WindowOptions:
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"window classifier: {name} must be at least 1, "
                                   f"got {getattr(self, name)}")  # fmt: skip
+        if not 2 <= self.max_bins <= 255:
+            raise ConfigError(f"window classifier: max_bins must be in [2, 255], got {self.max_bins}")
         if self.max_leaf_nodes < 2:
             raise ConfigError(f"window classifier: max_leaf_nodes must be at least 2, "
                               f"got {self.max_leaf_nodes}")  # fmt: skip
@@ -170,6 +174,7 @@ def _boosting(options: WindowOptions):
         max_iter=options.max_iter, learning_rate=options.learning_rate,
         max_depth=options.max_depth, max_leaf_nodes=options.max_leaf_nodes,
         l2_regularization=options.l2, class_weight="balanced", early_stopping=False,
+        max_bins=options.max_bins,
         random_state=options.seed,
     )  # fmt: skip
 
