@@ -72,3 +72,15 @@ def test_simulate_cli_takes_a_variant_and_refuses_an_unknown_one(tmp_path, capsy
     err = capsys.readouterr().err
     assert "unknown variant 'nope'" in err and "Traceback" not in err
     assert not (tmp_path / "e").exists()
+
+
+def test_docs_hold_the_suite_and_sources_tables_as_in_code():
+    from pathlib import Path
+
+    from sayhi.simulate._sources import SOURCES, sources_markdown
+    from sayhi.simulate._variants import variants_markdown
+
+    doc = (Path(__file__).parents[2] / "docs" / "simulator.md").read_text()
+    assert variants_markdown() in doc and sources_markdown() in doc
+    assert {s.kind for s in SOURCES} == {"paper", "measured", "assumption"}
+    assert all(s.drives for s in SOURCES if s.kind == "assumption")  # listed beside their figures

@@ -79,7 +79,9 @@ class WindowOptions:
                 raise ConfigError(f"window classifier: {name} must be at least 1, "
                                   f"got {getattr(self, name)}")  # fmt: skip
         if not 2 <= self.max_bins <= 255:
-            raise ConfigError(f"window classifier: max_bins must be in [2, 255], got {self.max_bins}")
+            raise ConfigError(
+                f"window classifier: max_bins must be in [2, 255], got {self.max_bins}"
+            )
         if self.max_leaf_nodes < 2:
             raise ConfigError(f"window classifier: max_leaf_nodes must be at least 2, "
                               f"got {self.max_leaf_nodes}")  # fmt: skip

@@ -109,3 +109,21 @@ def variant_options(v: Variant, seed: int, n: int, n_test: int = 1, **overrides)
                              user_opens_share=share, behaviour=behaviour)  # fmt: skip
     opts.check()
     return opts
+
+
+def _knobs(v: Variant) -> str:
+    knobs = [f"{k}={x}" for k, x in v.behaviour.items()]
+    if v.user_opens_share != Variant("", "").user_opens_share:
+        knobs.append(f"user_opens_share={v.user_opens_share}")
+    return ", ".join(knobs) or "–"
+
+
+def variants_markdown(suite: str = SUITE_VERSION) -> str:
+    """The suite's table as Markdown (docs/simulator.md holds it verbatim)."""
+    rows = ["| variant | what changes | knobs | training seed (interactions) | development seeds "
+            "| TEST seeds (× interactions) |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for v in SUITES[suite].values():
+        rows.append(f"| {v.name} | {v.description} | {_knobs(v)} | {v.train_seeds[0]} "
+                    f"({v.n_train}) | {', '.join(map(str, v.dev_seeds))} | "
+                    f"{', '.join(map(str, v.test_seeds))} (× {v.n_per_test_seed}) |")  # fmt: skip
+    return "\n".join(rows)
