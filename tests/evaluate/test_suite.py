@@ -100,3 +100,16 @@ def test_suite_refuses_bad_options_in_one_line(args, says, capsys):
     assert main(["benchmark", *args]) == 2
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err
+
+
+def test_single_threaded_holds_blas_and_torch_to_one_thread_and_restores_them():
+    import torch
+    from threadpoolctl import threadpool_info
+
+    from sayhi.evaluate._threads import single_threaded
+
+    before = torch.get_num_threads()
+    with single_threaded():
+        assert torch.get_num_threads() == 1
+        assert all(p["num_threads"] == 1 for p in threadpool_info())
+    assert torch.get_num_threads() == before

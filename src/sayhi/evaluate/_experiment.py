@@ -21,6 +21,7 @@ from sayhi.evaluate._compare import compare, standard_rules
 from sayhi.evaluate._events import interaction_events, summarise_events
 from sayhi.evaluate._metrics import confusion, report_from_confusion
 from sayhi.evaluate._policy_training import PolicyOptions, train_policy
+from sayhi.evaluate._threads import single_threaded
 from sayhi.models import (
     ActionScorer,
     ModelBundle,
@@ -155,7 +156,13 @@ def evaluate_actions(actions: dict, test) -> dict:
 def run_experiment(
     ds: Dataset, preset: Preset, progress: Callable[[str], None] = print, seed: int = 0
 ) -> ExperimentResult:
-    """Train and evaluate everything on ``ds`` (its train and test splits)."""
+    """Train and evaluate everything on ``ds`` (its train and test splits), on one thread
+    (:func:`~sayhi.evaluate._threads.single_threaded`: the same figures on every run)."""
+    with single_threaded():
+        return _run_experiment(ds, preset, progress, seed)
+
+
+def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> ExperimentResult:
     res = ExperimentResult(preset=preset, simulated=bool(ds.info.simulated))
     fig = res.figures
     fig["preset"] = {"name": preset.name, "deviations": preset.deviations()}
@@ -322,7 +329,14 @@ def compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset,
     baselines) on the test split and on freshly simulated held-out datasets
     (``preset.holdout_seeds`` x ``preset.holdout_n``), figures with 95 %
     bootstrap intervals, paired differences against the paper's pipeline.
+    On one thread, as :func:`run_experiment`.
     """
+    with single_threaded():
+        _compare_policies(res, ds, preset, progress, seed)
+
+
+def _compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset, progress,
+                      seed: int) -> None:  # fmt: skip
     from sayhi.simulate import SimulationOptions, simulate
 
     train = list(ds.interactions("train"))

@@ -24,6 +24,7 @@ import numpy as np
 
 from sayhi.evaluate._compare import compare
 from sayhi.evaluate._options import PolicyOptions
+from sayhi.evaluate._threads import single_threaded
 from sayhi.evaluate._tradeoff import THRESHOLDS, tradeoff_curve
 from sayhi.models import WindowOptions
 from sayhi.models._options import TrainOptions
@@ -196,28 +197,9 @@ def score_variant(policies: dict[str, ScoredPolicy], test: dict[str, list],
     return {"comparison": compare(test, rules, reference, options.n_boot), "curves": curves}
 
 
-def _one_thread():
-    """Hold BLAS / OpenMP and torch to one thread (the same figures on every run)."""
-    import contextlib
-
-    from threadpoolctl import threadpool_limits
-
-    stack = contextlib.ExitStack()
-    stack.enter_context(threadpool_limits(1))
-    try:
-        import torch
-
-        before = torch.get_num_threads()
-        torch.set_num_threads(1)
-        stack.callback(torch.set_num_threads, before)
-    except ImportError:
-        pass
-    return stack
-
-
 def _variant_job(v, options: SuiteOptions, shift: dict | None, progress=lambda m: None) -> dict:
     """Train (where asked) and score one variant: its JSON record and the trained kinds."""
-    with _one_thread():
+    with single_threaded():
         train, test = variant_data(v, options)
         own = train_kinds(train, options, progress) if shift is None or options.train_each else None
         out = {"knobs": {"behaviour": v.behaviour, "user_opens_share": v.user_opens_share},
@@ -275,7 +257,7 @@ def _given_plus_shortcuts(default, options: SuiteOptions, given: dict, progress)
     shortcuts = tuple(k for k in options.kinds if k in SHORTCUTS)
     if not shortcuts:
         return dict(given)
-    with _one_thread():
+    with single_threaded():
         train, _ = variant_data(default, options)
         return {**given, **train_kinds(train, replace(options, kinds=shortcuts), progress)}
 
