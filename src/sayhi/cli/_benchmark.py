@@ -61,8 +61,8 @@ def benchmark(
         False,
         "--train-each",
         help="--suite: also train every kind on each variant's own training set (in-domain; "
-        "beside the default-trained models run on it: shift). Full run: about 2 hours on "
-        "2 cores (docs/policy.md).",
+        "beside the default-trained models run on it: shift); the time it takes: "
+        "docs/policy.md.",
     ),
     quick: bool = typer.Option(
         False, "--quick", help="--suite: tiny (few interactions, 1 test seed, small training)."
@@ -77,7 +77,8 @@ def benchmark(
         None, help="--suite: write the trade-off curves here (PNG; default: beside --out)."
     ),
 ) -> None:
-    """Policies side by side with 95 % intervals: over held-out simulated datasets, or k-fold.
+    """Policies side by side with 95 % intervals: over held-out simulated datasets, k-fold,
+    or every policy kind on every variant of a frozen simulator suite (``--suite v1``).
 
     With model folders: every figure is the mean over freshly simulated
     datasets (``--seed`` x ``--n``) of the figure on each, with a bootstrap
@@ -86,13 +87,9 @@ def benchmark(
     With ``--dataset``: grouped k-fold over that dataset instead (the paper's
     pipeline is not refitted per fold: its BlockRNN takes minutes a fit).
     """
-    from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
-    from sayhi.evaluate import compare, comparison_rows, kfold_comparison, standard_rules
-    from sayhi.evaluate.tables import SIMULATED_NOTE, Table
-    from sayhi.simulate import simulate, variant_options
-    from sayhi.simulate import variant as get_variant
-    from sayhi.timing import load_policy
+    from sayhi.evaluate import comparison_rows
+    from sayhi.evaluate.tables import Table
 
     models = models or []
     if suite is not None:
@@ -102,40 +99,58 @@ def benchmark(
     if dataset is not None:
         if models:
             raise ConfigError("give either model folders or --dataset (k-fold), not both")
-        if folds < 2:
-            raise ConfigError(f"--folds must be at least 2, got {folds}")
-        ds = open_dataset(dataset)
-        inters = list(ds.interactions(None))
-        if len(inters) < folds:
-            raise ConfigError(
-                f"dataset '{dataset}' has {len(inters)} interactions for {folds} folds"
-            )
-        opts = replace(_P, window=replace(_P.window, max_iter=max_iter))
-        result = kfold_comparison(inters, folds, opts, n_boot=n_boot, progress=console.print)
-        title = f"Grouped {folds}-fold over {dataset} ({len(inters)} interactions)"
-        note = SIMULATED_NOTE if ds.info.simulated else ""
+        result, title, note = _kfold(dataset, folds, max_iter, n_boot)
     else:
-        if not models:
-            raise ConfigError("give model folders to compare, or --dataset for k-fold")
-        if n < 2:
-            raise ConfigError(f"--n must be at least 2 interactions, got {n}")
-        if len(set(m.name for m in models)) != len(models):
-            raise ConfigError("model folders must have different names (they label the rows)")
-        policies = {m.name: load_policy(m) for m in models}
-        train_inters = list(open_dataset(train).interactions("train")) if train else None
-        v = get_variant(variant or "default")
-        held = {f"seed {s}": list(simulate(variant_options(v, s, n, separation=separation,
-                                                           user_opens_share=user_opens_share)))
-                for s in seeds}  # fmt: skip
-        result = compare(held, standard_rules(policies, train_inters), models[0].name, n_boot)
-        result["variant"] = v.name
-        title = (f"Held-out simulated datasets ({v.name} variant): {len(seeds)} seeds x {n} "
-                 "interactions")  # fmt: skip
-        note = SIMULATED_NOTE
+        knobs = {"separation": separation, "user_opens_share": user_opens_share}
+        result, title, note = _held_out(models, seeds, n, train, variant, knobs, n_boot)
     cols, rows = comparison_rows(result)
     console.print(Table(title, cols, rows, note + " Value [95 % bootstrap interval]; rates in %, "
                         "times in s; mean over datasets / folds.").rich())  # fmt: skip
     _write_json(result, out)
+
+
+def _kfold(dataset: Path, folds: int, max_iter: int, n_boot: int) -> tuple[dict, str, str]:
+    from sayhi.data import open_dataset
+    from sayhi.errors import ConfigError
+    from sayhi.evaluate import kfold_comparison
+    from sayhi.evaluate.tables import SIMULATED_NOTE
+
+    if folds < 2:
+        raise ConfigError(f"--folds must be at least 2, got {folds}")
+    ds = open_dataset(dataset)
+    inters = list(ds.interactions(None))
+    if len(inters) < folds:
+        raise ConfigError(f"dataset '{dataset}' has {len(inters)} interactions for {folds} folds")
+    opts = replace(_P, window=replace(_P.window, max_iter=max_iter))
+    result = kfold_comparison(inters, folds, opts, n_boot=n_boot, progress=console.print)
+    title = f"Grouped {folds}-fold over {dataset} ({len(inters)} interactions)"
+    return result, title, SIMULATED_NOTE if ds.info.simulated else ""
+
+
+def _held_out(models: list[Path], seeds, n: int, train: Path | None, variant: str | None,
+              knobs: dict, n_boot: int) -> tuple[dict, str, str]:  # fmt: skip
+    from sayhi.data import open_dataset
+    from sayhi.errors import ConfigError
+    from sayhi.evaluate import compare, standard_rules
+    from sayhi.evaluate.tables import SIMULATED_NOTE
+    from sayhi.simulate import simulate, variant_options
+    from sayhi.simulate import variant as get_variant
+    from sayhi.timing import load_policy
+
+    if not models:
+        raise ConfigError("give model folders to compare, or --dataset for k-fold")
+    if n < 2:
+        raise ConfigError(f"--n must be at least 2 interactions, got {n}")
+    if len(set(m.name for m in models)) != len(models):
+        raise ConfigError("model folders must have different names (they label the rows)")
+    v = get_variant(variant or "default")
+    policies = {m.name: load_policy(m) for m in models}
+    train_inters = list(open_dataset(train).interactions("train")) if train else None
+    held = {f"seed {s}": list(simulate(variant_options(v, s, n, **knobs))) for s in seeds}
+    result = compare(held, standard_rules(policies, train_inters), models[0].name, n_boot)
+    result["variant"] = v.name
+    title = f"Held-out simulated datasets ({v.name} variant): {len(seeds)} seeds x {n} interactions"
+    return result, title, SIMULATED_NOTE
 
 
 def _write_json(result: dict, out: Path | None) -> None:
