@@ -113,3 +113,16 @@ def test_single_threaded_holds_blas_and_torch_to_one_thread_and_restores_them():
         assert torch.get_num_threads() == 1
         assert all(p["num_threads"] == 1 for p in threadpool_info())
     assert torch.get_num_threads() == before
+
+
+@pytest.mark.slow
+def test_variants_on_a_dask_scheduler_give_the_same_json_as_here():
+    distributed = pytest.importorskip("distributed")
+    opts = replace(QUICK, variants=("default", "no-cue"), kinds=SHORT)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        lines = []
+        there = run_suite(opts, lines.append, scheduler=cluster.scheduler_address)
+    here = run_suite(opts, lambda m: None)
+    assert json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)
+    assert any("[2/2] variant no-cue done" in m and "left" in m for m in lines)
