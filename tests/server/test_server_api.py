@@ -98,7 +98,7 @@ def test_scripted_visitor_end_to_end(make_client, ollama, db_url):
     assert (got["utterances"], got["events"]) == (7, 1)
 
     erased = client.post("/admin/erase", json={"session_id": sid}, headers=ADMIN)
-    assert erased.json()["deleted"] == {"sessions": 1, "utterances": 7, "events": 1, "consents": 1}
+    assert erased.json()["deleted"] == {"sessions": 1, "utterances": 7, "events": 1, "consents": 1, "media_files": 0}
     assert client.get(f"/sessions/{sid}", headers=ADMIN).status_code == 404
     for model in (Session, Utterance, Event, Consent):
         assert _count(db_url, model) == 0
@@ -280,7 +280,7 @@ def test_keys_are_separate_and_required(client):
 def test_readiness_and_version(client):
     ready = client.get("/ready").json()
     assert ready["ready"] is True and ready["knowledge_base"] == "Deutsches Museum Bonn (starter)"
-    assert client.get("/version").json()["schema_revision"] == "0002"
+    assert client.get("/version").json()["schema_revision"] == "0003"
 
 
 def test_reload_keeps_the_old_knowledge_base_when_the_new_file_is_broken(make_client, tmp_path):
@@ -334,7 +334,7 @@ def test_purge_removes_what_is_older_than_the_retention(make_client, db_url):
         client.post(f"/sessions/{sid}/events", json={"type": "presence"}, headers=ROBOT)
     _age(db_url, old, 31)
     r = client.post("/admin/purge", json={}, headers=ADMIN).json()["deleted"]
-    assert r == {"sessions": 1, "utterances": 2, "events": 1, "consents": 1}
+    assert r == {"sessions": 1, "utterances": 2, "events": 1, "consents": 1, "media_files": 0}
     assert client.get(f"/sessions/{old}", headers=ADMIN).status_code == 404
     assert client.get(f"/sessions/{new}", headers=ADMIN).json()["utterances"] == 2
     audit = client.get("/admin/audit", headers=ADMIN).json()[0]
@@ -366,7 +366,7 @@ def test_erase_by_time_window_removes_every_row_about_it(client, db_url):
     _age(db_url, far, 2)
     around = dt.datetime.now(dt.UTC).isoformat()
     r = client.post("/admin/erase", json={"around": around, "minutes": 10}, headers=ADMIN)
-    assert r.json()["deleted"] == {"sessions": 1, "utterances": 2, "events": 0, "consents": 1}
+    assert r.json()["deleted"] == {"sessions": 1, "utterances": 2, "events": 0, "consents": 1, "media_files": 0}
     assert client.get(f"/sessions/{near}", headers=ADMIN).status_code == 404
     assert client.get(f"/sessions/{far}", headers=ADMIN).status_code == 200
     bad = client.post("/admin/erase", json={"start": around}, headers=ADMIN)

@@ -329,7 +329,7 @@ def test_erasure_leaves_only_counts_in_the_audit_log_and_no_bytes_on_disk(client
     audit = client.get("/admin/audit", headers=ADMIN).json()
     assert [a["action"] for a in audit] == ["erase", "erase"]
     assert audit[0]["detail"] == {
-        "deleted": {"sessions": 1, "utterances": 0, "events": 0, "consents": 1}
+        "deleted": {"sessions": 1, "utterances": 0, "events": 0, "consents": 1, "media_files": 0}
     }
     assert set(audit[1]["detail"]) == {"deleted"}
     assert sid not in str(audit) and other not in str(audit)

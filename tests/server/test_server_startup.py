@@ -23,8 +23,8 @@ def _free_port() -> int:
 
 def test_migrations_create_exactly_the_tables_of_the_models(db_url):
     engine = create_db_engine(db_url)
-    assert migrate(engine) == "0002"
-    assert migrate(engine) == "0002"  # idempotent
+    assert migrate(engine) == "0003"
+    assert migrate(engine) == "0003"  # idempotent
     with engine.connect() as conn:
         assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
     engine.dispose()

@@ -24,19 +24,24 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError, SQLAlchemyError
 
 import sayhi
+from sayhi.errors import ConfigError
 from sayhi.server import _logsafe
 from sayhi.server._api_admin import router as admin_router
 from sayhi.server._api_events import router as events_router
 from sayhi.server._api_maintenance import router as maintenance_router
+from sayhi.server._api_media import router as media_router
 from sayhi.server._api_presence import router as presence_router
 from sayhi.server._api_sessions import router as sessions_router
+from sayhi.server._api_station import router as station_router
 from sayhi.server._api_utterances import router as utterances_router
 from sayhi.server._config import ServerConfig
 from sayhi.server._db import create_db_engine, migrate
 from sayhi.server._edge import RequestGuard, internal_error
 from sayhi.server._llm import OllamaClient
 from sayhi.server._manager import DialogueManager, LLMBusy, shipped_knowledge_base
+from sayhi.server._media import MediaRefused, is_media_upload
 from sayhi.server._service import ConflictError, NotFoundError, Service
+from sayhi.server._tablet import router as tablet_router
 from sayhi.server._view import ViewedService, attach_view
 
 __all__ = ["ROUTERS", "create_app"]
@@ -53,7 +58,10 @@ ROUTERS = (
     sessions_router,
     utterances_router,
     events_router,
+    media_router,
+    station_router,
     admin_router,
+    tablet_router,
 )
 
 
@@ -95,6 +103,11 @@ def create_app(config: ServerConfig) -> FastAPI:
         engine.dispose()
         raise
     service = ViewedService(engine, config, dialogue)  # a Service that also feeds /view
+    try:
+        service.media.prepare()
+    except OSError as exc:
+        engine.dispose()
+        raise ConfigError(f"cannot use media folder '{service.media.root}': {exc}") from exc
     app = FastAPI(
         title="sayhi back-end",
         version=sayhi.__version__,
@@ -112,6 +125,7 @@ def create_app(config: ServerConfig) -> FastAPI:
         max_bytes=config.max_body_bytes,
         max_depth=config.max_json_depth,
         timeout_s=config.body_timeout_s,
+        streamed=is_media_upload,  # recordings: streamed to disk by their route
     )
     _add_error_handlers(app)
     for router in ROUTERS:
@@ -143,6 +157,15 @@ def _add_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ConflictError)
     async def _conflict(_request: Request, exc: ConflictError):
         return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(MediaRefused)
+    async def _media_refused(_request: Request, exc: MediaRefused):
+        # 408 and 413 leave unread bytes on the connection: close it.
+        headers = {"Connection": "close"} if exc.status in (408, 413) else None
+        detail = str(exc)
+        if exc.status == 422:  # the documented shape of a 422
+            detail = [{"loc": ["path", "name"], "msg": detail, "type": "media_refused"}]
+        return JSONResponse({"detail": detail}, status_code=exc.status, headers=headers)
 
     @app.exception_handler(LLMBusy)
     async def _busy(_request: Request, exc: LLMBusy):

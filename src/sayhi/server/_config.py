@@ -86,6 +86,12 @@ class ServerConfig:
         by the HTTP protocol ``sayhi serve`` gives uvicorn
         (:func:`sayhi.server._header_timeout.header_timeout_protocol`), not by
         the app.
+    media_dir : Path or None
+        Where the station's recordings of sessions are stored (one folder per
+        session); None: ``media`` beside an SQLite database file, else
+        ``media`` in the default data folder.
+    media_max_bytes : int
+        Largest accepted recording (413 beyond); uploads are streamed to disk.
     """
 
     database_url: str
@@ -111,6 +117,8 @@ class ServerConfig:
     body_timeout_s: float = 10.0
     header_timeout_s: float = 10.0
     viewer_key: str | None = field(default=None, repr=False)
+    media_dir: Path | None = None
+    media_max_bytes: int = 500 * 1024 * 1024
 
     def __post_init__(self):
         keys = self.api_keys()
@@ -137,6 +145,7 @@ class ServerConfig:
             "max_json_depth": self.max_json_depth >= 2,
             "body_timeout_s": self.body_timeout_s > 0,
             "header_timeout_s": self.header_timeout_s > 0,
+            "media_max_bytes": self.media_max_bytes >= 1,
         }
         for name, ok in checks.items():
             if not ok:
@@ -157,6 +166,21 @@ class ServerConfig:
         if self.viewer_key:
             keys["viewer"] = self.viewer_key
         return keys
+
+    def media_folder(self) -> Path:
+        """Where recordings go: ``media_dir``, or ``media`` in the server's data folder.
+
+        The data folder is the SQLite database's folder, or
+        :func:`default_data_dir` for PostgreSQL.
+        """
+        if self.media_dir is not None:
+            return Path(self.media_dir)
+        prefix = "sqlite:///"
+        if self.database_url.startswith(prefix) and ":memory:" not in self.database_url:
+            return (
+                Path(self.database_url[len(prefix) :].split("?")[0]).expanduser().parent / "media"
+            )
+        return default_data_dir() / "media"
 
     @classmethod
     def default(cls, name: str):

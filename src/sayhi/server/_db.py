@@ -22,6 +22,8 @@ from pathlib import Path
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
+    Boolean,
     DateTime,
     Float,
     ForeignKey,
@@ -47,7 +49,10 @@ __all__ = [
     "Consent",
     "Counter",
     "Event",
+    "MediaFile",
     "Session",
+    "StationRecording",
+    "TabletToken",
     "Utterance",
     "as_utc",
     "create_db_engine",
@@ -108,6 +113,9 @@ class Session(Base):
     condition: Mapped[str | None] = mapped_column(String(16), nullable=True)
     experiment_seed: Mapped[int | None] = mapped_column(Integer, nullable=True)
     assignment_index: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    # The station's recording setting when the session started (None: off, before 0003).
+    record_video: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    record_audio: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
 
 
 class Utterance(Base):
@@ -165,6 +173,41 @@ class Counter(Base):
     __tablename__ = "counters"
     name: Mapped[str] = mapped_column(String(64), primary_key=True)
     value: Mapped[int] = mapped_column(Integer)
+
+
+class StationRecording(Base):
+    """What a station may record (video, audio); a station never set records nothing."""
+
+    __tablename__ = "station_recording"
+    station_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    video: Mapped[bool] = mapped_column(Boolean)
+    audio: Mapped[bool] = mapped_column(Boolean)
+    changed_at: Mapped[dt.datetime] = mapped_column(_TS)
+
+
+class MediaFile(Base):
+    """A recording of a session stored on disk (``MEDIA_DIR/<session id>/<name>``)."""
+
+    __tablename__ = "media_files"
+    __table_args__ = (UniqueConstraint("session_id", "name", name="uq_media_files_session_name"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    session_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("sessions.id", ondelete="CASCADE"), index=True
+    )
+    name: Mapped[str] = mapped_column(String(48))
+    content_type: Mapped[str] = mapped_column(String(32))
+    bytes: Mapped[int] = mapped_column(BigInteger)
+    sha256: Mapped[str] = mapped_column(String(64))
+    stored_at: Mapped[dt.datetime] = mapped_column(_TS)
+
+
+class TabletToken(Base):
+    """The visitor tablet's token of a station, kept only as its SHA-256."""
+
+    __tablename__ = "tablet_tokens"
+    station_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    token_sha256: Mapped[str] = mapped_column(String(64), index=True)
+    created_at: Mapped[dt.datetime] = mapped_column(_TS)
 
 
 class AuditEntry(Base):

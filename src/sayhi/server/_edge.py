@@ -74,17 +74,24 @@ class RequestGuard:
         Deepest JSON nesting (422 beyond, in FastAPI's validation-error shape).
     timeout_s : float
         Time for the whole body to arrive (408 beyond, connection closed).
+    streamed : callable, optional
+        ``streamed(method, path)``: true for a request whose route reads its
+        own body as a stream, within its own limits (a recording upload);
+        its body passes unread.
     """
 
-    def __init__(self, app, max_bytes: int, max_depth: int, timeout_s: float):
+    def __init__(self, app, max_bytes: int, max_depth: int, timeout_s: float, streamed=None):
         self.app = app
         self.max_bytes = max_bytes
         self.max_depth = max_depth
         self.timeout_s = timeout_s
+        self.streamed = streamed
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        if self.streamed is not None and self.streamed(scope["method"], scope["path"]):
+            return await self._answer(scope, receive, receive, send)
         try:
             body = await self._body(scope, receive)
             if body is None:
@@ -96,7 +103,7 @@ class RequestGuard:
                 {"detail": refused.detail}, status_code=refused.code, headers=headers
             )
             return await response(scope, receive, send)
-        sent = answering = False
+        sent = False
 
         async def replay():
             nonlocal sent
@@ -105,13 +112,19 @@ class RequestGuard:
             sent = True
             return {"type": "http.request", "body": body, "more_body": False}
 
+        return await self._answer(scope, replay, receive, send)
+
+    async def _answer(self, scope, app_receive, receive, send):
+        # The app answers; an exception before its answer began becomes a 500 here.
+        answering = False
+
         async def watched(message):
             nonlocal answering
             answering = answering or message["type"] == "http.response.start"
             await send(message)
 
         try:
-            return await self.app(scope, replay, watched)
+            return await self.app(scope, app_receive, watched)
         except Exception as exc:
             if answering:  # too late for a 500: the answer has begun
                 log.error("error after the answer began", exc_info=exc)

@@ -34,11 +34,16 @@ __all__ = [
     "EraseIn",
     "EventIn",
     "EventOut",
+    "MediaOut",
     "PresenceIn",
     "PresenceOut",
     "PurgeIn",
+    "RecordingIn",
+    "RecordingOut",
     "SessionIn",
     "SessionOut",
+    "StationRecordingOut",
+    "TabletTokenOut",
     "UtteranceIn",
     "UtteranceOut",
     "UtterancePosted",
@@ -327,3 +332,43 @@ class EraseIn(_In):
         if self.start is not None:
             return self.start, self.end
         return None
+
+
+# --- the paper's station: recording, recordings, the visitor's tablet -----------------
+
+
+class RecordingIn(_In):
+    """What a station may record from its next session on."""
+
+    station_id: StationId
+    video: StrictBool
+    audio: StrictBool
+
+
+class RecordingOut(_Out):
+    station_id: str
+    video: bool
+    audio: bool
+    changed_at: UtcTime
+
+
+class StationRecordingOut(_Out):
+    """What the station records in a session starting now."""
+
+    video: bool
+    audio: bool
+
+
+class MediaOut(_Out):
+    """A stored recording of a session."""
+
+    name: str
+    bytes: int
+    sha256: str
+    content_type: str
+
+
+class TabletTokenOut(BaseModel):
+    """A station's new tablet token (shown once; the server keeps only its SHA-256)."""
+
+    token: str

@@ -28,7 +28,6 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session as OrmSession
 from sqlalchemy.orm import sessionmaker
 
-from sayhi.errors import SayhiError
 from sayhi.server._config import ServerConfig
 from sayhi.server._db import (
     READ_ONLY,
@@ -43,18 +42,13 @@ from sayhi.server._db import (
     utcnow,
 )
 from sayhi.server._dialogue import Turn
+from sayhi.server._errors import ConflictError, NotFoundError
 from sayhi.server._experiment import assign_condition
 from sayhi.server._manager import Answer, DialogueManager
+from sayhi.server._media import MediaStore
+from sayhi.server._station import StationOps, recording_setting
 
 __all__ = ["ConflictError", "NotFoundError", "Page", "Service"]
-
-
-class NotFoundError(SayhiError, LookupError):
-    """The session (or other object) does not exist."""
-
-
-class ConflictError(SayhiError, ValueError):
-    """The request contradicts the current state (ended session, no consent...)."""
 
 
 @dataclass(frozen=True)
@@ -81,8 +75,11 @@ class _Stored:
     history: list[Turn] | None = None  # None: nothing more to do
 
 
-class Service:
+class Service(StationOps):
     """Sessions, consent, utterances, events and maintenance over one database.
+
+    The station's recording settings, recordings and tablet come from
+    :class:`StationOps`; the recordings' files are in ``self.media``.
 
     Parameters
     ----------
@@ -96,6 +93,7 @@ class Service:
         self.engine = engine
         self.config = config
         self.dialogue = dialogue
+        self.media = MediaStore(config.media_folder())
         self._writer = sessionmaker(engine, expire_on_commit=False)
         self._reader = sessionmaker(
             engine.execution_options(**{READ_ONLY: True}), expire_on_commit=False
@@ -213,6 +211,7 @@ class Service:
                     "(POST /consent) before a session can start"
                 )
             self._assign(db, consent)
+            video, audio = recording_setting(db, station_id)
             session = Session(
                 id=str(uuid.uuid4()),
                 station_id=station_id,
@@ -221,6 +220,8 @@ class Service:
                 condition=consent.condition,
                 experiment_seed=consent.experiment_seed,
                 assignment_index=consent.assignment_index,
+                record_video=video,
+                record_audio=audio,
             )
             consent.session_id = session.id
             # A second press of the same visitor must not outlive their session.
@@ -528,8 +529,10 @@ class Service:
             return list(db.scalars(select(AuditEntry).order_by(AuditEntry.id.desc()).limit(limit)))
 
     def _erase(self, db: OrmSession, session_ids: list[str]) -> dict:
-        counts = {"sessions": 0, "utterances": 0, "events": 0, "consents": 0}
+        # The recordings' rows go here; their files after the commit (_erase_files).
+        counts = {"sessions": 0, "utterances": 0, "events": 0, "consents": 0, "media_files": 0}
         for chunk in (session_ids[i : i + 500] for i in range(0, len(session_ids), 500)):
+            counts["media_files"] += self._erase_media_rows(db, chunk)
             counts["utterances"] += db.execute(
                 delete(Utterance).where(Utterance.session_id.in_(chunk))
             ).rowcount
@@ -552,6 +555,7 @@ class Service:
             counts["consents"] += db.execute(
                 delete(Consent).where(Consent.given_at < cutoff)
             ).rowcount
+        self.media.remove_sessions(ids)
         flush_deleted(self.engine)
         self.audit("purge", {"retention_days": days, "deleted": counts}, actor=actor)
         return counts
@@ -573,7 +577,8 @@ class Service:
             if session_id is not None:
                 if db.get(Session, session_id) is None:
                     raise NotFoundError(f"session '{session_id}' does not exist")
-                counts = self._erase(db, [session_id])
+                ids = [session_id]
+                counts = self._erase(db, ids)
             else:
                 start, end = window
                 overlaps = and_(
@@ -585,6 +590,7 @@ class Service:
                 counts["consents"] += db.execute(
                     delete(Consent).where(Consent.given_at >= start, Consent.given_at <= end)
                 ).rowcount
+        self.media.remove_sessions(ids)
         flush_deleted(self.engine)
         self.audit("erase", {"deleted": counts})
         return counts
