@@ -88,12 +88,16 @@ def _reset_ollama(request):
 
 
 @pytest.fixture
-def make_client(db_url, ollama) -> Iterator[Callable[..., TestClient]]:
-    """Build a TestClient on ``db_url`` with config overrides; closed after the test."""
+def make_client(db_url, ollama, tmp_path) -> Iterator[Callable[..., TestClient]]:
+    """Build a TestClient on ``db_url`` with config overrides; closed after the test.
+
+    Recordings go to ``tmp_path / "media"`` (never the user's data folder).
+    """
     clients = []
 
     def make(**over) -> TestClient:
         over.setdefault("llm_url", ollama.url)
+        over.setdefault("media_dir", tmp_path / "media")
         client = TestClient(create_app(make_config(db_url, **over)), raise_server_exceptions=False)
         client.__enter__()
         clients.append(client)
@@ -110,7 +114,7 @@ def client(make_client) -> TestClient:
 
 
 @pytest.fixture
-def live_server(db_url, ollama) -> Iterator[Callable[..., str]]:
+def live_server(db_url, ollama, tmp_path) -> Iterator[Callable[..., str]]:
     """Run the app under a real uvicorn on 127.0.0.1 (a thread); returns its base URL.
 
     For what TestClient cannot show: raw sockets, concurrency against the
@@ -125,6 +129,7 @@ def live_server(db_url, ollama) -> Iterator[Callable[..., str]]:
 
     def start(setup=None, **over) -> str:
         over.setdefault("llm_url", ollama.url)
+        over.setdefault("media_dir", tmp_path / "media")
         app = create_app(make_config(db_url, **over))
         if setup is not None:
             setup(app)  # e.g. a service method that fails

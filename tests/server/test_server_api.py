@@ -98,7 +98,13 @@ def test_scripted_visitor_end_to_end(make_client, ollama, db_url):
     assert (got["utterances"], got["events"]) == (7, 1)
 
     erased = client.post("/admin/erase", json={"session_id": sid}, headers=ADMIN)
-    assert erased.json()["deleted"] == {"sessions": 1, "utterances": 7, "events": 1, "consents": 1, "media_files": 0}
+    assert erased.json()["deleted"] == {
+        "sessions": 1,
+        "utterances": 7,
+        "events": 1,
+        "consents": 1,
+        "media_files": 0,
+    }
     assert client.get(f"/sessions/{sid}", headers=ADMIN).status_code == 404
     for model in (Session, Utterance, Event, Consent):
         assert _count(db_url, model) == 0
@@ -366,7 +372,13 @@ def test_erase_by_time_window_removes_every_row_about_it(client, db_url):
     _age(db_url, far, 2)
     around = dt.datetime.now(dt.UTC).isoformat()
     r = client.post("/admin/erase", json={"around": around, "minutes": 10}, headers=ADMIN)
-    assert r.json()["deleted"] == {"sessions": 1, "utterances": 2, "events": 0, "consents": 1, "media_files": 0}
+    assert r.json()["deleted"] == {
+        "sessions": 1,
+        "utterances": 2,
+        "events": 0,
+        "consents": 1,
+        "media_files": 0,
+    }
     assert client.get(f"/sessions/{near}", headers=ADMIN).status_code == 404
     assert client.get(f"/sessions/{far}", headers=ADMIN).status_code == 200
     bad = client.post("/admin/erase", json={"start": around}, headers=ADMIN)
