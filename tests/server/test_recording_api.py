@@ -9,7 +9,11 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import logging
+import socket
+import tracemalloc
+from urllib.parse import urlsplit
 
+import httpx
 import pytest
 from server_helpers import ADMIN, ROBOT, count_rows, start_session
 from sqlalchemy import create_engine, delete, update
@@ -299,3 +303,58 @@ def test_a_failing_upload_logs_nothing_of_the_recording(client, caplog, monkeypa
     assert "Erika" not in caplog.text and "4711" not in caplog.text
     assert "OSError" in caplog.text
     assert list(service.media.incoming.iterdir()) == []  # the temporary file is gone
+
+
+# --- against a real uvicorn: streaming, a stalled upload ------------------------------
+
+
+def _live_session(base: str) -> str:
+    with httpx.Client(base_url=base, timeout=30) as c:
+        body = {"station_id": "st-1", "video": True, "audio": True}
+        assert c.put("/admin/recording", json=body, headers=ADMIN).status_code == 200
+        assert c.post("/consent", json={"station_id": "st-1"}, headers=ROBOT).status_code == 201
+        return c.post("/sessions", json={"station_id": "st-1"}, headers=ROBOT).json()["session_id"]
+
+
+def test_a_large_upload_is_streamed_to_disk_not_held_in_memory(live_server, tmp_path):
+    base = live_server()
+    sid = _live_session(base)
+    chunk, n = bytes(range(256)) * 256, 1024  # 64 KiB x 1024 = 64 MiB, sent as it is made
+    expected = hashlib.sha256()
+    for _ in range(n):
+        expected.update(chunk)
+
+    def body():
+        for _ in range(n):
+            yield chunk
+
+    tracemalloc.start()
+    try:
+        with httpx.Client(base_url=base, timeout=60) as c:
+            r = c.put(f"/sessions/{sid}/media/camera-0.mp4", content=body(), headers=VIDEO)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert r.status_code == 201, r.text
+    assert r.json()["bytes"] == n * len(chunk) and r.json()["sha256"] == expected.hexdigest()
+    assert (tmp_path / "media" / sid / "camera-0.mp4").stat().st_size == n * len(chunk)
+    print(f"server and client peak: {peak / 2**20:.1f} MiB for 64 MiB streamed")
+    assert peak < 16 * 2**20, f"peak {peak / 2**20:.1f} MiB for a 64 MiB upload"
+
+
+def test_a_stalled_upload_is_cut_off_with_408_and_leaves_nothing(live_server, db_url, tmp_path):
+    base = live_server(body_timeout_s=1.0)
+    sid = _live_session(base)
+    host, port = urlsplit(base).hostname, urlsplit(base).port
+    with socket.create_connection((host, port), timeout=10) as sock:
+        sock.sendall(
+            f"PUT /sessions/{sid}/media/camera-0.mp4 HTTP/1.1\r\nHost: {host}\r\n"
+            f"X-API-Key: {ROBOT['X-API-Key']}\r\nContent-Type: video/mp4\r\n"
+            "Content-Length: 100000\r\n\r\n".encode()
+            + b"x" * 1000
+        )
+        answer = b""
+        while chunk := sock.recv(4096):  # b"" once the server closed the connection
+            answer += chunk
+    assert answer.startswith(b"HTTP/1.1 408") and b"no byte of the recording for 1 s" in answer
+    assert _files(tmp_path) == [] and count_rows(db_url, MediaFile) == 0
