@@ -5,6 +5,8 @@ A module of its own (not conftest): other parts' conftest modules share that nam
 
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 
 from fastapi.testclient import TestClient
@@ -16,6 +18,10 @@ ADMIN_KEY = "admin-key-0123456789"
 ROBOT = {"X-API-Key": ROBOT_KEY}
 ADMIN = {"X-API-Key": ADMIN_KEY}
 DATA = Path(__file__).parent / "data"
+#: Debian's Chromium, which the browser tests drive through Playwright.
+CHROMIUM = os.environ.get("SAYHI_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 
 
 def start_session(client: TestClient, station: str = "st-1") -> str:

@@ -12,20 +12,19 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import threading
 import time
 from pathlib import Path
 
 import httpx
 import pytest
+from server_helpers import CHROMIUM, CHROMIUM_ARGS
 
 from sayhi.server import ServerConfig, create_app
 from sayhi.server._view import ViewServer, create_view_app
 from sayhi.server._viewdemo import DemoVisit, demo_policy, replay_visit
 from sayhi.server._viewhub import ViewHub
 
-CHROMIUM = os.environ.get("SAYHI_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 KEYS = {name: f"{name}-key-for-the-view-test" for name in ("robot", "admin", "viewer")}
 HOSTILE = '<img src=x onerror="window.__pwned=1">Wo ist die Toilette?'
 
@@ -51,11 +50,7 @@ def artefacts(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def browser():
     with sync_api.sync_playwright() as p:
-        chromium = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run"],
-        )  # fmt: skip
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield chromium
         chromium.close()
 

@@ -14,7 +14,8 @@
   };
   const POLL_MS = 500;
   const station = decodeURIComponent(location.pathname.split("/")[2] || "");
-  const token = new URLSearchParams(location.hash.slice(1)).get("token")
+  // Read at every poll: the operator may paste a new token into the address.
+  const token = () => new URLSearchParams(location.hash.slice(1)).get("token")
     || new URLSearchParams(location.search).get("token") || "";
   const list = document.getElementById("dialogue");
   const problem = document.getElementById("problem");
@@ -58,13 +59,16 @@
     problem.hidden = !message;
     problem.textContent = message || "";
     const key = JSON.stringify(utterances.map((u) => [u.seq, u.speaker, u.text]));
-    if (key !== drawn) {
+    const changed = key !== drawn;
+    if (changed) {
       drawn = key;
       turns = utterances;
       list.replaceChildren(...utterances.map(turn));
-      list.lastElementChild?.scrollIntoView({block: "end"});
     }
     labels();
+    if (changed) {  // after the labels: they add to the height
+      list.parentElement.scrollTop = list.parentElement.scrollHeight;  // the newest in view
+    }
   }
 
   function clear(state, message) {
@@ -79,7 +83,7 @@
   async function poll() {
     try {
       const answer = await fetch(`/tablet/${encodeURIComponent(station)}/dialogue`,
-        {headers: {"X-Tablet-Token": token}, cache: "no-store"});
+        {headers: {"X-Tablet-Token": token()}, cache: "no-store"});
       if (answer.status === 401 || answer.status === 403) {
         clear("locked", TEXT[language()].locked);
       } else if (!answer.ok) {
