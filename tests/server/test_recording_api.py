@@ -221,6 +221,19 @@ def test_the_content_type_must_be_a_recording_that_fits_the_name(
     assert _files(tmp_path) == ([f"{sid}/camera-0.mp4"] if status == 201 else [])
 
 
+def test_a_half_written_upload_left_by_a_crash_is_removed_at_start(make_client, tmp_path):
+    incoming = tmp_path / "media" / "incoming"
+    incoming.mkdir(parents=True)
+    (incoming / "tmpab12.part").write_bytes(b"half of a recording")
+    client = make_client()
+    assert list(incoming.iterdir()) == []
+    _record(client)
+    sid = start_session(client)
+    assert _put(client, sid, "camera-0.mp4").status_code == 201
+    stored = tmp_path / "media" / sid / "camera-0.mp4"
+    assert stored.stat().st_mode & 0o077 == 0 and stored.parent.stat().st_mode & 0o077 == 0
+
+
 def test_an_empty_recording_is_refused(client, tmp_path):
     _record(client)
     sid = start_session(client)

@@ -66,6 +66,8 @@ def test_only_the_current_token_of_this_station_opens_its_dialogue(client):
     assert _dialogue(client, "x" * 500).status_code == 422  # bounded
     for key in (ROBOT, ADMIN):  # the API keys are no tablet tokens
         assert client.get("/tablet/st-1/dialogue", headers=key).status_code == 401
+    for path in ("/sessions", "/admin/audit", "/view/api/sessions"):  # nor is a token a key
+        assert client.get(path, headers={"X-API-Key": new}).status_code == 401
 
 
 def test_the_dialogue_is_the_current_sessions_only_and_empty_around_it(client):
