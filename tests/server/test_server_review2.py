@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import datetime as dt
+import functools
 import json
 import logging
 import os
@@ -366,13 +367,22 @@ def test_every_keyed_route_is_401_without_a_valid_key_and_403_for_another_role(m
         ("GET", "/view/api/sessions"): {"admin", "viewer"},
         ("GET", f"/view/api/sessions/{sid}/replay"): {"admin", "viewer"},
         ("GET", "/view/static/view.js"): {"admin", "viewer"},
+        ("PUT", f"/sessions/{sid}/media/camera-0.mp4"): {"robot"},
+        ("GET", f"/admin/sessions/{sid}/media"): {"admin"},
+        ("GET", f"/admin/sessions/{sid}/media/camera-0.mp4"): {"admin"},
+        ("PUT", "/admin/recording"): {"admin"}, ("GET", "/admin/recording"): {"admin"},
+        ("GET", "/stations/st-1/recording"): {"robot"},
+        ("POST", "/admin/stations/st-1/tablet-token"): {"admin"},
     }  # fmt: skip
     schema_paths = set(view.get("/openapi.json").json()["paths"]) - {
         "/health",
         "/ready",
         "/version",
+        "/tablet/{station_id}/dialogue",  # a tablet token, no API key: tests/server/test_tablet.py
     }
-    listed = {p.replace(sid, "{session_id}") for _, p in admitted} - {"/view/static/view.js"}
+    generic = {sid: "{session_id}", "camera-0.mp4": "{name}", "st-1": "{station_id}"}
+    listed = {functools.reduce(lambda p, kv: p.replace(*kv), generic.items(), p)
+              for _, p in admitted} - {"/view/static/view.js"}  # fmt: skip
     assert schema_paths == listed  # every route with a key is in the table
     keys = {"robot": ROBOT, "admin": ADMIN, "viewer": VIEWER}
     for (method, path), roles in admitted.items():
