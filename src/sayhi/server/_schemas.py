@@ -198,6 +198,10 @@ class PresenceOut(BaseModel):
 
 class SessionIn(_In):
     station_id: StationId
+    #: A session the station opened while the back-end was down (consent ``always``),
+    #: with the id and start it gave it; asked again, the stored one is answered (200).
+    session_id: uuid.UUID | None = None
+    started_at: Timestamp | None = None
 
 
 class SessionOut(_Out):
@@ -266,6 +270,10 @@ class UtterancePosted(_Out):
     reply: UtteranceOut | None = None
 
 
+#: Most events in one ``POST /sessions/{id}/events/batch``.
+MAX_EVENT_BATCH = 500
+
+
 class EventIn(_In):
     """A time-stamped event: ``timing_decision``, ``presence``, ``greeting``, ..."""
 
@@ -273,6 +281,12 @@ class EventIn(_In):
     at: Timestamp | None = None
     data: Annotated[dict[str, Any], AfterValidator(_json_data)] = Field(default_factory=dict)
     client_ref: ClientRef | None = None
+
+
+class EventBatchIn(_In):
+    """Events of one session in the order they happened (a station catching up)."""
+
+    events: list[EventIn] = Field(min_length=1, max_length=MAX_EVENT_BATCH)
 
 
 class EventOut(_Out):
