@@ -360,6 +360,7 @@ def test_every_keyed_route_is_401_without_a_valid_key_and_403_for_another_role(m
         ("POST", f"/sessions/{sid}/utterances"): {"robot"},
         ("GET", f"/sessions/{sid}/utterances"): {"robot", "admin"},
         ("POST", f"/sessions/{sid}/events"): {"robot"},
+        ("POST", f"/sessions/{sid}/events/batch"): {"robot"},
         ("GET", f"/sessions/{sid}/events"): {"robot", "admin"},
         ("GET", "/admin/stats"): {"admin"}, ("POST", "/admin/kb/reload"): {"admin"},
         ("POST", "/admin/purge"): {"admin"}, ("POST", "/admin/erase"): {"admin"},
