@@ -267,3 +267,63 @@ def test_features_only_is_the_default(tiny_model, tmp_path):  # the control
     assert proc.returncode == 0, proc.stderr[-3000:]
     (folder,) = [p for p in log.iterdir() if (p / "session.jsonl").is_file()]
     assert not list(folder.glob("*.mp4")) and not list(folder.glob("*.m4a"))
+
+
+# ------------------------------------------------------- against the real back-end
+
+
+@pytest.fixture(scope="module")
+def serve(tmp_path_factory):
+    from runtime_helpers import Serve
+
+    server = Serve(tmp_path_factory.mktemp("serve")).start()
+    yield server
+    server.stop()
+
+
+def _small_mp4(path):
+    import av
+
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=10)
+        stream.width, stream.height, stream.pix_fmt = 64, 48, "yuv420p"
+        for _ in range(5):
+            out.mux(stream.encode(av.VideoFrame.from_ndarray(np.zeros((48, 64, 3), np.uint8),
+                                                             format="rgb24")))  # fmt: skip
+        out.mux(stream.encode(None))
+    return path
+
+
+def test_the_real_back_end_switches_recording_and_takes_or_refuses_the_media(serve, tmp_path):
+    from runtime_helpers import ADMIN_KEY, ROBOT_KEY
+
+    from sayhi.runtime._machine import BackendCall
+
+    station = "media-1"
+    admin = serve.client(ADMIN_KEY)
+    notes: list[str] = []
+    backend = HttpBackend(serve.url, ROBOT_KEY, station, tmp_path, notice=notes.append)
+    try:
+        off = backend._do(BackendCall("start_session", {"give_consent": True}))
+        assert off.ok and off.data["recording"] == {"video": False, "audio": False}
+        r = admin.put("/admin/recording", json={"station_id": station, "video": True,
+                                                "audio": False})  # fmt: skip
+        assert r.status_code == 200, r.text
+        on = backend._do(BackendCall("start_session", {"give_consent": True}))
+        assert on.data["recording"] == {"video": True, "audio": False}
+        sid_on, sid_off = on.data["session_id"], off.data["session_id"]
+        for sid in (sid_on, sid_off):
+            (tmp_path / sid).mkdir()
+            _small_mp4(tmp_path / sid / "camera-0.mp4")
+        (tmp_path / sid_on / "audio.m4a").write_bytes(b"\x00" * 64)
+        backend.upload(
+            sid_on, [tmp_path / sid_on / "camera-0.mp4", tmp_path / sid_on / "audio.m4a"]
+        )
+        backend.upload(sid_off, [tmp_path / sid_off / "camera-0.mp4"])
+        assert _wait_until(lambda: not list(tmp_path.glob("*/*.mp4")) and
+                           not list(tmp_path.glob("*/*.m4a")))  # fmt: skip
+        assert backend.uploaded == 1  # the video of the session started with video on
+        refused = [n for n in notes if "refused" in n]
+        assert len(refused) == 2  # its audio (off), the other session's video (started off)
+    finally:
+        backend.close(timeout_s=0)
