@@ -138,11 +138,11 @@ def test_silencing_native_logs_from_many_threads_restores_stderr(capfd):
     import threading
     import time
 
-    from sayhi.features._extractor import _native_logs_silenced
+    from sayhi.features import native_logs_silenced
 
     def work():
         for _ in range(30):
-            with _native_logs_silenced():
+            with native_logs_silenced():
                 os.write(2, b"hidden\n")
                 time.sleep(0.0005)
 

@@ -67,7 +67,7 @@ def to_rosbag(
     (std_msgs/String, the other records as JSON), stamped with each record's
     wall-clock time; `ros2 bag play` and `rosbags` read it (docs/ros.md).
     """
-    from sayhi.runtime._rosbag_out import sessions_to_rosbag
+    from sayhi.runtime import sessions_to_rosbag
 
     counts = sessions_to_rosbag(logdir, out, storage=storage)
     listing = ", ".join(f"{topic} {n}" for topic, n in sorted(counts.items()))

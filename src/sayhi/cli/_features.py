@@ -94,7 +94,7 @@ def models_verify_cmd(
     sayhi's allow-list in skops files, safetensors headers. Prints the kind,
     feature schema, training data summary and library versions.
     """
-    from sayhi.models._verify import verify_model_folder
+    from sayhi.models import verify_model_folder
 
     report = verify_model_folder(folder)
     _print_folder_report(report)
@@ -278,7 +278,7 @@ def extract_cmd(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from sayhi.errors import ConfigError
-    from sayhi.features._batch import extract_batch
+    from sayhi.features import extract_batch
     from sayhi.features.video import find_videos
 
     videos = find_videos(inputs)
@@ -311,7 +311,7 @@ def extract_cmd(
 def _check_topic(recordings: list[Path], topic: str | None) -> None:
     """A --topic that a bag lacks is one error before any work (it names the bag's topics)."""
     from sayhi.errors import ConfigError
-    from sayhi.features._rosbag import bag_topics, choose_topic, is_bag
+    from sayhi.features import bag_topics, choose_topic, is_bag
 
     bags = [p for p in recordings if is_bag(p)]
     if topic is not None and not bags:
@@ -365,8 +365,7 @@ def render_cmd(
 
     from sayhi.data import open_dataset, read_table
     from sayhi.errors import ConfigError, DatasetError
-    from sayhi.features import parse_source
-    from sayhi.features._render import render_video
+    from sayhi.features import parse_source, render_video
 
     if (dataset is None) == (table_path is None):
         raise ConfigError("give exactly one of --dataset or --table")

@@ -30,7 +30,7 @@ def train(
     data: Path = typer.Option(None, "--data", help=_DATA_HELP),
 ) -> None:
     """Train on the train split, evaluate on the test split, store both in one JSON file."""
-    from sayhi.models._greeting_data import read_greeting_examples
+    from sayhi.models import read_greeting_examples
     from sayhi.models.greeting import (
         evaluate_greeting_classifier,
         load_greeting_classifier,
@@ -55,7 +55,7 @@ def evaluate(
     errors: bool = typer.Option(False, "--errors", help="List the misclassified utterances."),
 ) -> None:
     """Accuracy and confusion matrix on the test split, beside the keyword baseline."""
-    from sayhi.models._greeting_data import read_greeting_examples
+    from sayhi.models import read_greeting_examples
     from sayhi.models.greeting import evaluate_greeting_classifier, load_greeting_classifier
 
     evaluation = evaluate_greeting_classifier(

@@ -86,8 +86,8 @@ def simulate(
     console.print(f"dataset written to [bold]{path}[/bold]")
 
 
-from sayhi.evaluate._options import PolicyOptions  # noqa: E402
-from sayhi.models._options import TrainOptions  # noqa: E402
+from sayhi.evaluate import PolicyOptions  # noqa: E402
+from sayhi.models import TrainOptions  # noqa: E402
 from sayhi.timing import LIVE_SMOOTHING, ConductOptions, Smoothing  # noqa: E402
 
 _T, _S, _P, _C = TrainOptions(), Smoothing(), PolicyOptions(), ConductOptions()
@@ -243,10 +243,14 @@ def evaluate(
     """
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError, DatasetError
-    from sayhi.evaluate import compare, policy_runs, standard_rules
+    from sayhi.evaluate import (
+        compare,
+        evaluate_actions,
+        interaction_events,
+        policy_runs,
+        standard_rules,
+    )
     from sayhi.evaluate import station_runs as run_station
-    from sayhi.evaluate._events import interaction_events
-    from sayhi.evaluate._experiment import evaluate_actions
     from sayhi.timing import load_policy
 
     if protocol not in ("station", "paper"):
@@ -285,8 +289,7 @@ def evaluate(
 
 
 def _print_evaluation(ev: dict, cmp: dict, simulated: bool, protocol: str) -> None:
-    from sayhi.evaluate import comparison_rows
-    from sayhi.evaluate._metrics import PAPER_TABLE_IV, PAPER_TABLE_V
+    from sayhi.evaluate import PAPER_TABLE_IV, PAPER_TABLE_V, comparison_rows
     from sayhi.evaluate.report import confusion_table, metrics_rows
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
 
@@ -326,7 +329,7 @@ def demo(
     """
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
-    from sayhi.evaluate._experiment import PRESETS, compare_policies, run_experiment
+    from sayhi.evaluate import PRESETS, compare_policies, run_experiment
     from sayhi.evaluate.report import experiment_tables, write_report
     from sayhi.models import save_bundle
     from sayhi.timing import save_window_policy

@@ -8,9 +8,12 @@ from pathlib import Path
 import typer
 
 from sayhi.cli._app import app, dataset_app
-from sayhi.runtime._launch import LIVE_SMOOTHING, LaunchOptions
-from sayhi.runtime._machine import StationOptions
-from sayhi.runtime._view import ViewOptions
+from sayhi.runtime import (
+    LIVE_SMOOTHING,
+    LaunchOptions,
+    StationOptions,
+    ViewOptions,
+)
 from sayhi.runtime.recording import LabelRule
 
 _S = StationOptions()
@@ -108,9 +111,7 @@ def run(
     ),  # fmt: skip
 ) -> None:
     """Run the robot: camera or file -> presence -> consent -> timing -> greeting -> dialogue."""
-    from sayhi.runtime import constant_greeter, default_greeter
-    from sayhi.runtime._launch import build_loop
-    from sayhi.runtime._status import StatusLine
+    from sayhi.runtime import StatusLine, build_loop, constant_greeter, default_greeter
     from sayhi.timing import Smoothing
 
     consent = consent or ("server" if server else "always")
@@ -142,7 +143,7 @@ def run(
                           f"{server.rstrip('/')}/view (sayhi serve)")  # fmt: skip
     view_server = sink = None
     if view:  # first: a bad key or a busy port is said before anything is opened
-        from sayhi.runtime._view import open_view
+        from sayhi.runtime import open_view
 
         view_server, sink = open_view(st.station_id, ViewOptions(view_host, view_port, viewer_key),
                                       notice=_notice)  # fmt: skip

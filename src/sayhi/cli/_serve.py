@@ -13,8 +13,7 @@ import typer
 from rich.console import Console
 
 from sayhi.cli._app import app
-from sayhi.server._config import ServerConfig
-from sayhi.server._llm import OllamaOptions
+from sayhi.server import OllamaOptions, ServerConfig
 
 console = Console(stderr=True)
 _D = ServerConfig.default
@@ -127,10 +126,15 @@ def serve(
     """
     import uvicorn
 
-    from sayhi.server import create_app, default_data_dir, load_or_create_keys
-    from sayhi.server._config import load_or_create_viewer_key, private_folder
-    from sayhi.server._db import safe_url
-    from sayhi.server._header_timeout import header_timeout_protocol
+    from sayhi.server import (
+        create_app,
+        default_data_dir,
+        header_timeout_protocol,
+        load_or_create_keys,
+        load_or_create_viewer_key,
+        private_folder,
+        safe_url,
+    )
 
     data_dir = private_folder(data_dir or default_data_dir())
     if database_url is None:

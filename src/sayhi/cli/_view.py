@@ -44,9 +44,14 @@ def demo(
     """
     import httpx
 
-    from sayhi.server import ServerConfig, create_app
-    from sayhi.server._view import ViewServer
-    from sayhi.server._viewdemo import DemoVisit, demo_policy, replay_visit
+    from sayhi.server import (
+        DemoVisit,
+        ServerConfig,
+        ViewServer,
+        create_app,
+        demo_policy,
+        replay_visit,
+    )
 
     with tempfile.TemporaryDirectory(prefix="sayhi-view-demo-") as tmp:
         folder = data_dir or Path(tmp)

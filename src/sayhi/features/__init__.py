@@ -13,6 +13,7 @@ from sayhi.features._extractor import (
     PersonFeatures,
     as_rgb,
     extract_image,
+    native_logs_silenced,
 )
 from sayhi.features._people import (
     Box,
@@ -33,6 +34,7 @@ from sayhi.features._pipeline import (
 )
 from sayhi.features._render import RenderResult, draw_overlay, render_video
 from sayhi.features._resample import FrameSampler, Tick, select_frames
+from sayhi.features._rosbag import bag_topics, choose_topic, image_to_rgb, is_bag
 from sayhi.features._row import PersonLandmarks, build_row
 from sayhi.features.model_files import (
     MODEL_SPECS,
@@ -56,4 +58,5 @@ __all__ = [
     "as_rgb", "build_row", "cache_dir", "download_model", "extract_image", "extract_video",
     "find_model", "interaction_id_for", "list_models", "parse_source",
     "run_checks", "select_frames", "source_of",
+    "bag_topics", "choose_topic", "image_to_rgb", "is_bag", "native_logs_silenced",
 ]  # fmt: skip

@@ -63,6 +63,7 @@ from sayhi.schema import (
 )
 
 __all__ = [
+    "native_logs_silenced",
     "ExtractorOptions", "FrameFeatures", "FeatureExtractor", "PersonFeatures", "as_rgb",
     "extract_image",
 ]  # fmt: skip
@@ -314,7 +315,7 @@ _saved_stderr: int | None = None
 
 
 @contextlib.contextmanager
-def _native_logs_silenced():
+def native_logs_silenced():
     """MediaPipe's C++ side prints INFO/WARNING lines straight to fd 2 while a
     graph starts; they would tear through progress bars, so they go to
     /dev/null for that moment. Errors still surface as Python exceptions.
@@ -407,7 +408,7 @@ class FeatureExtractor:
         self._followed_walkers: list[Box] = []  # their bodies' boxes in the last frame
         self._detector = PersonDetector(options.detector) if options.people_stride else None
         try:
-            with _native_logs_silenced():
+            with native_logs_silenced():
                 self._open()
         except BaseException:
             self.close()
@@ -499,7 +500,7 @@ class FeatureExtractor:
                 return slot
         free = next((s for s in self._slots if s.person_id not in live), None)
         if free is None:
-            with _native_logs_silenced():
+            with native_logs_silenced():
                 free = self._make_slot()
             self._slots.append(free)
         free.person_id = person_id
@@ -516,7 +517,7 @@ class FeatureExtractor:
         """Release the landmarkers' native resources (idempotent)."""
         tasks, self._tasks = self._tasks, {}
         slots, self._slots = self._slots, []
-        with _native_logs_silenced():
+        with native_logs_silenced():
             for task in tasks.values():
                 task.close()
             for slot in slots:
@@ -549,7 +550,7 @@ class FeatureExtractor:
         if self.options.mirrored:
             rgb = np.ascontiguousarray(rgb[:, ::-1])
         ms = self._check_time(timestamp_s)
-        quiet = _native_logs_silenced() if self._first else contextlib.nullcontext()
+        quiet = native_logs_silenced() if self._first else contextlib.nullcontext()
         self._first = False  # the first frame starts the graphs, which log to fd 2 too
         with quiet:
             return self._process(rgb, float(timestamp_s), ms, follow)
@@ -744,7 +745,7 @@ class FeatureExtractor:
         o, video = self.options, self.mode == "video"
         h, w = rgb.shape[:2]
         if slot.body is None:
-            with _native_logs_silenced():
+            with native_logs_silenced():
                 slot.body = self._make("pose", video=video)
         face = person["face_box"]
         if face is not None:  # the body must be that face's: its nose inside the face box

@@ -105,8 +105,7 @@ def check_svc(svc) -> str | None:
 
 def check_selector(selector) -> str | None:
     """sayhi's ``FeatureSelector``: its selection is exactly what its group spec gives."""
-    from sayhi.schema import N_FEATURES, parse_groups
-    from sayhi.schema._groups import FeatureSelection
+    from sayhi.schema import N_FEATURES, FeatureSelection, parse_groups
 
     selection = getattr(selector, "selection_", None)
     if selection is None:

@@ -34,8 +34,9 @@ from sayhi.schema import (
     N_FEATURES,
     POSE_SLICE,
     RIGHT_HAND_SLICE,
+    DistanceOptions,
+    distance_m,
 )
-from sayhi.schema._distance import DistanceOptions, distance_m
 
 __all__ = ["LOOKING_TURN", "MOUTH_BLENDSHAPES", "ContextOptions", "ContextState", "base_rows",
            "context_features"]  # fmt: skip

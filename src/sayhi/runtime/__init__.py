@@ -5,11 +5,16 @@ effects out). Edges: :mod:`sayhi.runtime.sources` (camera, video, replay,
 presence detectors, the feature adapter), :mod:`sayhi.runtime.backend` (the
 back-end over HTTP, buffered on disk), :mod:`sayhi.runtime.recording`
 (session logs, datasets from them, retention), the robots (``open_robot``).
-:class:`LiveLoop` runs them together in real time.
+:class:`LiveLoop` runs them together in real time; :func:`build_loop` puts
+one together from :class:`LaunchOptions`.
+
+Names that need rosbags (``sessions_to_rosbag``) are imported on first use.
 """
 
+from sayhi._lazy import lazy_face
 from sayhi.runtime._greeter import Greeter, Greeting, constant_greeter, default_greeter
 from sayhi.runtime._latency import StageTimes, summarize
+from sayhi.runtime._launch import LIVE_SMOOTHING, LaunchOptions, build_loop
 from sayhi.runtime._machine import (
     BackendCall,
     Record,
@@ -21,9 +26,21 @@ from sayhi.runtime._machine import (
 )
 from sayhi.runtime._robot import ROBOT_KINDS, Robot, RobotEvent, open_robot
 from sayhi.runtime._runner import Clock, LiveLoop, RunOptions, RunSummary
+from sayhi.runtime._status import StatusLine
+from sayhi.runtime._view import ViewOptions, open_view
+
+_LAZY = {"sessions_to_rosbag": "_rosbag_out"}
 
 __all__ = [
-    "ROBOT_KINDS", "BackendCall", "Clock", "Greeter", "Greeting", "LiveLoop", "Record", "Reply",
-    "Robot", "RobotCall", "RobotEvent", "RunOptions", "RunSummary", "StageTimes", "Station",
-    "StationOptions", "Tick", "constant_greeter", "default_greeter", "open_robot", "summarize",
+    "LIVE_SMOOTHING", "ROBOT_KINDS", "BackendCall", "Clock", "Greeter", "Greeting",
+    "LaunchOptions", "LiveLoop", "Record", "Reply", "Robot", "RobotCall", "RobotEvent",
+    "RunOptions", "RunSummary", "StageTimes", "Station", "StationOptions", "StatusLine", "Tick",
+    "ViewOptions", "build_loop", "constant_greeter", "default_greeter", "open_robot",
+    "open_view", "sessions_to_rosbag", "summarize",
 ]  # fmt: skip
+
+__getattr__, _lazy_dir = lazy_face(__name__, _LAZY)
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

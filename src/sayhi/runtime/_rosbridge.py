@@ -541,7 +541,7 @@ def decode_image_json(msg: dict, msgtype: str, source: str = "camera"):
     import numpy as np
 
     from sayhi.errors import VideoError
-    from sayhi.features._rosbag import image_to_rgb
+    from sayhi.features import image_to_rgb
 
     try:
         data = msg["data"]

@@ -367,10 +367,9 @@ class MediaPipePresence:
         import mediapipe as mp
         from mediapipe.tasks.python import BaseOptions, vision
 
-        from sayhi.features import find_model
-        from sayhi.features._extractor import _native_logs_silenced
+        from sayhi.features import find_model, native_logs_silenced
 
-        self._mp, self._quiet = mp, _native_logs_silenced
+        self._mp, self._quiet = mp, native_logs_silenced
         path = find_model("pose").path
         with self._quiet():
             self._task = vision.PoseLandmarker.create_from_options(vision.PoseLandmarkerOptions(

@@ -1,6 +1,12 @@
 """The feature schema: the single source of truth for the column layout."""
 
-from sayhi.schema._distance import DISTANCE_COLUMNS, DistanceOptions, distance_features, distance_m
+from sayhi.schema._distance import (
+    DISTANCE_COLUMNS,
+    DistanceOptions,
+    distance_features,
+    distance_m,
+    focal_lengths,
+)
 from sayhi.schema._groups import DERIVED_GROUPS, GROUPS, FeatureSelection, parse_groups
 from sayhi.schema._layout import (
     BLENDSHAPE_COLUMNS,
@@ -41,5 +47,5 @@ __all__ = [
     "POSE_COLUMNS", "POSE_LANDMARKS", "POSE_SLICE", "RIGHT_HAND_COLUMNS",
     "RIGHT_HAND_SLICE", "SCHEMA_ID", "VISIBILITY_THRESHOLD",
     "apply_visibility_rule", "blendshape_index", "distance_features",
-    "distance_m", "parse_groups", "pose_index",
+    "distance_m", "focal_lengths", "parse_groups", "pose_index",
 ]  # fmt: skip

@@ -14,14 +14,17 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sayhi.data import Interaction, assign_splits
 from sayhi.errors import ConfigError
 from sayhi.simulate._body import face_templates
 from sayhi.simulate._render import Camera, render
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
+
+if TYPE_CHECKING:  # sayhi.data loads pandas; `sayhi --help` reads SimulationOptions
+    from sayhi.data import Interaction
 
 __all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario"]
 
@@ -92,6 +95,8 @@ def simulate(options: SimulationOptions = SimulationOptions()) -> Iterator[Inter
     Yields :class:`~sayhi.data.Interaction` objects in id order; the split
     is gender-balanced as the paper's (``n_test`` / 2 female and male).
     """
+    from sayhi.data import Interaction, assign_splits
+
     options.check()
     root = np.random.SeedSequence(options.seed)
     rng = np.random.default_rng(root.spawn(1)[0])

@@ -25,8 +25,8 @@ from sayhi.schema import (
     POSE_SLICE,
     RIGHT_HAND_SLICE,
     apply_visibility_rule,
+    focal_lengths,
 )
-from sayhi.schema._distance import focal_lengths
 from sayhi.simulate._body import (
     HEAD_CENTER_Y,
     HEAD_POINTS,
