@@ -26,7 +26,7 @@ from rosbridge_fake import FakeRosbridge
 
 import sayhi
 from sayhi.errors import ConfigError, RobotError
-from sayhi.runtime import open_robot
+from sayhi.runtime import ROBOTS, open_robot
 from sayhi.runtime._console import ConsoleRobot, ScriptLine
 from sayhi.runtime._furhat_common import hex_color
 
@@ -227,15 +227,20 @@ class RosbridgeRig(FakeRig):
 RIGS = {"console": ConsoleRig, "furhat-remote": RemoteRig, "furhat-realtime": RealtimeRig,
         "rosbridge": RosbridgeRig}  # fmt: skip
 LINKED = ["furhat-remote", "furhat-realtime", "rosbridge"]
+#: Every registered kind (built in or by entry point): one without a rig fails the suite.
+KINDS = list(ROBOTS.kinds())
 
 
 def _open(kind: str):
+    if kind not in RIGS:
+        pytest.fail(f"robot kind {kind!r} is registered but the contract suite has no rig "
+                    "for it (add one to RIGS)")  # fmt: skip
     rig = RIGS[kind]()
     rig.robot.connect()
     return rig
 
 
-@pytest.fixture(params=list(RIGS))
+@pytest.fixture(params=KINDS)
 def rig(request):
     rig = _open(request.param)
     yield rig
@@ -475,7 +480,7 @@ def test_a_robot_that_never_answers_connect_is_a_robot_error_within_the_timeout(
 # -- each adapter on its own in a fresh interpreter ---------------------------
 FRESH = """
 import sys, time
-from sayhi.runtime import open_robot
+from sayhi.runtime import ROBOTS, open_robot
 robot = open_robot(sys.argv[1])
 robot.connect()
 robot.say("Hallo")

@@ -9,7 +9,9 @@ import typer
 
 from sayhi.cli._app import app, dataset_app
 from sayhi.runtime import (
+    CAMERAS,
     LIVE_SMOOTHING,
+    ROBOTS,
     LaunchOptions,
     StationOptions,
     ViewOptions,
@@ -33,7 +35,7 @@ def _notice(line: str) -> None:
 def run(
     model: Path = typer.Option(..., "--model", help="Model folder (sayhi train)."),
     camera: str = typer.Option(
-        None, help="Camera index (0), stream URL, or rosbridge://HOST[:PORT]/TOPIC (a ROS camera)."
+        None, help=f"Camera index (0), stream URL (OpenCV's), or {CAMERAS.usage()}."
     ),
     video: Path = typer.Option(None, help="A video file."),
     replay: Path = typer.Option(None, help="A dataset: its feature rows past the extractor."),
@@ -43,8 +45,7 @@ def run(
     split: str = typer.Option(None, help="With --replay: only this split (test, train or all)."),
     robot: str = typer.Option(
         _default("robot"),
-        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT], "
-        "rosbridge://HOST[:PORT][?say=TOPIC&speech=TOPIC...] (docs/ros.md).",
+        help=f"{ROBOTS.usage()}; other packages add kinds (docs/ARCHITECTURE.md).",
     ),
     server: str = typer.Option(
         None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."

@@ -5,6 +5,10 @@ effects out). Edges: :mod:`sayhi.runtime.sources` (camera, video, replay,
 presence detectors, the feature adapter), :mod:`sayhi.runtime.backend` (the
 back-end over HTTP, buffered on disk), :mod:`sayhi.runtime.recording`
 (session logs, datasets from them, retention), the robots (``open_robot``).
+Robots and cameras are kinds by URL scheme in :data:`ROBOTS` and
+:data:`CAMERAS`, which other packages extend by entry point (groups
+``sayhi.robots``, ``sayhi.cameras``); :class:`Robot`, :class:`Source`,
+:class:`FrameReader` and :class:`Presence` are what the loop needs of each.
 :class:`LiveLoop` runs them together in real time; :func:`build_loop` puts
 one together from :class:`LaunchOptions`.
 
@@ -24,7 +28,9 @@ from sayhi.runtime._machine import (
     StationOptions,
     Tick,
 )
-from sayhi.runtime._robot import ROBOT_KINDS, Robot, RobotEvent, open_robot
+from sayhi.runtime._protocols import FrameReader, Presence, Source
+from sayhi.runtime._registry import CAMERAS, ROBOTS, Kind, Registry
+from sayhi.runtime._robot import Robot, RobotEvent, open_robot
 from sayhi.runtime._runner import Clock, LiveLoop, RunOptions, RunSummary
 from sayhi.runtime._status import StatusLine
 from sayhi.runtime._view import ViewOptions, open_view
@@ -32,9 +38,10 @@ from sayhi.runtime._view import ViewOptions, open_view
 _LAZY = {"sessions_to_rosbag": "_rosbag_out"}
 
 __all__ = [
-    "LIVE_SMOOTHING", "ROBOT_KINDS", "BackendCall", "Clock", "Greeter", "Greeting",
-    "LaunchOptions", "LiveLoop", "Record", "Reply", "Robot", "RobotCall", "RobotEvent",
-    "RunOptions", "RunSummary", "StageTimes", "Station", "StationOptions", "StatusLine", "Tick",
+    "CAMERAS", "LIVE_SMOOTHING", "ROBOTS", "BackendCall", "Clock", "FrameReader", "Greeter",
+    "Greeting", "Kind", "LaunchOptions", "LiveLoop", "Presence", "Record", "Registry", "Reply",
+    "Robot", "RobotCall", "RobotEvent", "RunOptions", "RunSummary", "Source", "StageTimes",
+    "Station", "StationOptions", "StatusLine", "Tick",
     "ViewOptions", "build_loop", "constant_greeter", "default_greeter", "open_robot",
     "open_view", "sessions_to_rosbag", "summarize",
 ]  # fmt: skip

@@ -242,10 +242,11 @@ class ConsoleRobot:
             return
 
 
-def open_url(url: str, **options) -> ConsoleRobot:
+def open_url(url: str, *, clock=time.monotonic, **options) -> ConsoleRobot:
     """``console`` (words from stdin) or ``console:FILE`` (a timed script).
 
-    Options: ``clock``, ``out``, ``stdin``, ``no_speech_timeout_s`` (see :class:`ConsoleRobot`).
+    ``clock`` is named, so the live loop gives the console its own clock
+    (:class:`~sayhi.runtime.Registry`). Options: ``out``, ``stdin``, ``no_speech_timeout_s`` (see :class:`ConsoleRobot`).
 
     Raises
     ------
@@ -254,14 +255,14 @@ def open_url(url: str, **options) -> ConsoleRobot:
     """
     path = url.partition(":")[2]
     if not path or path == "-":
-        return ConsoleRobot(None, **options)
+        return ConsoleRobot(None, clock=clock, **options)
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"console script '{p}' does not exist")
     text = p.read_text(encoding="utf-8")
     lines = parse_script(text, f"'{p}'")
     if not _PER_SESSION.search(text):
-        return ConsoleRobot(lines, **options)
-    robot = ConsoleRobot([], **options)
+        return ConsoleRobot(lines, clock=clock, **options)
+    robot = ConsoleRobot([], clock=clock, **options)
     robot.per_session = lines
     return robot

@@ -18,6 +18,7 @@ from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._machine import Station, StationOptions
 from sayhi.runtime._process import check_threads, ignore_sigprof, limit_threads
+from sayhi.runtime._registry import ROBOTS
 from sayhi.runtime._robot import open_robot
 from sayhi.runtime._runner import Clock, LiveLoop, RunOptions
 from sayhi.schema import N_FEATURES
@@ -100,6 +101,7 @@ class LaunchOptions:
                               "in a lab)")  # fmt: skip
         if self.blur_faces and not self.record_video:
             raise ConfigError("--blur-faces only goes with --record-video")
+        ROBOTS.check(self.robot, "--robot")  # an unknown kind is told before the models load
         check_threads(self.threads)
 
 
@@ -161,10 +163,7 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     policy = _policy(o, notice)
     clock = Clock(media=not source.realtime)
     if robot is None:
-        options = dict(robot_options or {})
-        if o.robot == "console" or o.robot.startswith("console:"):
-            options.setdefault("clock", clock)
-        robot = open_robot(o.robot, **options)
+        robot = open_robot(o.robot, clock=clock, **(robot_options or {}))
     log_root = Path(o.log)
     log_root.mkdir(parents=True, exist_ok=True)
     for sid in finish_orphans(log_root):

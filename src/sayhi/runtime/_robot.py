@@ -1,8 +1,9 @@
 """The one robot interface of the live loop, and how a robot URL is opened.
 
-Three implementations: a console robot (prints what it would say, reads the
-visitor's words from standard input or a script file), the Furhat Remote API
-(REST, port 54321) and the Furhat Realtime API (WebSocket). The loop talks to
+Built in: a console robot (prints what it would say, reads the visitor's
+words from standard input or a script file), the Furhat Remote API (REST,
+port 54321), the Furhat Realtime API (WebSocket) and rosbridge; other
+packages add kinds by entry point (:mod:`sayhi.runtime._registry`). The loop talks to
 a robot only through :class:`Robot`; every call returns at once (the robot
 says and listens asynchronously) and what the robot observes comes back as
 :class:`RobotEvent` from :meth:`Robot.poll`.
@@ -10,14 +11,12 @@ says and listens asynchronously) and what the robot observes comes back as
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
-from urllib.parse import urlsplit
 
 from sayhi.errors import ConfigError
 
-__all__ = ["ROBOT_KINDS", "Robot", "RobotEvent", "open_robot"]
+__all__ = ["Robot", "RobotEvent", "open_robot"]
 
 #: Event kinds a robot reports through :meth:`Robot.poll`.
 EVENT_KINDS = (
@@ -106,28 +105,18 @@ class Robot(Protocol):
         """Events since the last call, oldest first; never blocks."""
 
 
-#: URL scheme -> module that defines ``open_url(url: str, **options) -> Robot``.
-ROBOT_KINDS = {
-    "console": "sayhi.runtime._console",
-    "furhat-remote": "sayhi.runtime._furhat_remote",
-    "furhat-realtime": "sayhi.runtime._furhat_realtime",
-    "rosbridge": "sayhi.runtime._rosbridge",
-}
+def open_robot(url: str, *, clock=None, **options) -> Robot:
+    """The robot of ``url``, by its scheme in :data:`~sayhi.runtime.ROBOTS`.
 
-
-def open_robot(url: str, **options) -> Robot:
-    """A robot for ``console``, ``furhat-remote://HOST[:PORT]`` or ``furhat-realtime://HOST[:PORT]``.
+    ``clock`` goes to a kind whose ``open_url`` names it (the console);
+    ``options`` go to every kind.
 
     Raises
     ------
     ConfigError
-        If the URL names no known kind of robot.
+        If the URL's scheme is no registered kind (the message lists them).
     """
-    scheme = "console" if url == "console" or url.startswith("console:") else urlsplit(url).scheme
-    if scheme not in ROBOT_KINDS:
-        raise ConfigError(
-            f"unknown robot {url!r}; use console, furhat-remote://HOST[:PORT], "
-            "furhat-realtime://HOST[:PORT] or rosbridge://HOST[:PORT]"
-        )
-    module = importlib.import_module(ROBOT_KINDS[scheme])
-    return module.open_url(url, **options)
+    from sayhi.runtime._registry import ROBOTS
+
+    offered = {} if clock is None else {"clock": clock}
+    return ROBOTS.open(url, "--robot", offered=offered, **options)

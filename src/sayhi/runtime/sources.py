@@ -122,10 +122,10 @@ class CameraSource:
 
         self.name = f"camera {index}"
         self.timeout_s = timeout_s
-        if str(index).startswith("rosbridge://"):  # a ROS camera topic (docs/ros.md)
-            from sayhi.runtime._rosbridge import RosbridgeCamera
+        from sayhi.runtime._registry import CAMERAS
 
-            self._reader = RosbridgeCamera(str(index), timeout_s=timeout_s)
+        if CAMERAS.find(str(index)) is not None:  # rosbridge://, or a kind of another package
+            self._reader = CAMERAS.open(str(index), "--camera", timeout_s=timeout_s)
         else:
             self._reader = CameraReader(index)
 
