@@ -3,7 +3,10 @@
 Every error a user can cause is a :class:`SayhiError`, mixed with the built-in
 exception it refines (as scikit-learn's ``NotFittedError(ValueError,
 AttributeError)``), so callers can catch either. The CLI turns a
-``SayhiError`` into a one-line message and a non-zero exit, never a traceback.
+``SayhiError`` into a one-line message and its :attr:`~SayhiError.exit_code`,
+never a traceback: 2 for the user's mistakes (bad input, bad options), 1 for a
+:class:`RuntimeFailure` (a robot, the network or a database that fails while
+the input was fine; trying again later may work).
 """
 
 from __future__ import annotations
@@ -17,12 +20,21 @@ __all__ = [
     "AnnotationError",
     "VideoError",
     "ConfigError",
+    "RuntimeFailure",
     "RobotError",
+    "NetworkError",
+    "DatabaseError",
 ]
 
 
 class SayhiError(Exception):
-    """Base class of every error sayhi raises on purpose."""
+    """Base class of every error sayhi raises on purpose.
+
+    ``exit_code`` is the status ``sayhi`` exits with: 2, the input or the
+    options are wrong (what the user can fix by changing the command).
+    """
+
+    exit_code = 2
 
 
 class SchemaError(SayhiError, ValueError):
@@ -53,5 +65,19 @@ class ConfigError(SayhiError, ValueError):
     """A configuration value or command-line option is invalid."""
 
 
-class RobotError(SayhiError, ConnectionError):
+class RuntimeFailure(SayhiError):
+    """Something sayhi depends on failed while running, not the user's input: exit 1."""
+
+    exit_code = 1
+
+
+class RobotError(RuntimeFailure, ConnectionError):
     """The robot cannot be reached, refused a command, or dropped the connection."""
+
+
+class NetworkError(RuntimeFailure, ConnectionError):
+    """A server (a download, the back-end, the LLM) cannot be reached or broke off."""
+
+
+class DatabaseError(RuntimeFailure, ConnectionError):
+    """The database cannot be reached (its URL was well-formed)."""

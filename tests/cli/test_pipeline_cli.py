@@ -111,8 +111,7 @@ def small_sim(tmp_path_factory):
 def test_train_checks_options_before_training(small_sim, tmp_path, capsys):
     assert main(["train", str(small_sim), "--out", str(tmp_path / "m"), "--groups", "bogus"]) == 2
     err = _err(capsys)
-    assert "unknown feature group 'bogus'" in err and "training forecaster" not in (
-        capsys.readouterr().out)  # fmt: skip
+    assert "unknown feature group 'bogus'" in err and "training forecaster" not in err
     assert main(["train", str(small_sim), "--out", str(tmp_path / "m"), "--epochs", "0"]) == 2
     assert "epochs must be at least 1, got 0" in _err(capsys)
     assert main(["train", str(small_sim), "--out", str(tmp_path / "m"), "--policy", "magic"]) == 2
@@ -126,6 +125,9 @@ def test_train_takes_the_forecaster_options_into_the_model(small_sim, tmp_path, 
     assert "unknown forecast loss 'l1'; use plain or masked" in _err(capsys)
     assert main(["train", str(small_sim), "--out", str(out), "--epochs", "1", "--frame-step",
                  "3", "--forecast-loss", "masked", "--forecast-target", "deltas"]) == 0  # fmt: skip
+    done = capsys.readouterr()  # progress on stderr, the result on stdout
+    assert "training forecaster blockrnn" in done.err and "training" not in done.out
+    assert "model written to" in done.out
     params = json.loads((out / "forecaster" / "manifest.json").read_text())["params"]
     assert params["masked_loss"] is True and params["deltas"] is True
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from sayhi.errors import ConfigError
+from sayhi.errors import ConfigError, NetworkError
 from sayhi.features import MODEL_SPECS, ModelPaths, download_model, find_model, list_models
 
 
@@ -139,7 +139,7 @@ def test_download_with_wrong_checksum_leaves_nothing(server, tmp_path):
 def test_download_from_unreachable_address(server, tmp_path):
     base, _ = server
     spec = _spec_for(f"{base}/missing.task", b"")
-    with pytest.raises(ConfigError, match="could not download hand_landmarker.task"):
+    with pytest.raises(NetworkError, match="could not download hand_landmarker.task"):
         download_model(spec, tmp_path / "dl")
     assert list((tmp_path / "dl").iterdir()) == []
 

@@ -10,7 +10,7 @@ from alembic.migration import MigrationContext
 from server_helpers import ADMIN_KEY, ROBOT_KEY
 
 from sayhi.cli import main
-from sayhi.errors import ConfigError
+from sayhi.errors import ConfigError, DatabaseError
 from sayhi.server import create_app, create_db_engine, migrate
 from sayhi.server._db import Base
 
@@ -44,7 +44,7 @@ def test_an_unreachable_database_is_a_clear_start_up_error():
 
     url = f"postgresql+psycopg://sayhi:secret@127.0.0.1:{_free_port()}/museum"
     config = ServerConfig(database_url=url, robot_key=ROBOT_KEY, admin_key=ADMIN_KEY, llm=None)
-    with pytest.raises(ConfigError, match="cannot reach database") as err:
+    with pytest.raises(DatabaseError, match="cannot reach database") as err:
         create_app(config)
     assert "secret" not in str(err.value) and "***" in str(err.value)
 
@@ -61,28 +61,30 @@ def test_a_database_from_a_newer_version_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
+    ("args", "message", "status"),
     [
-        (
+        (  # the URL is right, the server is not there: a failure at run time
             ["--database-url", "postgresql+psycopg://u:pw@127.0.0.1:{port}/db"],
             "cannot reach database",
+            1,
         ),
-        (["--database-url", "nosuchdb://x"], "cannot use database"),
+        (["--database-url", "nosuchdb://x"], "cannot use database", 2),
         (
             ["--kb", "{tmp}/broken.yaml"],
             "broken.yaml', line 3: invalid YAML: expected ',' or ']', but got '<stream end>' "
             "(while parsing a flow sequence opened on line 2)",
+            2,
         ),
-        (["--kb", "{tmp}/missing.yaml"], "missing.yaml' cannot be read"),
-        (["--robot-key", "short"], "robot_key must be at least 16 characters"),
+        (["--kb", "{tmp}/missing.yaml"], "missing.yaml' cannot be read", 2),
+        (["--robot-key", "short"], "robot_key must be at least 16 characters", 2),
     ],
 )
-def test_sayhi_serve_start_up_errors_are_one_line(tmp_path, capsys, args, message):
+def test_sayhi_serve_start_up_errors_are_one_line(tmp_path, capsys, args, message, status):
     (tmp_path / "broken.yaml").write_text("name: x\nintents: [unclosed\n", encoding="utf-8")
     args = [a.format(port=_free_port(), tmp=tmp_path) for a in args]
     code = main(["serve", "--data-dir", str(tmp_path), "--no-llm", *args])
     err = capsys.readouterr().err
-    assert code == 2
+    assert code == status
     lines = [line for line in err.splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and message in lines[0], err
     assert "Traceback" not in err

@@ -7,7 +7,9 @@ commands, so ``sayhi --help`` stays fast.
 :func:`main` is the one entry point (``sayhi``, ``python -m sayhi``,
 ``python -m sayhi.cli``). It runs the app with ``standalone_mode=False`` and
 turns every way a run can end into a message and an exit status: a
-:class:`~sayhi.errors.SayhiError` is one ``error: ...`` line (exit 2); a
+:class:`~sayhi.errors.SayhiError` is one ``error: ...`` line (exit 2 for bad
+input, 1 for a :class:`~sayhi.errors.RuntimeFailure`: robot, network,
+database); a
 usage mistake is click's usage line, hint and ``Error: ...`` line (exit 2);
 a command group called without a subcommand prints its help (exit 0).
 """
@@ -104,8 +106,10 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 for a user mistake (a bad file, a usage error),
-        130 for Ctrl-C, or the status a command exits with.
+        0 on success, 2 for a user mistake (a bad file, a usage error), 1
+        for a failure at run time (robot, network, database: a
+        :class:`~sayhi.errors.RuntimeFailure`), 130 for Ctrl-C, or the
+        status a command exits with.
     """
     click_error, abort, exit_, no_args = _exception_types()
     try:
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         status = app(args=argv, prog_name="sayhi", standalone_mode=False)
     except SayhiError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -300,7 +300,7 @@ def extract_cmd(
         find_model(kind, options.video.extractor.models)
     with Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        console=console,
+        console=err_console,
     ) as progress:  # fmt: skip
         report = extract_batch(videos, out, options, events=_Progress(progress, len(videos)))
     _print_summary(report)

@@ -13,13 +13,15 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedCo
 from sayhi.cli._app import app
 
 console = Console(width=None if Console().is_terminal else 130)
+#: Progress (what is being done, bars) goes to stderr, so stdout holds only results.
+progress_console = Console(stderr=True, width=None if Console(stderr=True).is_terminal else 130)
 
 
 def _progress_printer():
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
-        console.print(f"[dim]{time.perf_counter() - t0:7.1f}s[/dim] {msg}")
+        progress_console.print(f"[dim]{time.perf_counter() - t0:7.1f}s[/dim] {msg}")
 
     return say
 
@@ -47,7 +49,7 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
         extra={"seed": seed, "separation": behaviour.separation, "n_test": n_test},
     )
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=console, transient=True) as bar:  # fmt: skip
+                  TimeElapsedColumn(), console=progress_console, transient=True) as bar:  # fmt: skip
         task = bar.add_task("simulating interactions", total=n)
 
         def stream():

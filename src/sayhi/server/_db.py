@@ -38,7 +38,7 @@ from sqlalchemy.engine import URL, Engine, make_url
 from sqlalchemy.exc import ArgumentError, SQLAlchemyError
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-from sayhi.errors import ConfigError
+from sayhi.errors import ConfigError, DatabaseError
 
 __all__ = [
     "READ_ONLY",
@@ -285,9 +285,10 @@ def migrate(engine: Engine, revision: str = "head") -> str:
 
     Raises
     ------
+    DatabaseError
+        If the database cannot be reached.
     ConfigError
-        If the database cannot be reached or is at a revision this version
-        does not know (a newer sayhi wrote it).
+        If it is at a revision this version does not know (a newer sayhi wrote it).
     """
     from alembic import command
     from alembic.config import Config
@@ -309,7 +310,7 @@ def migrate(engine: Engine, revision: str = "head") -> str:
         ) from exc
     except SQLAlchemyError as exc:
         reason = str(getattr(exc, "orig", exc)).strip().splitlines()[0][:200]
-        raise ConfigError(
+        raise DatabaseError(
             f"cannot reach database {safe_url(engine.url)}: {reason} "
             "(is the server running and the URL right?)"
         ) from exc

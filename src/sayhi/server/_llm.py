@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import httpx
 
-from sayhi.errors import SayhiError
+from sayhi.errors import RuntimeFailure
 from sayhi.server._dialogue import limit_chars
 
 __all__ = ["LLMUnavailable", "OllamaClient", "OllamaOptions"]
@@ -30,7 +30,7 @@ __all__ = ["LLMUnavailable", "OllamaClient", "OllamaOptions"]
 MAX_READ_BYTES = 64 * 1024
 
 
-class LLMUnavailable(SayhiError, RuntimeError):
+class LLMUnavailable(RuntimeFailure, RuntimeError):
     """The LLM did not give a usable answer in time."""
 
 
