@@ -38,16 +38,25 @@ class Kind:
         How its URLs look, for ``--help`` and errors (``furhat-remote://HOST[:PORT]``).
     origin : str
         ``"sayhi"``, or the distribution whose entry point added it.
+    extra : str, optional
+        The optional group of sayhi's whose packages it needs (``furhat``).
     """
 
     scheme: str
     target: str
     usage: str
     origin: str = "sayhi"
+    extra: str | None = None
 
-    def opener(self):
+    def opener(self, option: str):
+        """The opening function; a :class:`ConfigError` if a package it needs is missing."""
         module, _, name = self.target.partition(":")
-        return getattr(importlib.import_module(module), name or "open_url")
+        try:
+            return getattr(importlib.import_module(module), name or "open_url")
+        except ModuleNotFoundError as exc:
+            how = f"pip install 'sayhi[{self.extra}]'" if self.extra else "install it"
+            raise ConfigError(f"{option} {self.scheme}: needs the package {exc.name!r}, which "
+                              f"is not installed ({how})") from exc  # fmt: skip
 
 
 def scheme_of(url: str) -> str:
@@ -96,7 +105,7 @@ class Registry:
         ConfigError
             If no kind has the URL's scheme (the message lists the kinds).
         """
-        opener = self.check(url, option).opener()
+        opener = self.check(url, option).opener(option)
         return opener(url, **_named(opener, offered or {}), **options)
 
 
@@ -108,9 +117,10 @@ def _named(function, offered: dict) -> dict:
 
 ROBOTS = Registry("robot", "sayhi.robots", [
     Kind("console", "sayhi.runtime._console:open_url", "console, console:SCRIPT"),
-    Kind("furhat-remote", "sayhi.runtime._furhat_remote:open_url", "furhat-remote://HOST[:PORT]"),
+    Kind("furhat-remote", "sayhi.runtime._furhat_remote:open_url", "furhat-remote://HOST[:PORT]",
+         extra="furhat"),
     Kind("furhat-realtime", "sayhi.runtime._furhat_realtime:open_url",
-         "furhat-realtime://HOST[:PORT]"),
+         "furhat-realtime://HOST[:PORT]", extra="furhat"),
     Kind("rosbridge", "sayhi.runtime._rosbridge:open_url",
          "rosbridge://HOST[:PORT][?say=TOPIC&speech=TOPIC...] (docs/ros.md)"),
 ])  # fmt: skip
