@@ -46,15 +46,26 @@ def _pickle_payload(marker: Path) -> bytes:
     return data
 
 
-def _read_everything(root: Path) -> None:
-    """What sayhi does with a dataset: open and check it, read every table both ways."""
+def _read_everything(root: Path) -> str | None:
+    """What sayhi does with a dataset: open and check it, read every table both ways.
+
+    Returns None when all was read, or the message of the :class:`DatasetError`
+    that refused it (refusing is fine; running the payload is not).
+    """
     try:
         ds = open_dataset(root)
         for interaction_id in ds.ids:
             ds.interaction(interaction_id)
             read_table(ds.path_of(interaction_id))
-    except DatasetError:
-        pass  # refusing is fine; running the payload is not
+    except DatasetError as exc:
+        return str(exc)
+    return None
+
+
+def test_the_payload_writes_the_marker_when_it_is_unpickled(marker):
+    """The positive control of the tests below: an absent marker means the payload did not run."""
+    pickle.loads(_pickle_payload(marker))
+    assert marker.read_text() == "ran"
 
 
 def _rewrite(path: Path, table: pa.Table) -> None:
@@ -72,8 +83,26 @@ def test_extension_type_claiming_a_pickle_is_not_unpickled(tmp_path, interaction
     })  # fmt: skip
     column = pa.array([b"x"] * table.num_rows, type=pa.binary())
     _rewrite(path, table.append_column(field, column))
-    _read_everything(root)
+    refused = _read_everything(root)
     assert not marker.exists()
+    # read as the plain binary column it is (pyarrow >= 14.0.1), or refused naming the table
+    assert refused is None or "int-003" in refused, refused
+    evil = pq.read_table(path).schema.field("evil")
+    assert evil.type == pa.binary()
+    assert read_table(path)["evil"].iloc[0] == b"x"
+
+
+def test_the_required_pyarrow_is_one_that_never_unpickles_extension_types():
+    """CVE-2023-47248 is fixed in pyarrow 14.0.1: the declared minimum and the installed one."""
+    import tomllib
+
+    from packaging.version import Version
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    (req,) = [r for r in project["dependencies"] if re.match(r"pyarrow\b", r)]
+    minimum = re.search(r">=\s*([\d.]+)", req)
+    assert minimum and Version(minimum.group(1)) >= Version("14.0.1"), req
+    assert Version(pa.__version__) >= Version("14.0.1")
 
 
 def test_pandas_metadata_and_pickled_bytes_are_never_unpickled(tmp_path, interactions, marker):

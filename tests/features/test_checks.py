@@ -5,7 +5,7 @@ import pytest
 
 from sayhi.errors import ConfigError
 from sayhi.features import CheckOptions, run_checks
-from sayhi.schema import FACE_SLICE, N_FEATURES, POSE_SLICE
+from sayhi.schema import FACE_SLICE, N_FEATURES, POSE_SLICE, distance_m
 
 
 def _frames(n=30, *, shoulder_width=0.1, vis=0.9):
@@ -53,8 +53,17 @@ def test_hidden_hips_fail_fully_visible_and_name_the_landmark():
 
 def test_user_close_at_the_start_fails_entrance_check():
     rows, det = _frames(shoulder_width=0.5)  # shoulders fill half the image: near
-    res = _by_name(run_checks(rows, det, np.ones(len(rows), int), CheckOptions()))
-    assert not res["entrance_at_start"].passed and "m" in res["entrance_at_start"].reason
+    opts = CheckOptions()
+    res = _by_name(run_checks(rows, det, np.ones(len(rows), int), opts))
+    # the reason gives the median distance proxy of the opening window against the limit
+    n = round(opts.start_window_s * 10)
+    near = float(np.median(distance_m(rows[:n][det[:n].any(axis=1)])))
+    assert near < opts.entrance_min_m
+    assert not res["entrance_at_start"].passed
+    assert res["entrance_at_start"].reason == (
+        f"user at about {near:.1f} m in the first {opts.start_window_s:g} s "
+        f"(< {opts.entrance_min_m:g} m entrance distance)"
+    )
     lax = CheckOptions(entrance_min_m=0.1, enabled=("entrance_at_start",))
     assert run_checks(rows, det, np.ones(len(rows), int), lax)[0].passed
 
