@@ -87,6 +87,7 @@ class ChaosRobot(ConsoleRobot):
         self.chaos = chaos
         self.faults: Counter = Counter()
         self.unheard_up = 0  # visitor lines unheard, the robot up, quiet, answering: deaf
+        self.deaf_at: list[float] = []  # the clock times those lines began (to find them)
         self.unheard_over = 0  # unheard while the robot talked or hung (talked over / a fault)
         self._disturbed = False
         self._down_until = -1.0
@@ -152,6 +153,7 @@ class ChaosRobot(ConsoleRobot):
                 self.unheard_over += 1
             else:
                 self.unheard_up += 1  # the station did not listen: deaf
+                self.deaf_at.append(talk[0].t)
         if talk is None and self._talk is not None:  # a line starts
             line = self._talk[0]
             # late (a hang held the polls) or over the robot's own speech: not the station's doing
@@ -213,9 +215,9 @@ class _Outages:
     """Stops the back-end every ``every_s`` seconds of the loop's clock for ``down_s`` of it.
 
     The loop's clock is media time for a run as fast as possible: the loop is
-    held (:class:`_Gated`, ``hold``) while the back-end starts again, so an
-    outage lasts ``down_s`` of the visitors' time, not the seconds a restart
-    takes; in real time the visitors go on meanwhile.
+    held (:class:`_Gated`, ``hold``) while the back-end stops and starts again,
+    so an outage lasts ``down_s`` of the visitors' time, not the seconds a
+    restart takes; in real time the visitors go on meanwhile.
     """
 
     def __init__(self, serve: Serve, clock, every_s: float, down_s: float, gate, hold: bool):
@@ -233,17 +235,21 @@ class _Outages:
         while not self._stop.wait(0.02):
             if self.clock() < next_at:
                 continue
-            self.serve.stop()
+            self._held(self.serve.stop)  # held: the outage starts at next_at, not later
             self.outages += 1
             while not self._stop.wait(0.02) and self.clock() < next_at + self.down_s:
                 pass
-            if self.hold:
-                self.gate.clear()
-            try:
-                self.serve.start()
-            finally:
-                self.gate.set()
+            self._held(self.serve.start)
             next_at += self.every_s
+
+    def _held(self, fn):
+        """``fn`` with the loop held (as fast as possible: the clock stops meanwhile)."""
+        if self.hold:
+            self.gate.clear()
+        try:
+            fn()
+        finally:
+            self.gate.set()
 
     def stop(self):
         self._stop.set()
@@ -396,6 +402,8 @@ def _print(title: str, summary, robot, notices, tracebacks, memory, wall, sessio
           f"collisions {sessions['collisions']}; deaf sessions {robot.unheard_up} "
           f"(unheard over the robot's speech, a hang or a drop: {robot.unheard_over}); "
           f"tracebacks {len(tracebacks)}")  # fmt: skip
+    if robot.deaf_at:
+        print("deaf lines began at clock s: " + ", ".join(f"{t:.1f}" for t in robot.deaf_at[:20]))
     print("stage      median ms   p99 ms")
     for name, st in stages.items():
         print(
