@@ -36,7 +36,7 @@ def test_a_start_in_the_future_is_taken_as_now_and_another_stations_id_is_409(cl
         _open(client, str(uuid.uuid4()), started_at="2999-01-01T00:00:00+00:00").status_code == 422
     )
     sid = str(uuid.uuid4())
-    ahead = dt.datetime.now(dt.timezone.utc) + dt.timedelta(minutes=2)  # a station clock ahead
+    ahead = dt.datetime.now(dt.UTC) + dt.timedelta(minutes=2)  # a station clock ahead
     r = _open(client, sid, started_at=ahead.isoformat())
     assert r.status_code == 201, r.text
     assert dt.datetime.fromisoformat(r.json()["started_at"]) < ahead - dt.timedelta(minutes=1)
