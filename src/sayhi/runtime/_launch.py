@@ -18,6 +18,7 @@ from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._machine import Station, StationOptions
 from sayhi.runtime._process import check_threads, ignore_sigprof, limit_threads
+from sayhi.runtime._registry import ROBOTS
 from sayhi.runtime._robot import open_robot
 from sayhi.runtime._runner import Clock, LiveLoop, RunOptions
 from sayhi.schema import N_FEATURES
@@ -118,6 +119,7 @@ class LaunchOptions:
         if self.blur_faces and not (self.record_video or self.server):
             raise ConfigError("--blur-faces only goes with --record-video (a lab) or --server "
                               "(the back-end switches recording on)")  # fmt: skip
+        ROBOTS.check(self.robot, "--robot")  # an unknown kind is told before the models load
         check_threads(self.threads)
 
 
@@ -212,10 +214,7 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
     clock = Clock(media=not source.realtime)
     source = _with_others(o, source, clock, notice)
     if robot is None:
-        options = dict(robot_options or {})
-        if o.robot == "console" or o.robot.startswith("console:"):
-            options.setdefault("clock", clock)
-        robot = open_robot(o.robot, **options)
+        robot = open_robot(o.robot, clock=clock, **(robot_options or {}))
     log_root = Path(o.log)
     log_root.mkdir(parents=True, exist_ok=True)
     for sid in finish_orphans(log_root):
