@@ -10,7 +10,7 @@ import pytest
 from sayhi.cli import main
 from sayhi.evaluate import _policy_training
 from sayhi.evaluate._baselines import ShortcutScorer, mouth_cue_columns
-from sayhi.evaluate._suite import QUICK, run_suite, variant_data
+from sayhi.evaluate._suite import QUICK_SUITE, run_suite, variant_data
 from sayhi.evaluate._tradeoff import tradeoff_curve
 from sayhi.schema import BLENDSHAPE_SLICE, BLENDSHAPES
 from sayhi.simulate import variant
@@ -35,7 +35,7 @@ def test_mouth_cue_columns_are_causal_and_read_the_jaw():
 
 
 def test_tradeoff_curves_are_monotone_in_the_threshold():
-    train, test = variant_data(variant("default"), QUICK)
+    train, test = variant_data(variant("default"), QUICK_SUITE)
     scorer = ShortcutScorer("shortcut: mouth cue").fit(train)
     inters = [i for d in test.values() for i in d]
     curve = tradeoff_curve(inters, [scorer.scores(i.features) for i in inters],
@@ -55,7 +55,7 @@ def test_tuning_sees_only_training_interactions_never_test_seeds(monkeypatch):
         return real_tune(interactions, scores, options)
 
     monkeypatch.setattr(_policy_training, "tune_commit_rule", spy)
-    opts = replace(QUICK, variants=("default",), kinds=(*SHORT, "sayhi policy"))
+    opts = replace(QUICK_SUITE, variants=("default",), kinds=(*SHORT, "sayhi policy"))
     result = run_suite(opts, progress=lambda m: None)
     train, test = variant_data(variant("default"), opts)
     scored = {_key(i) for d in test.values() for i in d}
@@ -118,7 +118,7 @@ def test_single_threaded_holds_blas_and_torch_to_one_thread_and_restores_them():
 @pytest.mark.slow
 def test_variants_on_a_dask_scheduler_give_the_same_json_as_here():
     distributed = pytest.importorskip("distributed")
-    opts = replace(QUICK, variants=("default", "no-cue"), kinds=SHORT)
+    opts = replace(QUICK_SUITE, variants=("default", "no-cue"), kinds=SHORT)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:  # fmt: skip
         lines = []

@@ -165,7 +165,7 @@ def _write_json(result: dict, out: Path | None) -> None:
 def _folder_policies(models: list[Path]) -> dict:
     """Model folders as scored policies: a window policy with its own commit rule; the
     paper's pipeline with the default rule (its folder holds none; the curves sweep it)."""
-    from sayhi.evaluate._suite import ScoredPolicy, _PaperScores
+    from sayhi.evaluate import PaperScores, ScoredPolicy
     from sayhi.timing import CommitRule, WindowPolicy, load_policy
 
     out = {}
@@ -174,7 +174,7 @@ def _folder_policies(models: list[Path]) -> dict:
         if isinstance(pol, WindowPolicy):
             out[m.name] = ScoredPolicy(pol.classifier, pol.rule, {"folder": m.name})
         else:
-            out[m.name] = ScoredPolicy(_PaperScores(pol), CommitRule(), {
+            out[m.name] = ScoredPolicy(PaperScores(pol), CommitRule(), {
                 "folder": m.name, "commit_rule": "the default (not tuned: the folder has none)"})  # fmt: skip
     return out
 
@@ -186,19 +186,17 @@ def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figur
     from rich.console import Console
 
     from sayhi.errors import ConfigError
-    from sayhi.evaluate._plots import suite_curves_plot
-    from sayhi.evaluate._suite import QUICK, SuiteOptions, run_suite, suite_rows
+    from sayhi.evaluate import QUICK_SUITE, SuiteOptions, run_suite, suite_curves_plot, suite_rows
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
-    from sayhi.simulate import SUITES, variant
-    from sayhi.simulate._sources import SOURCES
+    from sayhi.simulate import SOURCES, SUITES, variant
 
     if suite not in SUITES:
         raise ConfigError(f"--suite: unknown suite {suite!r}; known: {', '.join(SUITES)}")
     for name in only or []:
         variant(name, suite)
-    opts = replace(QUICK if quick else SuiteOptions(), suite=suite, train_each=train_each,
+    opts = replace(QUICK_SUITE if quick else SuiteOptions(), suite=suite, train_each=train_each,
                    variants=tuple(only) if only else None,
-                   n_boot=QUICK.n_boot if quick else n_boot)  # fmt: skip
+                   n_boot=QUICK_SUITE.n_boot if quick else n_boot)  # fmt: skip
     given = _folder_policies(models) if models else None
     err, t0 = Console(stderr=True), time.perf_counter()
     result = run_suite(opts, lambda m: err.print(f"{time.perf_counter() - t0:7.1f}s {m}"),

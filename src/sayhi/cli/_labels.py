@@ -287,10 +287,9 @@ def from_audio(
     """
     from rich.progress import Progress
 
-    from sayhi.data.annotations import write_eaf
-    from sayhi.data.annotations._audio import propose_labels
+    from sayhi.data.annotations import propose_labels, write_eaf
     from sayhi.errors import AnnotationError
-    from sayhi.runtime._vad import SileroVad, speech_onsets
+    from sayhi.runtime import SileroVad, speech_onsets
     from sayhi.runtime.audio import AudioError, read_audio
 
     if lead < 0:

@@ -50,6 +50,13 @@ _HOMES = {
     "out_of_fold_scores": "_policy_training",
     "rule_figures": "_policy_training",
     "train_policy": "_policy_training",
+    "suite_curves_plot": "_plots",
+    "QUICK_SUITE": "_suite",
+    "PaperScores": "_suite",
+    "ScoredPolicy": "_suite",
+    "SuiteOptions": "_suite",
+    "run_suite": "_suite",
+    "suite_rows": "_suite",
     "tune_commit_rule": "_policy_training",
 }
 

@@ -26,12 +26,11 @@ from sayhi.evaluate._compare import compare
 from sayhi.evaluate._options import PolicyOptions
 from sayhi.evaluate._threads import single_threaded
 from sayhi.evaluate._tradeoff import THRESHOLDS, tradeoff_curve
-from sayhi.models import WindowOptions
-from sayhi.models._options import TrainOptions
+from sayhi.models import TrainOptions, WindowOptions
 from sayhi.schema import LABELS
 from sayhi.timing import CommitRule, commit_actions
 
-__all__ = ["KINDS", "SuiteOptions", "QUICK", "ScoredPolicy", "train_kinds", "score_variant",
+__all__ = ["KINDS", "SuiteOptions", "QUICK_SUITE", "PaperScores", "ScoredPolicy", "train_kinds", "score_variant",
            "run_suite", "variant_data"]  # fmt: skip
 
 _NAMES = np.asarray(LABELS, dtype=object)
@@ -64,7 +63,7 @@ class SuiteOptions:
 
 
 #: ``--quick``: tiny (a test and CI run it in well under a minute).
-QUICK = SuiteOptions(
+QUICK_SUITE = SuiteOptions(
     policy=PolicyOptions(window=WindowOptions(n_components=6, max_iter=8, max_bins=16), folds=2,
                          min_close_s=(0.0, 1.0), evidence_frames=(10,),
                          threshold=(0.6, 0.8), max_wait_s=(None, 4.0), speak_lead_s=(0.0,),
@@ -102,14 +101,14 @@ def variant_data(v, options: SuiteOptions) -> tuple[list, dict]:
     return train, test
 
 
-class _PaperScores:
+class PaperScores:
     """The paper's timing classifier's unsmoothed scores (forecast, then classify)."""
 
     def __init__(self, timing):
         self.timing = timing
 
     @classmethod
-    def of(cls, forecaster, action_model) -> _PaperScores:
+    def of(cls, forecaster, action_model) -> PaperScores:
         from sayhi.models import ActionScorer
         from sayhi.timing import TimingClassifier
 
@@ -139,7 +138,7 @@ def _paper_fit(train: Sequence, opts: TrainOptions, progress) -> Callable:
 
     progress(f"paper pipeline: BlockRNN on {len(train)} interactions ({opts.epochs} epochs)")
     forecaster, _ = train_forecaster(_training_data(train), opts)
-    return lambda inters: _PaperScores.of(
+    return lambda inters: PaperScores.of(
         forecaster, train_action(_training_data(inters), opts)[0].model
     )
 
@@ -217,9 +216,7 @@ def run_suite(options: SuiteOptions, progress: Callable[[str], None] = print,
               scheduler: str | None = None, given: dict | None = None) -> dict:  # fmt: skip
     """Run the suite; ``given``: already trained ScoredPolicy objects to score instead of
     training on the default variant (``sayhi benchmark --suite`` with model folders)."""
-    from sayhi.simulate import SUITES, variant
-    from sayhi.simulate._sources import sources_json
-    from sayhi.simulate._variants import suite_fingerprint
+    from sayhi.simulate import SUITES, sources_json, suite_fingerprint, variant
 
     names = options.variants or tuple(SUITES[options.suite])
     variants = [variant(n, options.suite) for n in names]

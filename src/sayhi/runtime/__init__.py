@@ -35,12 +35,13 @@ from sayhi.runtime._runner import Clock, LiveLoop, RunOptions, RunSummary
 from sayhi.runtime._status import StatusLine
 from sayhi.runtime._view import ViewOptions, open_view
 
-_LAZY = {"sessions_to_rosbag": "_rosbag_out"}
+_LAZY = {"sessions_to_rosbag": "_rosbag_out", "SileroVad": "_vad", "speech_onsets": "_vad"}
 
 __all__ = [
     "CAMERAS", "LIVE_SMOOTHING", "ROBOTS", "BackendCall", "Clock", "FrameReader", "Greeter",
     "Greeting", "Kind", "LaunchOptions", "LiveLoop", "Presence", "Record", "Registry", "Reply",
-    "Robot", "RobotCall", "RobotEvent", "RunOptions", "RunSummary", "Source", "StageTimes",
+    "Robot", "RobotCall", "RobotEvent", "RunOptions", "RunSummary", "SileroVad", "Source",
+    "StageTimes", "speech_onsets",
     "Station", "StationOptions", "StatusLine", "Tick",
     "ViewOptions", "build_loop", "constant_greeter", "default_greeter", "open_robot",
     "open_view", "sessions_to_rosbag", "summarize",

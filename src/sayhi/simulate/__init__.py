@@ -22,10 +22,12 @@ from sayhi.errors import ConfigError
 from sayhi.simulate._body import face_templates
 from sayhi.simulate._render import Camera, render
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
+from sayhi.simulate._sources import SOURCES, sources_json
 from sayhi.simulate._variants import (
     SUITE_VERSION,
     SUITES,
     Variant,
+    suite_fingerprint,
     variant,
     variant_options,
 )
@@ -34,7 +36,8 @@ if TYPE_CHECKING:  # sayhi.data loads pandas; `sayhi --help` reads SimulationOpt
     from sayhi.data import Interaction
 
 __all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario",
-           "SUITES", "SUITE_VERSION", "Variant", "variant", "variant_options"]  # fmt: skip
+           "SOURCES", "SUITES", "SUITE_VERSION", "Variant", "sources_json", "suite_fingerprint",
+           "variant", "variant_options"]  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ write labels back to ELAN for review. Reading and writing are in ``io``; the
 rest is pure.
 """
 
+from sayhi.data.annotations._audio import propose_labels
 from sayhi.data.annotations._formats import media_stem
 from sayhi.data.annotations._frames import (
     FrameLabels,
@@ -44,6 +45,6 @@ __all__ = [
     "LabelOptions", "Problem", "ReadOptions", "Segment", "apply_annotations",
     "detect_format", "export_eaf", "find_annotation_files", "label_frames",
     "labels_to_segments",
-    "media_stem", "parse_map_options", "read_annotation", "read_annotations",
+    "media_stem", "parse_map_options", "propose_labels", "read_annotation", "read_annotations",
     "read_label_map", "trimmed_frame_times", "write_eaf", "write_labels_csv",
 ]  # fmt: skip
