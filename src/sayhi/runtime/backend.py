@@ -139,6 +139,7 @@ class HttpBackend:
         self._dirty = False
         self._ref_in_body = True
         self._batch = True  # plain events go in batches where the server has the route
+        self._in_flight = 0  # control calls not yet answered
         self._down = False
         self.sent = 0
         self._uploads: dict[Path, str] = {}  # media file -> session id, in order
@@ -152,6 +153,8 @@ class HttpBackend:
 
     # ------------------------------------------------------------ the loop's side
     def call(self, call: BackendCall) -> None:
+        with self._wake:
+            self._in_flight += 1
         self._calls.put(call)
 
     def replies(self) -> list[Reply]:
@@ -165,9 +168,10 @@ class HttpBackend:
     def wait(self, timeout_s: float) -> None:
         """Block until a reply is there (or ``timeout_s``): a file run as fast as possible
         sees the back-end answer within a frame, as it would in real time. Not while the
-        back-end is known to be down: its answers do not come then (the station's own
+        back-end is known to be down, unless a control call is under way (it answers,
+        failing or not): the sender's answers do not come then (the station's own
         timeouts act), and a replay waiting ``timeout_s`` every frame would crawl."""
-        if self._down:
+        if self._down and not self._in_flight:
             return
         try:
             reply = self._replies.get(timeout=timeout_s)
@@ -259,6 +263,8 @@ class HttpBackend:
                 reply = Reply(call.op, False, {"detail": str(exc), "unreachable": True})
             if answer:  # nobody waits for "the person has gone"
                 self._replies.put(reply)
+            with self._wake:
+                self._in_flight -= 1
 
     def _do(self, call: BackendCall) -> Reply:
         station = {"station_id": self.station_id}
