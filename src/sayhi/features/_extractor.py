@@ -127,6 +127,14 @@ class ExtractorOptions:
         for on every ``scan_every``-th frame, halfway between two face scans
         (so that no frame pays for both), by a second one in IMAGE mode, then
         followed on crops of their boxes.
+    alone_frames, alone_scan_every : int
+        Once at most one person has been seen (by the pose model, the face
+        scan and the person detector) for ``alone_frames`` frames in a row,
+        the 2-body scan (about 50 ms of CPU, the slowest part of a frame)
+        runs only every ``alone_scan_every`` frames: a newcomer whose face
+        is in view ends the quiet at the next face scan, one without a face
+        in view is looked for at least that often. ``alone_frames=0``: the
+        body scan never pauses.
     hands : HandOptions
         How hands found in the wrists' crops are given to people's arms.
     detect_people_every : int, optional
@@ -157,6 +165,8 @@ class ExtractorOptions:
     max_missed: int = 10
     max_hidden: int = 30
     num_poses: int = 2
+    alone_frames: int = 10
+    alone_scan_every: int = 20
     hands: HandOptions = field(default_factory=HandOptions)
     detect_people_every: int | None = None
     detector: DetectorOptions = field(default_factory=DetectorOptions)
@@ -169,11 +179,12 @@ class ExtractorOptions:
             "hand_crop_px",
             "body_crop_px",
             "scan_every",
+            "alone_scan_every",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("max_missed", "max_hidden", "detect_people_every"):
+        for name in ("max_missed", "max_hidden", "alone_frames", "detect_people_every"):
             value = getattr(self, name)
             if name == "detect_people_every" and value is None:
                 continue
@@ -399,6 +410,8 @@ class FeatureExtractor:
         self._slots: list[_Slot] = []
         self._tracker = PersonTracker(max_missed=options.max_missed, max_hidden=options.max_hidden)
         self._n_frames = 0
+        self._alone = 0  # frames in a row with at most one person seen
+        self._last_bodies = -(10**9)  # frame of the last 2-body scan
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
@@ -590,11 +603,10 @@ class FeatureExtractor:
         lap("pose")
         faces, extra = [], []
         scan = not video or self._n_frames % o.scan_every == 0
-        # the body scan runs halfway between two face scans: no frame pays for both
-        bodies = not video or self._n_frames % o.scan_every == o.scan_every // 2
         if o.find_faces:
             faces = self._scan_faces(rgb) if scan else self._last_faces
-        if bodies and "bodies" in self._tasks:
+        if "bodies" in self._tasks and self._bodies_due():
+            self._last_bodies = self._n_frames
             extra = self._other_bodies(rgb, poses)
         lap("scan")
         every, fresh = o.people_stride, []
@@ -661,8 +673,22 @@ class FeatureExtractor:
         detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
         confident = sum(score >= o.min_new_face_confidence for _, score in faces)
         seen = max(len(out), len(poses), confident, len(self._walkers))
+        self._alone = self._alone + 1 if seen <= 1 else 0
         return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen,
                              given.n_ambiguous, seen, self._walkers)  # fmt: skip
+
+    def _bodies_due(self) -> bool:
+        """Whether the 2-body scan runs on this frame (VIDEO mode with ``num_poses`` > 1).
+
+        Halfway between two face scans (no frame pays for both); while one
+        person has been alone for ``alone_frames``, only every
+        ``alone_scan_every`` frames.
+        """
+        o, n = self.options, self._n_frames
+        if n % o.scan_every != o.scan_every // 2:
+            return False
+        alone = o.alone_frames and self._alone >= o.alone_frames
+        return not alone or n - self._last_bodies >= o.alone_scan_every
 
     def _other_bodies(self, rgb: np.ndarray, poses: list) -> list[np.ndarray]:
         """Bodies besides the tracked one(s): the PoseLandmarker for several, in IMAGE mode."""
