@@ -23,7 +23,12 @@ Paths timed in the same process, passes alternating so load drifts hit all alike
   found and tracked, face and hands on person-centred crops, every person
   landmarked);
 - ``new, nearest``: ``people="nearest"`` (only the row's person landmarked: the
-  live loop's setting).
+  live loop's setting);
+- ``before`` (only with ``--before TREE``): ``new`` as another checkout of
+  sayhi has it (the version before a change: ``git worktree add /tmp/before
+  <commit>``), one pass at a time in a child process with that tree's ``src``
+  first on ``PYTHONPATH``, pinned to the same core, between this process's
+  passes; the line ``new / before`` gives the ratios of CPU median and p99.
 
 ``total`` is wall time; ``cpu`` the CPU time the process used for the frame
 (all its threads, pinned to the one core): on a machine other jobs load,
@@ -40,7 +45,8 @@ frames with a face, old path against new.
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] [--only hands] 2>/dev/null
+    .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] [--only hands] \
+        [--no-approach] [--before TREE] 2>/dev/null
 
 OpenMP and OpenCV run one thread (``OMP_NUM_THREADS=1``, ``cv2.setNumThreads(1)``)
 besides the pinning. Every table row gives median and p99 per part and the ratio
@@ -53,8 +59,10 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import math
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -66,6 +74,7 @@ import numpy as np  # noqa: E402
 BUDGET_MS = 60.0
 OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
 PARTS_SHOWN = ("pose", "scan", "body", "face", "hand", "total", "cpu")
+EXTRA_KEYS = ("people", "first", "found", "detector")
 
 
 def _package_file(package: str, *parts: str) -> Path:
@@ -173,42 +182,63 @@ def _new(people: str):
     return FeatureExtractor(ExtractorOptions(people=people))
 
 
-def _time_paths(frames: list[np.ndarray], repeat: int) -> dict[str, dict[str, list[float]]]:
+def _time_pass(name: str, frames: list[np.ndarray], stats: dict[str, list]) -> None:
+    """One pass of one path over the frames, its ms per part added to ``stats``."""
+    ex = OldPath() if name == "old" else _new("nearest" if name == "new, nearest" else "all")
+    try:
+        for k, rgb in enumerate(frames):
+            t0, c0 = time.perf_counter(), time.process_time()
+            if name == "old":
+                parts, people = ex.process(np.ascontiguousarray(rgb), 100 * (k + 1)), 0
+                found = parts["found"]
+            else:
+                ff = ex.process(rgb, k / 10.0)
+                parts, people = ff.timings_ms, ff.n_people
+                d = ff.detected  # the row's person; hands: one / both found
+                found = (d[0], d[1], d[2] or d[3], d[2] and d[3])
+            total = (time.perf_counter() - t0) * 1000
+            cpu = (time.process_time() - c0) * 1000
+            if k == 0:
+                stats["first"].append(total)
+                continue
+            if parts.get("people", 0.0) > 0.5:  # the person detector's stride frame
+                stats["detector"].append(cpu)
+                continue
+            stats["total"].append(total)
+            stats["cpu"].append(cpu)
+            stats["people"].append(people)
+            stats["found"].append([bool(f) for f in found])
+            for p in PARTS_SHOWN[:-2]:
+                stats[p].append(float(parts.get(p, 0.0)))
+    finally:
+        ex.close()
+
+
+def _time_before(source: Path, footage: str) -> dict[str, list]:
+    """One pass of ``new`` with the sayhi of another source tree, in a child process."""
+    env = dict(os.environ, PYTHONPATH=str(source / "src"))
+    cmd = [sys.executable, __file__, "--pass-of", footage]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        sys.exit(f"--before {source}: the pass failed: {done.stderr.strip().splitlines()[-1:]}")
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def _time_paths(
+    frames: list[np.ndarray], repeat: int, before: tuple[Path, str] | None = None
+) -> dict[str, dict[str, list[float]]]:
     """Per path, ms per part and in total over the frames; the first frame of a pass
     (MediaPipe's graphs starting) is kept apart under ``first``."""
     per: dict[str, dict[str, list[float]]] = {}
+    names = ["old", "new", "new, nearest"] + (["before"] if before else [])
     for _ in range(repeat):
-        for name in ("old", "new", "new, nearest"):
-            keys = (*PARTS_SHOWN, "people", "first", "found", "detector")
-            stats = per.setdefault(name, {p: [] for p in keys})
-            ex = OldPath() if name == "old" else _new("all" if name == "new" else "nearest")
-            try:
-                for k, rgb in enumerate(frames):
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    if name == "old":
-                        parts, people = ex.process(np.ascontiguousarray(rgb), 100 * (k + 1)), 0
-                        found = parts["found"]
-                    else:
-                        ff = ex.process(rgb, k / 10.0)
-                        parts, people = ff.timings_ms, ff.n_people
-                        d = ff.detected  # the row's person; hands: one / both found
-                        found = (d[0], d[1], d[2] or d[3], d[2] and d[3])
-                    total = (time.perf_counter() - t0) * 1000
-                    cpu = (time.process_time() - c0) * 1000
-                    if k == 0:
-                        stats["first"].append(total)
-                        continue
-                    if parts.get("people", 0.0) > 0.5:  # the person detector's stride frame
-                        stats["detector"].append(cpu)
-                        continue
-                    stats["total"].append(total)
-                    stats["cpu"].append(cpu)
-                    stats["people"].append(people)
-                    stats["found"].append(found)
-                    for p in PARTS_SHOWN[:-2]:
-                        stats[p].append(float(parts.get(p, 0.0)))
-            finally:
-                ex.close()
+        for name in names:
+            stats = per.setdefault(name, {p: [] for p in (*PARTS_SHOWN, *EXTRA_KEYS)})
+            if name != "before":
+                _time_pass(name, frames, stats)
+                continue
+            for key, values in _time_before(*before).items():
+                stats[key].extend(values)
     return per
 
 
@@ -229,6 +259,11 @@ def _print_speed(title: str, per: dict) -> None:
         print(f"{name:14}{cells}{people:8.2f}   median {ratio:.2f}x old (cpu {cpu_ratio:.2f}x), "
               f"cpu p99 {p99 / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target, "
               f"first frame {np.median(st['first']):.0f} ms")  # fmt: skip
+    if "before" in per:
+        new, old = per["new"]["cpu"], per["before"]["cpu"]
+        print(f"  new / before (the --before tree, same run): cpu median "
+              f"{np.median(new) / np.median(old):.2f}x, p99 "
+              f"{np.percentile(new, 99) / np.percentile(old, 99):.2f}x")  # fmt: skip
     for name, st in per.items():
         if st["detector"]:
             print(f"  {name}: the person detector ran on {len(st['detector'])} frames (left out"
@@ -354,20 +389,33 @@ def main() -> None:
                         help="time only this footage (carphone, hands, two people, vtest);"
                              " repeatable")  # fmt: skip
     parser.add_argument("--no-approach", action="store_true", help="skip face-by-distance")
+    parser.add_argument("--before", type=Path, metavar="TREE",
+                        help="a checkout of an earlier sayhi (e.g. `git worktree add /tmp/before"
+                             " HEAD~3`): its FeatureExtractor is timed as `before`, one pass at"
+                             " a time in a child process, between this one's passes")  # fmt: skip
+    parser.add_argument("--pass-of", metavar="FOOTAGE", help=argparse.SUPPRESS)  # the child
     args = parser.parse_args()
+    if args.before is not None and not (args.before / "src" / "sayhi").is_dir():
+        sys.exit(f"--before {args.before}: no src/sayhi there (a sayhi checkout is needed)")
     import cv2
 
     cv2.setNumThreads(1)
     cores = sorted(os.sched_getaffinity(0))[: args.cores]
-    os.sched_setaffinity(0, cores)  # before MediaPipe starts its threads
-    print(f"pinned to core(s) {cores}; load average {os.getloadavg()[0]:.1f}")
-
+    os.sched_setaffinity(0, cores)  # before MediaPipe starts its threads (children inherit it)
     footage = _footage()
+    if args.pass_of:
+        stats = {p: [] for p in (*PARTS_SHOWN, *EXTRA_KEYS)}
+        _time_pass("new", footage[args.pass_of], stats)
+        print(json.dumps(stats))
+        return
+    print(f"pinned to core(s) {cores}; load average {os.getloadavg()[0]:.1f}")
     for name, frames in footage.items():
         if args.only and name not in args.only:
             continue
         size = f"{frames[0].shape[1]}x{frames[0].shape[0]}"
-        _print_speed(f"{name} ({size}, {len(frames)} frames)", _time_paths(frames, args.repeat))
+        before = (args.before, name) if args.before else None
+        _print_speed(f"{name} ({size}, {len(frames)} frames)",
+                     _time_paths(frames, args.repeat, before))  # fmt: skip
     _print_walkers()
     if not args.no_approach:
         _print_approach(args.steps, 3)
