@@ -160,3 +160,23 @@ def test_a_hidden_person_is_found_again_by_appearance_a_stranger_is_not():
     assert tracker.update([back], [blue]) == [2]  # someone else, looking different
     assert tracker.update([back, Box(0.6, 0.2, 0.8, 0.9)], [blue, red]) == [2, 1]
     assert PersonTracker(max_missed=2).update([a], [red]) == [1]  # max_hidden 0: position only
+
+
+def test_appearance_is_the_colour_and_brightness_histograms_of_the_box():
+    """The signature counts bins directly; it must equal NumPy's histograms of the
+    same pixels (bin edges aside: a value on an edge may fall on either side)."""
+    from sayhi.features._people import appearance
+
+    rng = np.random.default_rng(0)
+    box = Box(0.1, 0.2, 0.9, 0.95)
+    for k in range(30):
+        rgb = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+        if k % 3 == 0:
+            rgb[40:] = rng.integers(0, 256, 3)  # large flat areas: values near bin edges
+        patch = rgb[24:114, 16:144][::2, ::2].reshape(-1, 3).astype(np.float32)
+        total = patch.sum(axis=1) + 1e-6
+        chroma, _, _ = np.histogram2d(patch[:, 0] / total, patch[:, 1] / total, bins=6,
+                                      range=[[0, 1], [0, 1]])  # fmt: skip
+        bright, _ = np.histogram(total / 3, bins=4, range=(0, 256))
+        expected = np.r_[chroma.ravel() / chroma.sum(), bright / bright.sum()] / 2
+        np.testing.assert_allclose(appearance(rgb, box), expected, atol=2e-3)

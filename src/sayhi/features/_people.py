@@ -481,11 +481,11 @@ def appearance(rgb: np.ndarray, box: Box) -> np.ndarray:
     step = max(1, int(np.sqrt(patch.shape[0] * patch.shape[1] / 2000)))
     px = patch[::step, ::step].reshape(-1, 3).astype(np.float32)
     total = px.sum(axis=1) + 1e-6
-    chroma, _, _ = np.histogram2d(
-        px[:, 0] / total, px[:, 1] / total, bins=6, range=[[0, 1], [0, 1]]
-    )
-    bright, _ = np.histogram(total / 3, bins=4, range=(0, 256))
-    sig = np.r_[chroma.ravel() / max(chroma.sum(), 1), bright / max(bright.sum(), 1)] / 2
+    # bin indices directly (np.histogram2d's edge search costs about 1 ms a box)
+    r, g = (np.minimum(px[:, c] / total * 6, 5).astype(np.intp) for c in (0, 1))
+    chroma = np.bincount(6 * r + g, minlength=36).astype(np.float64)
+    bright = np.bincount(np.minimum(total / 192, 3).astype(np.intp), minlength=4)
+    sig = np.r_[chroma / max(chroma.sum(), 1), bright / max(bright.sum(), 1)] / 2
     return sig.astype(np.float32)
 
 
