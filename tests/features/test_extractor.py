@@ -129,19 +129,19 @@ def _scans(frames, monkeypatch, options=None) -> dict[str, list[int]]:
     """The frames on which the face scan and the 2-body scan ran (video mode)."""
     ran = {"faces": [], "bodies": []}
     with FeatureExtractor(options or ExtractorOptions()) as ex:
-        scan_faces, other_bodies = ex._scan_faces, ex._other_bodies
+        scan_faces, scan_bodies = ex._scan_faces, ex._scan_bodies
         k = 0
 
         def faces(rgb):
             ran["faces"].append(k)
             return scan_faces(rgb)
 
-        def bodies(rgb, poses):
+        def bodies(rgb):
             ran["bodies"].append(k)
-            return other_bodies(rgb, poses)
+            return scan_bodies(rgb)
 
         monkeypatch.setattr(ex, "_scan_faces", faces)
-        monkeypatch.setattr(ex, "_other_bodies", bodies)
+        monkeypatch.setattr(ex, "_scan_bodies", bodies)
         for k, rgb in enumerate(frames):  # noqa: B007 (read by the closures)
             assert ex.process(rgb, k / 10).person_id is not None
     return ran
@@ -149,22 +149,22 @@ def _scans(frames, monkeypatch, options=None) -> dict[str, list[int]]:
 
 def test_the_face_scan_and_the_body_scan_never_share_a_frame(clip, clip_frames, monkeypatch):
     """Each runs on every 5th frame, the body scan halfway between two face scans:
-    the slowest frame (the p99) pays for one of them, not both. The man alone
-    for 10 frames (1 s): the body scan pauses, and runs again 20 frames after
-    its last run."""
+    the slowest frame (the p99) pays for one of them, not both; both run on the
+    first frame, which starts every graph. The man alone for 10 frames (1 s):
+    the body scan pauses, and runs again 20 frames after its last run."""
     frames = clip_frames(clip, 30)
     ran = _scans(frames, monkeypatch)
-    assert ran == {"faces": [0, 5, 10, 15, 20, 25], "bodies": [2, 7, 27]}
+    assert ran == {"faces": [0, 5, 10, 15, 20, 25], "bodies": [0, 2, 7, 27]}
     # positive control: alone_frames=0, the body scan never pauses
     always = _scans(frames, monkeypatch, ExtractorOptions(alone_frames=0))
-    assert always["bodies"] == [2, 7, 12, 17, 22, 27]
+    assert always["bodies"] == [0, 2, 7, 12, 17, 22, 27]
 
 
 def test_the_body_scan_does_not_pause_while_two_people_are_seen(clip, astronaut, monkeypatch):
     from people_media import two_people_frames
 
     ran = _scans(two_people_frames(clip, astronaut, n=23), monkeypatch)
-    assert ran["bodies"] == [2, 7, 12, 17, 22]
+    assert ran["bodies"] == [0, 2, 7, 12, 17, 22]
 
 
 @pytest.mark.parametrize("name", ["alone_frames", "alone_scan_every"])

@@ -412,6 +412,7 @@ class FeatureExtractor:
         self._n_frames = 0
         self._alone = 0  # frames in a row with at most one person seen
         self._last_bodies = -(10**9)  # frame of the last 2-body scan
+        self._tracked_box: Box | None = None  # the tracked body's box in the last frame
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
@@ -598,16 +599,12 @@ class FeatureExtractor:
             timings[key] += (now - clock) * 1000.0
             clock = now
 
-        found = self._detect(self._tasks["pose"], rgb, ms, video=video)
-        poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
+        poses, extra = self._poses(rgb, ms, video)
         lap("pose")
-        faces, extra = [], []
+        faces = []
         scan = not video or self._n_frames % o.scan_every == 0
         if o.find_faces:
             faces = self._scan_faces(rgb) if scan else self._last_faces
-        if "bodies" in self._tasks and self._bodies_due():
-            self._last_bodies = self._n_frames
-            extra = self._other_bodies(rgb, poses)
         lap("scan")
         every, fresh = o.people_stride, []
         if every and (not video or self._n_frames % every == 0):
@@ -680,28 +677,52 @@ class FeatureExtractor:
     def _bodies_due(self) -> bool:
         """Whether the 2-body scan runs on this frame (VIDEO mode with ``num_poses`` > 1).
 
-        Halfway between two face scans (no frame pays for both); while one
-        person has been alone for ``alone_frames``, only every
-        ``alone_scan_every`` frames.
+        Halfway between two face scans (no frame pays for both), and on the
+        first frame, which starts every graph anyway (its first run costs
+        about twice a later one); while one person has been alone for
+        ``alone_frames``, only every ``alone_scan_every`` frames.
         """
         o, n = self.options, self._n_frames
+        if n == 0:
+            return True
         if n % o.scan_every != o.scan_every // 2:
             return False
         alone = o.alone_frames and self._alone >= o.alone_frames
         return not alone or n - self._last_bodies >= o.alone_scan_every
 
-    def _other_bodies(self, rgb: np.ndarray, poses: list) -> list[np.ndarray]:
-        """Bodies besides the tracked one(s): the PoseLandmarker for several, in IMAGE mode."""
+    def _poses(self, rgb: np.ndarray, ms: int, video: bool) -> tuple[list, list]:
+        """(the tracked bodies, the other bodies) of the frame.
+
+        On the 2-body scan's frames the scan's body that continues the one
+        tracked in the last frame (IoU >= 0.5) stands for it, and the tracking
+        PoseLandmarker skips the frame (it would landmark that body a second
+        time, about 25 ms); when the scan does not find it, it runs as usual.
+        """
         thr = self.options.visibility_threshold
+        scanned = []
+        if "bodies" in self._tasks and self._bodies_due():
+            self._last_bodies = self._n_frames
+            scanned = self._scan_bodies(rgb)
+        mine = _continuing(scanned, self._tracked_box, thr)
+        if mine is None:
+            found = self._detect(self._tasks["pose"], rgb, ms, video=video)
+            poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
+        else:
+            poses = [scanned.pop(mine)]
+        self._tracked_box = pose_box(poses[0], thr) if poses else None
         known = [b for b in (pose_box(p, thr) for p in poses) if b is not None]
-        out = []
-        for lm in self._detect(self._tasks["bodies"], rgb, 0, video=False).pose_landmarks:
-            pose = _points(lm, with_visibility=True)
+        extra = []
+        for pose in scanned:
             box = pose_box(pose, thr)
             if box is not None and all(box.iou(k) < 0.5 for k in known):
-                out.append(pose)
+                extra.append(pose)
                 known.append(box)
-        return out
+        return poses, extra
+
+    def _scan_bodies(self, rgb: np.ndarray) -> list[np.ndarray]:
+        """Every body of the frame: the PoseLandmarker for several, in IMAGE mode."""
+        found = self._detect(self._tasks["bodies"], rgb, 0, video=False).pose_landmarks
+        return [_points(lm, with_visibility=True) for lm in found]
 
     def _assign_hands(self, found: list, people: list, ids: list[int], w: int, h: int):
         """Every hand found to the arm it continues, over everyone in view.
@@ -839,6 +860,16 @@ class FeatureExtractor:
                 (k, side, hc.to_frame(_points(lm), w, h)) for lm in found.hand_landmarks
             ]
         return found_hands
+
+
+def _continuing(poses: list, last: Box | None, thr: float) -> int | None:
+    """The index of the pose whose box continues ``last`` best (IoU >= 0.5), or None."""
+    if last is None:
+        return None
+    overlap = [b.iou(last) if b is not None else 0.0 for b in (pose_box(p, thr) for p in poses)]
+    if not overlap or max(overlap) < 0.5:
+        return None
+    return int(np.argmax(overlap))
 
 
 def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
