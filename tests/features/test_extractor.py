@@ -160,6 +160,25 @@ def test_the_face_scan_and_the_body_scan_never_share_a_frame(clip, clip_frames, 
     assert always["bodies"] == [0, 2, 7, 12, 17, 22, 27]
 
 
+def test_no_body_is_landmarked_twice_on_a_body_scan_frame(clip, clip_frames, monkeypatch):
+    """Where the 2-body scan finds the tracked body, the tracking PoseLandmarker skips
+    the frame; on every other frame (and the first, nothing tracked yet) it runs."""
+    tracked = []
+    with FeatureExtractor() as ex:
+        detect, k = ex._detect, 0
+
+        def spy(task, rgb, ms, *, video):
+            if task is ex._tasks["pose"]:
+                tracked.append(k)
+            return detect(task, rgb, ms, video=video)
+
+        monkeypatch.setattr(ex, "_detect", spy)
+        for k, rgb in enumerate(clip_frames(clip, 9)):  # noqa: B007 (read by spy)
+            ff = ex.process(rgb, k / 10)
+            assert ff.part("pose") and ff.n_people == 1
+    assert tracked == [0, 1, 3, 4, 5, 6, 8]
+
+
 def test_the_body_scan_does_not_pause_while_two_people_are_seen(clip, astronaut, monkeypatch):
     from people_media import two_people_frames
 

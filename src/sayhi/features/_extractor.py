@@ -126,7 +126,8 @@ class ExtractorOptions:
         tracking PoseLandmarker follows one body and the others are looked
         for on every ``scan_every``-th frame, halfway between two face scans
         (so that no frame pays for both), by a second one in IMAGE mode, then
-        followed on crops of their boxes.
+        followed on crops of their boxes; on those frames the tracked body is
+        the scan's (the tracking one skips the frame).
     alone_frames, alone_scan_every : int
         Once at most one person has been seen (by the pose model, the face
         scan and the person detector) for ``alone_frames`` frames in a row,
@@ -250,7 +251,8 @@ class FrameFeatures:
     n_people : int
         People tracked in this frame (``len(people)``).
     timings_ms : dict
-        Milliseconds spent per stage: ``pose``, ``scan`` (face detector),
+        Milliseconds spent per stage: ``pose`` (the tracking pose model, or
+        on its frames the 2-body scan that stands for it), ``scan`` (face detector),
         ``body`` (poses on crops), ``face``, ``hand``, ``people`` (the
         person detector, on its stride of frames only).
     people : tuple of PersonFeatures
