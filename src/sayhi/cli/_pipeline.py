@@ -13,13 +13,15 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedCo
 from sayhi.cli._app import app
 
 console = Console(width=None if Console().is_terminal else 130)
+#: Progress (what is being done, bars) goes to stderr, so stdout holds only results.
+progress_console = Console(stderr=True, width=None if Console(stderr=True).is_terminal else 130)
 
 
 def _progress_printer():
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
-        console.print(f"[dim]{time.perf_counter() - t0:7.1f}s[/dim] {msg}")
+        progress_console.print(f"[dim]{time.perf_counter() - t0:7.1f}s[/dim] {msg}")
 
     return say
 
@@ -54,7 +56,7 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
         },  # fmt: skip
     )
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=console, transient=True) as bar:  # fmt: skip
+                  TimeElapsedColumn(), console=progress_console, transient=True) as bar:  # fmt: skip
         task = bar.add_task("simulating interactions", total=n)
 
         def stream():
@@ -105,8 +107,8 @@ def simulate(
     console.print(f"dataset written to [bold]{path}[/bold]")
 
 
-from sayhi.evaluate._options import PolicyOptions  # noqa: E402
-from sayhi.models._options import TrainOptions  # noqa: E402
+from sayhi.evaluate import PolicyOptions  # noqa: E402
+from sayhi.models import TrainOptions  # noqa: E402
 from sayhi.timing import LIVE_SMOOTHING, ConductOptions, Smoothing  # noqa: E402
 
 _T, _S, _P, _C = TrainOptions(), Smoothing(), PolicyOptions(), ConductOptions()
@@ -262,10 +264,14 @@ def evaluate(
     """
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError, DatasetError
-    from sayhi.evaluate import compare, policy_runs, standard_rules
+    from sayhi.evaluate import (
+        compare,
+        evaluate_actions,
+        interaction_events,
+        policy_runs,
+        standard_rules,
+    )
     from sayhi.evaluate import station_runs as run_station
-    from sayhi.evaluate._events import interaction_events
-    from sayhi.evaluate._experiment import evaluate_actions
     from sayhi.timing import load_policy
 
     if protocol not in ("station", "paper"):
@@ -304,8 +310,7 @@ def evaluate(
 
 
 def _print_evaluation(ev: dict, cmp: dict, simulated: bool, protocol: str) -> None:
-    from sayhi.evaluate import comparison_rows
-    from sayhi.evaluate._metrics import PAPER_TABLE_IV, PAPER_TABLE_V
+    from sayhi.evaluate import PAPER_TABLE_IV, PAPER_TABLE_V, comparison_rows
     from sayhi.evaluate.report import confusion_table, metrics_rows
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
 
@@ -345,7 +350,7 @@ def demo(
     """
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
-    from sayhi.evaluate._experiment import PRESETS, compare_policies, run_experiment
+    from sayhi.evaluate import PRESETS, compare_policies, run_experiment
     from sayhi.evaluate.report import experiment_tables, write_report
     from sayhi.models import save_bundle
     from sayhi.timing import save_window_policy

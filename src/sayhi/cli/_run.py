@@ -8,9 +8,14 @@ from pathlib import Path
 import typer
 
 from sayhi.cli._app import app, dataset_app
-from sayhi.runtime._launch import LIVE_SMOOTHING, LaunchOptions
-from sayhi.runtime._machine import StationOptions
-from sayhi.runtime._view import ViewOptions
+from sayhi.runtime import (
+    CAMERAS,
+    LIVE_SMOOTHING,
+    ROBOTS,
+    LaunchOptions,
+    StationOptions,
+    ViewOptions,
+)
 from sayhi.runtime.recording import LabelRule
 
 _S = StationOptions()
@@ -31,7 +36,7 @@ def run(
     model: Path = typer.Option(..., "--model", help="Model folder (sayhi train)."),
     camera: list[str] = typer.Option(
         None,
-        help="Camera index (0), stream URL, or rosbridge://HOST[:PORT]/TOPIC (a ROS camera). "
+        help=f"Camera index (0), stream URL (OpenCV's), or {CAMERAS.usage()}. "
         "Repeatable: the first decides (features, policy), the others are read on their own "
         "threads for presence (and recording).",
     ),
@@ -45,8 +50,7 @@ def run(
     split: str = typer.Option(None, help="With --replay: only this split (test, train or all)."),
     robot: str = typer.Option(
         _default("robot"),
-        help="console, console:SCRIPT, furhat-remote://HOST[:PORT], furhat-realtime://HOST[:PORT], "
-        "rosbridge://HOST[:PORT][?say=TOPIC&speech=TOPIC...] (docs/ros.md).",
+        help=f"{ROBOTS.usage()}; other packages add kinds (docs/ARCHITECTURE.md).",
     ),
     server: str = typer.Option(
         None, help="Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000."
@@ -123,9 +127,7 @@ def run(
     ),  # fmt: skip
 ) -> None:
     """Run the robot: camera or file -> presence -> consent -> timing -> greeting -> dialogue."""
-    from sayhi.runtime import constant_greeter, default_greeter
-    from sayhi.runtime._launch import build_loop
-    from sayhi.runtime._status import StatusLine
+    from sayhi.runtime import StatusLine, build_loop, constant_greeter, default_greeter
     from sayhi.timing import Smoothing
 
     consent = consent or ("server" if server else "always")
@@ -158,7 +160,7 @@ def run(
                           f"{server.rstrip('/')}/view (sayhi serve)")  # fmt: skip
     view_server = sink = None
     if view:  # first: a bad key or a busy port is said before anything is opened
-        from sayhi.runtime._view import open_view
+        from sayhi.runtime import open_view
 
         view_server, sink = open_view(st.station_id, ViewOptions(view_host, view_port, viewer_key),
                                       notice=_notice)  # fmt: skip

@@ -124,10 +124,10 @@ class CameraSource:
 
         self.name = f"camera {index}"
         self.timeout_s = timeout_s
-        if str(index).startswith("rosbridge://"):  # a ROS camera topic (docs/ros.md)
-            from sayhi.runtime._rosbridge import RosbridgeCamera
+        from sayhi.runtime._registry import CAMERAS
 
-            self._reader = RosbridgeCamera(str(index), timeout_s=timeout_s)
+        if CAMERAS.find(str(index)) is not None:  # rosbridge://, or a kind of another package
+            self._reader = CAMERAS.open(str(index), "--camera", timeout_s=timeout_s)
         else:
             self._reader = CameraReader(index)
 
@@ -369,10 +369,9 @@ class MediaPipePresence:
         import mediapipe as mp
         from mediapipe.tasks.python import BaseOptions, vision
 
-        from sayhi.features import find_model
-        from sayhi.features._extractor import _native_logs_silenced
+        from sayhi.features import find_model, native_logs_silenced
 
-        self._mp, self._quiet = mp, _native_logs_silenced
+        self._mp, self._quiet = mp, native_logs_silenced
         path = find_model("pose").path
         with self._quiet():
             self._task = vision.PoseLandmarker.create_from_options(vision.PoseLandmarkerOptions(

@@ -14,24 +14,30 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sayhi.data import Interaction, assign_splits
 from sayhi.errors import ConfigError
 from sayhi.simulate._body import face_templates
 from sayhi.simulate._render import Camera, render
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
+from sayhi.simulate._sources import SOURCES, sources_json
 from sayhi.simulate._variants import (
     SUITE_VERSION,
     SUITES,
     Variant,
+    suite_fingerprint,
     variant,
     variant_options,
 )
 
+if TYPE_CHECKING:  # sayhi.data loads pandas; `sayhi --help` reads SimulationOptions
+    from sayhi.data import Interaction
+
 __all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario",
-           "SUITES", "SUITE_VERSION", "Variant", "variant", "variant_options"]  # fmt: skip
+           "SOURCES", "SUITES", "SUITE_VERSION", "Variant", "sources_json", "suite_fingerprint",
+           "variant", "variant_options"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,8 @@ def simulate(options: SimulationOptions = SimulationOptions()) -> Iterator[Inter
     Yields :class:`~sayhi.data.Interaction` objects in id order; the split
     is gender-balanced as the paper's (``n_test`` / 2 female and male).
     """
+    from sayhi.data import Interaction, assign_splits
+
     options.check()
     root = np.random.SeedSequence(options.seed)
     rng = np.random.default_rng(root.spawn(1)[0])
