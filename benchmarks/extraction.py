@@ -48,6 +48,11 @@ Run from the repository root::
     .venv/bin/python benchmarks/extraction.py [--cores 1] [--repeat 2] [--only hands] \
         [--no-approach] [--before TREE] 2>/dev/null
 
+``--parts`` prints, instead of the paths, where the CPU of ``new`` goes: the
+process's CPU time around each model call (tracking pose, 2-body scan, face
+scan, face and hand landmarkers, bodies on crops), the crops' resampling and
+the re-id signature, the rest of the frame apart; median and p99 per frame.
+
 OpenMP and OpenCV run one thread (``OMP_NUM_THREADS=1``, ``cv2.setNumThreads(1)``)
 besides the pinning. Every table row gives median and p99 per part and the ratio
 of each path's median to the old path's, timed in the same process.
@@ -201,7 +206,7 @@ def _time_pass(name: str, frames: list[np.ndarray], stats: dict[str, list]) -> N
             if k == 0:
                 stats["first"].append(total)
                 continue
-            if parts.get("people", 0.0) > 0.5:  # the person detector's stride frame
+            if parts.get("people", 0.0) > 20.0:  # the person detector's stride frame (~300 ms)
                 stats["detector"].append(cpu)
                 continue
             stats["total"].append(total)
@@ -240,6 +245,64 @@ def _time_paths(
             for key, values in _time_before(*before).items():
                 stats[key].extend(values)
     return per
+
+
+def _task_kind(ex, task) -> str:
+    """Which of the extractor's models a MediaPipe task is."""
+    named = {id(t): k for k, t in ex._tasks.items()}
+    for slot in ex._slots:
+        named.update({id(slot.face): "face", id(slot.body): "body"})
+        named.update({id(h): "hand" for h in slot.hands.values()})
+    kind = named.get(id(task), "?")
+    return {"bodies": "2-body scan", "scan": "face scan"}.get(kind, kind)
+
+
+def _print_cpu_parts(name: str, frames: list[np.ndarray], repeat: int) -> None:
+    """CPU time (process_time) per model call and per step of ``new``, per frame."""
+    from sayhi.features import _extractor as extractor
+
+    acc: dict[str, float] = {}
+    real = {"detect": extractor.FeatureExtractor._detect, "crop": extractor.FeatureExtractor._crop,
+            "appearance": extractor.appearance}  # fmt: skip
+
+    def timed(key_of, fn):
+        def run(*a, **kw):
+            c0 = time.process_time()
+            out = fn(*a, **kw)
+            key = key_of(*a)
+            acc[key] = acc.get(key, 0.0) + (time.process_time() - c0) * 1000
+            return out
+
+        return run
+
+    extractor.FeatureExtractor._detect = timed(lambda ex, task, *_: _task_kind(ex, task),
+                                               real["detect"])  # fmt: skip
+    extractor.FeatureExtractor._crop = timed(lambda *_: "crops (warpAffine)", real["crop"])
+    extractor.appearance = timed(lambda *_: "re-id signature", real["appearance"])
+    rows: list[dict[str, float]] = []
+    try:
+        for _ in range(repeat):
+            with _new("all") as ex:
+                for k, rgb in enumerate(frames):
+                    acc.clear()
+                    c0 = time.process_time()
+                    ff = ex.process(rgb, k / 10.0)
+                    total = (time.process_time() - c0) * 1000
+                    if k and ff.timings_ms.get("people", 0.0) <= 20.0:  # not start-up nor HOG
+                        rows.append({**acc, "rest": total - sum(acc.values()), "total": total})
+    finally:
+        extractor.FeatureExtractor._detect, extractor.FeatureExtractor._crop = (
+            real["detect"], real["crop"])  # fmt: skip
+        extractor.appearance = real["appearance"]
+    print(f"\n{name}: CPU ms per frame by part, new path ({len(rows)} frames;"
+          " a part's share: frames it ran on)")  # fmt: skip
+    for key in sorted({k for r in rows for k in r}, key=lambda k: (k in ("rest", "total"), k)):
+        v = np.array([r.get(key, 0.0) for r in rows])
+        ran = v[v > 0]
+        print(
+            f"  {key:20} median {np.median(v):6.1f}  p99 {np.percentile(v, 99):6.1f}"
+            f"  ran on {len(ran) / len(v):4.0%}, {np.median(ran) if len(ran) else 0:5.1f} ms a run"
+        )
 
 
 def _print_speed(title: str, per: dict) -> None:
@@ -393,6 +456,9 @@ def main() -> None:
                         help="a checkout of an earlier sayhi (e.g. `git worktree add /tmp/before"
                              " HEAD~3`): its FeatureExtractor is timed as `before`, one pass at"
                              " a time in a child process, between this one's passes")  # fmt: skip
+    parser.add_argument("--parts", action="store_true",
+                        help="instead of the paths: CPU per model call and step of `new`"
+                             " (pose, 2-body scan, face scan, face, hand, crops, re-id)")  # fmt: skip
     parser.add_argument("--pass-of", metavar="FOOTAGE", help=argparse.SUPPRESS)  # the child
     args = parser.parse_args()
     if args.before is not None and not (args.before / "src" / "sayhi").is_dir():
@@ -413,9 +479,14 @@ def main() -> None:
         if args.only and name not in args.only:
             continue
         size = f"{frames[0].shape[1]}x{frames[0].shape[0]}"
+        if args.parts:
+            _print_cpu_parts(f"{name} ({size}, {len(frames)} frames)", frames, args.repeat)
+            continue
         before = (args.before, name) if args.before else None
         _print_speed(f"{name} ({size}, {len(frames)} frames)",
                      _time_paths(frames, args.repeat, before))  # fmt: skip
+    if args.parts:
+        return
     _print_walkers()
     if not args.no_approach:
         _print_approach(args.steps, 3)
