@@ -25,7 +25,7 @@ Paths timed in the same process, passes alternating so load drifts hit all alike
 - ``new, nearest``: ``people="nearest"`` (only the row's person landmarked: the
   live loop's setting);
 - ``before`` (only with ``--before TREE``): ``new`` as another checkout of
-  sayhi has it (the version before a change: ``git worktree add /tmp/before
+  sayhi has it (the version before a change: ``git worktree add ../sayhi-before
   <commit>``), one pass at a time in a child process with that tree's ``src``
   first on ``PYTHONPATH``, pinned to the same core, between this process's
   passes; the line ``new / before`` gives the ratios of CPU median and p99.
@@ -453,7 +453,7 @@ def main() -> None:
                              " repeatable")  # fmt: skip
     parser.add_argument("--no-approach", action="store_true", help="skip face-by-distance")
     parser.add_argument("--before", type=Path, metavar="TREE",
-                        help="a checkout of an earlier sayhi (e.g. `git worktree add /tmp/before"
+                        help="a checkout of an earlier sayhi (e.g. `git worktree add ../sayhi-before"
                              " HEAD~3`): its FeatureExtractor is timed as `before`, one pass at"
                              " a time in a child process, between this one's passes")  # fmt: skip
     parser.add_argument("--parts", action="store_true",
