@@ -57,3 +57,19 @@ def count_rows(db_url: str, model, **where) -> int:
             return conn.scalar(stmt)
     finally:
         engine.dispose()
+
+
+def playwright_or_skip():
+    """Playwright's sync API, or the test module is skipped (no Playwright, no Chromium)."""
+    import pytest
+
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="Playwright is not installed (pip install playwright)"
+    )
+    if not Path(CHROMIUM).is_file():
+        pytest.skip(
+            f"Chromium not found at {CHROMIUM}: install Debian's package "
+            "(apt-get install -y chromium; .ci/run does) or set SAYHI_CHROMIUM",
+            allow_module_level=True,
+        )
+    return sync_api

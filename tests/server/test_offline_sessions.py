@@ -59,11 +59,14 @@ def test_utterances_are_in_the_order_they_were_spoken_whatever_order_they_arrive
     at = lambda s: (base + dt.timedelta(seconds=s)).isoformat()  # noqa: E731
     say("user", "Hallo, wo ist das Café?", at(6.0), "u2")  # heard at 6 s, sent first
     say("robot", "Guten Tag!", at(5.0), "u1")  # the robot's greeting, begun at 5 s
-    say("robot", "Bis bald!", at(9.0), "u4")  # after the words, before the answer (now)
+    say("robot", "Bis bald!", at(9.0), "u4")
     listed = client.get(f"/sessions/{sid}/utterances", headers=ROBOT).json()
     texts = [u["text"] for u in listed]
-    assert texts[:3] == ["Guten Tag!", "Hallo, wo ist das Café?", "Bis bald!"]
-    assert listed[3]["speaker"] == "robot" and len(texts) == 4  # the back-end's answer
+    assert texts[:2] == ["Guten Tag!", "Hallo, wo ist das Café?"]
+    # the back-end's answer: at the question's time plus what answering took (the station's
+    # clock, however far the back-end's own is from it), so before the later "Bis bald!"
+    assert listed[2]["speaker"] == "robot" and listed[2]["reply_to"] is not None
+    assert texts[3] == "Bis bald!" and len(texts) == 4
     assert [u["seq"] for u in listed] == [1, 2, 3, 4]
     spoken = [u["spoken_at"] for u in listed]
     assert spoken == sorted(spoken)

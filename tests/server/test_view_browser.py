@@ -18,7 +18,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from server_helpers import CHROMIUM, CHROMIUM_ARGS
+from server_helpers import CHROMIUM, CHROMIUM_ARGS, playwright_or_skip
 
 from sayhi.server import ServerConfig, create_app
 from sayhi.server._view import ViewServer, create_view_app
@@ -28,15 +28,7 @@ from sayhi.server._viewhub import ViewHub
 KEYS = {name: f"{name}-key-for-the-view-test" for name in ("robot", "admin", "viewer")}
 HOSTILE = '<img src=x onerror="window.__pwned=1">Wo ist die Toilette?'
 
-sync_api = pytest.importorskip(
-    "playwright.sync_api", reason="Playwright is not installed (pip install playwright)"
-)
-if not Path(CHROMIUM).is_file():
-    pytest.skip(
-        f"Chromium not found at {CHROMIUM}: install Debian's package "
-        "(apt-get install -y chromium; .ci/run does) or set SAYHI_CHROMIUM",
-        allow_module_level=True,
-    )
+sync_api = playwright_or_skip()
 
 
 @pytest.fixture(scope="module")

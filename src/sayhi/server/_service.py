@@ -453,12 +453,14 @@ class Service(StationOps):
             if earlier is not None:
                 return earlier
             now = utcnow()
+            # on the station's clock: the question's time and what answering it took here
+            made = as_utc(utterance.spoken_at) + (now - as_utc(utterance.received_at))
             reply = Utterance(
                 session_id=session_id,
-                seq=self._seq_by_time(db, session_id, now),
+                seq=self._seq_by_time(db, session_id, made),
                 speaker="robot",
                 text=answer.text,
-                spoken_at=now,
+                spoken_at=made,
                 received_at=now,
                 language=answer.language,
                 source=answer.source,
