@@ -151,35 +151,49 @@ class _Outage:
         self.inner.close()
 
 
+def _through_outage(serve, dataset, model, tmp_path, down_from: str, **station):
+    """One visitor's interaction with the back-end down from ``down_from`` ("start": its
+    first frame; "mid": 3 s in) until after the visitor spoke; what the log and the
+    back-end then hold, and the notices and the robot's output."""
+    ids = _user_opened(dataset)
+    spans = _spans(dataset, ids)
+    script = visitor_script(spans, tmp_path / "v.txt")
+    t0, spoken = spans[0][1], spans[0][1] + spans[0][2]["utterance_s"]
+    loop, notices, out = _loop(dataset, model, tmp_path / "log", script, serve.url, ids,
+                               **station)  # fmt: skip
+    down = lambda: any("unreachable" in n for n in notices)  # noqa: E731
+    start = t0 if down_from == "start" else t0 + 3.0
+    loop.source = _Outage(loop.source, serve, start, spoken + 1.0, down)
+    loop.run()  # closing the loop waits for the sender to catch up
+    folder, local = _local(tmp_path / "log")
+    robot = serve.client()
+    stored = {kind: robot.get(f"/sessions/{folder.name}{kind}").json()
+              for kind in ("", "/events", "/utterances")}  # fmt: skip
+    return local, stored, notices, out
+
+
+def _user_words(local):
+    return [x["data"]["text"] for x in local
+            if x["type"] == "utterance" and x["data"]["speaker"] == "user"]  # fmt: skip
+
+
 def test_a_back_end_down_mid_session_gets_everything_later_without_doubles(
     serve, sim_dataset, tiny_model, tmp_path
 ):
     try:
-        ids = _user_opened(sim_dataset)
-        spans = _spans(sim_dataset, ids)
-        script = visitor_script(spans, tmp_path / "v.txt")
         serve.client().post("/consent", json={"station_id": STATION})
-        t0, spoken = spans[0][1], spans[0][1] + spans[0][2]["utterance_s"]
-        loop, notices, _ = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url, ids)
-        down = lambda: any("unreachable" in n for n in notices)  # noqa: E731
-        # down from 3 s into the interaction until after the visitor has spoken to the robot
-        loop.source = _Outage(loop.source, serve, t0 + 3.0, spoken + 1.0, down)
-        loop.run()  # closing the loop waits for the sender to catch up
-        assert down() and any("reachable again" in n for n in notices)
-        folder, local = _local(tmp_path / "log")
+        local, stored, notices, _ = _through_outage(serve, sim_dataset, tiny_model, tmp_path,
+                                                    "mid")  # fmt: skip
+        assert any("unreachable" in n for n in notices)
+        assert any("reachable again" in n for n in notices)
         assert [x["type"] for x in local].count("utterance") >= 1  # sent while it was down
-        robot = serve.client()
-        events = robot.get(f"/sessions/{folder.name}/events").json()
         local_events = [x for x in local if x["type"] != "utterance"]
-        refs = [e["data"].get("client_ref") or e.get("client_ref") for e in events]
+        refs = [e["data"].get("client_ref") or e.get("client_ref") for e in stored["/events"]]
         assert len(refs) == len(set(refs)) == len(local_events)
-        assert [e["type"] for e in events] == [x["type"] for x in local_events]  # in order
-        said = robot.get(f"/sessions/{folder.name}/utterances").json()
-        assert [u["text"] for u in said if u["speaker"] == "user"] == [
-            x["data"]["text"] for x in local if x["type"] == "utterance"
-            and x["data"]["speaker"] == "user"
-        ]  # fmt: skip
-        assert robot.get(f"/sessions/{folder.name}").json()["ended_at"] is not None
+        assert [e["type"] for e in stored["/events"]] == [x["type"] for x in local_events]
+        said = [u["text"] for u in stored["/utterances"] if u["speaker"] == "user"]
+        assert said == _user_words(local)
+        assert stored[""]["ended_at"] is not None
     finally:
         if serve.proc is None:
             serve.start()  # for the tests after this one
@@ -189,29 +203,17 @@ def test_with_consent_always_a_back_end_down_does_not_stop_the_session_it_gets_i
     serve, sim_dataset, tiny_model, tmp_path
 ):
     try:
-        ids = _user_opened(sim_dataset)
-        spans = _spans(sim_dataset, ids)
-        script = visitor_script(spans, tmp_path / "v.txt")
-        t0, spoken = spans[0][1], spans[0][1] + spans[0][2]["utterance_s"]
-        loop, notices, out = _loop(sim_dataset, tiny_model, tmp_path / "log", script, serve.url,
-                                   ids, consent="always")  # fmt: skip
-        down = lambda: any("unreachable" in n for n in notices)  # noqa: E731
-        loop.source = _Outage(loop.source, serve, t0, spoken + 1.0, down)  # down from the start
-        loop.run()
-        folder, local = _local(tmp_path / "log")
+        local, stored, _, out = _through_outage(serve, sim_dataset, tiny_model, tmp_path,
+                                                "start", consent="always")  # fmt: skip
         (start,) = [x for x in local if x["type"] == "session_start"]
         assert start["data"]["offline"] is True
-        heard = [x["data"]["text"] for x in local if x["type"] == "utterance"
-                 and x["data"]["speaker"] == "user"]  # fmt: skip
+        heard = _user_words(local)
         assert heard and "] say " in out.getvalue()  # the visitor was heard and answered
-        robot = serve.client()
-        stored = robot.get(f"/sessions/{folder.name}").json()  # opened there with its id
-        assert stored["ended_at"] is not None
-        assert stored["started_at"][:19] == start["data"]["at"][:19]
-        events = robot.get(f"/sessions/{folder.name}/events").json()
-        assert [e["type"] for e in events] == [x["type"] for x in local if x["type"] != "utterance"]
-        said = robot.get(f"/sessions/{folder.name}/utterances").json()
-        assert [u["text"] for u in said if u["speaker"] == "user"] == heard
+        assert stored[""]["ended_at"] is not None  # opened there with its id
+        assert stored[""]["started_at"][:19] == start["data"]["at"][:19]
+        assert [e["type"] for e in stored["/events"]] == [
+            x["type"] for x in local if x["type"] != "utterance"]  # fmt: skip
+        assert [u["text"] for u in stored["/utterances"] if u["speaker"] == "user"] == heard
     finally:
         if serve.proc is None:
             serve.start()
