@@ -26,11 +26,8 @@ def benchmark(
         "seeds 1-3; --suite uses each variant's own TEST seeds instead).",
     ),
     n: int = typer.Option(60, help="Interactions per held-out dataset."),
-    train: Path = typer.Option(
-        None,
-        help="Dataset whose train split fits the shortcut "
-        "baselines (distance only; distance + time since close).",
-    ),
+    train: Path = typer.Option(None, help="Dataset whose train split fits the shortcut "
+                               "baselines (distance only; distance + time since close)."),  # fmt: skip
     dataset: Path = typer.Option(
         None,
         help="Instead: grouped k-fold over this dataset (your "
@@ -64,18 +61,17 @@ def benchmark(
         "beside the default-trained models run on it: shift); the time it takes: "
         "docs/policy.md.",
     ),
-    quick: bool = typer.Option(
-        False, "--quick", help="--suite: tiny (few interactions, 1 test seed, small training)."
-    ),
-    only: list[str] = typer.Option(
-        None, "--only", help="--suite: only these variants (repeat the option)."
-    ),
-    scheduler: str = typer.Option(
-        None, help="--suite: Dask scheduler address; the variants run on its workers."
-    ),
-    figure: Path = typer.Option(
-        None, help="--suite: write the trade-off curves here (PNG; default: beside --out)."
-    ),
+    quick: bool = typer.Option(False, "--quick", help="--suite: tiny (few interactions, 1 test "
+                               "seed, small training)."),  # fmt: skip
+    only: list[str] = typer.Option(None, "--only", help="--suite: only these variants (repeat)."),
+    kinds: list[str] = typer.Option(None, "--kinds", help="--suite: only these policy kinds "
+                                    "(repeat; default all: 'paper pipeline', 'sayhi policy', "
+                                    "'hazard policy', 'shortcut: mouth cue', 'shortcut: "
+                                    "distance', 'shortcut: distance + time')."),  # fmt: skip
+    scheduler: str = typer.Option(None, help="--suite: Dask scheduler address; the variants run "
+                                  "on its workers."),  # fmt: skip
+    figure: Path = typer.Option(None, help="--suite: write the trade-off curves here (PNG; "
+                                "default: beside --out; the reliability plot beside it)."),  # fmt: skip
 ) -> None:
     """Policies side by side with 95 % intervals: over held-out simulated datasets, k-fold,
     or every policy kind on every variant of a frozen simulator suite (``--suite v1``).
@@ -93,9 +89,10 @@ def benchmark(
 
     models = models or []
     if suite is not None:
-        return _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figure)
-    if train_each or quick or only or scheduler or figure:
-        raise ConfigError("--train-each, --quick, --only, --scheduler and --figure need --suite")
+        return _suite(models, suite, train_each, quick, only, kinds, scheduler, n_boot, out, figure)
+    if train_each or quick or only or kinds or scheduler or figure:
+        raise ConfigError("--train-each, --quick, --only, --kinds, --scheduler and --figure need "
+                          "--suite")  # fmt: skip
     if dataset is not None:
         if models:
             raise ConfigError("give either model folders or --dataset (k-fold), not both")
@@ -179,14 +176,14 @@ def _folder_policies(models: list[Path]) -> dict:
     return out
 
 
-def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figure) -> None:
+def _suite(models, suite, train_each, quick, only, kinds, scheduler, n_boot, out, figure) -> None:
     import sys
     from dataclasses import replace
 
     from rich.console import Console
 
     from sayhi.errors import ConfigError
-    from sayhi.evaluate import QUICK_SUITE, SuiteOptions, run_suite, suite_curves_plot, suite_rows
+    from sayhi.evaluate import KINDS, QUICK_SUITE, SuiteOptions, check_kinds, run_suite, suite_rows
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
     from sayhi.simulate import SOURCES, SUITES, variant
 
@@ -195,7 +192,7 @@ def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figur
     for name in only or []:
         variant(name, suite)
     opts = replace(QUICK_SUITE if quick else SuiteOptions(), suite=suite, train_each=train_each,
-                   variants=tuple(only) if only else None,
+                   variants=tuple(only) if only else None, kinds=check_kinds(kinds or KINDS),
                    n_boot=QUICK_SUITE.n_boot if quick else n_boot)  # fmt: skip
     given = _folder_policies(models) if models else None
     err, t0 = Console(stderr=True), time.perf_counter()
@@ -210,10 +207,36 @@ def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figur
                         "figures it drives (assumptions)"],
                         [[s.behaviour, f"{s.kind}: {s.detail}", s.drives] for s in SOURCES]
                         ).rich())  # fmt: skip
+    _calibration_table(result)
     _write_json(result, out)
-    figure = figure or (out.with_suffix(".png") if out else None)
-    if figure:
-        figure.parent.mkdir(parents=True, exist_ok=True)
-        suite_curves_plot(result, figure)
-        console.print(f"trade-off curves written to [bold]{figure}[/bold]")
+    _suite_figures(result, figure or (out.with_suffix(".png") if out else None))
     sys.stderr.flush()
+
+
+def _calibration_table(result: dict) -> None:
+    from sayhi.evaluate import calibration_rows
+    from sayhi.evaluate.tables import SIMULATED_NOTE, Table
+
+    cols, rows = calibration_rows(result)
+    if rows:
+        console.print(Table("Calibration of P(visitor opens) on the TEST frames at risk", cols,
+                            rows, SIMULATED_NOTE + " Brier [95 % bootstrap interval over "
+                            "interactions]; the constant's: at the frames' own opener share; "
+                            "skill = 1 - Brier / constant's.").rich())  # fmt: skip
+
+
+def _suite_figures(result: dict, figure: Path | None) -> None:
+    """The trade-off curves at ``figure`` and, where a kind gives a probability that the
+    visitor will open, its reliability plot beside them (``<name>-reliability.png``)."""
+    from sayhi.evaluate import suite_curves_plot, suite_reliability_plot
+
+    if not figure:
+        return
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    suite_curves_plot(result, figure)
+    console.print(f"trade-off curves written to [bold]{figure}[/bold]")
+    if any((rec.get("in_domain") or rec["shift"]).get("calibration")
+           for rec in result["variants"].values()):  # fmt: skip
+        reliability = figure.with_name(f"{figure.stem}-reliability.png")
+        suite_reliability_plot(result, reliability)
+        console.print(f"reliability written to [bold]{reliability}[/bold]")

@@ -156,3 +156,36 @@ def suite_curves_plot(result: dict, path: Path, never_s: float = 12.0) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def suite_reliability_plot(result: dict, path: Path) -> None:
+    """Reliability of each probability that the visitor will open (the kinds that give one),
+    per variant: mean forecast against the observed share of openers, per bin, with the
+    Brier score in the legend; the diagonal is perfect calibration."""
+    names = [n for n, rec in result["variants"].items()
+             if (rec.get("in_domain") or rec["shift"]).get("calibration")]  # fmt: skip
+    cols = 3
+    rows = max(1, (len(names) + cols - 1) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names, strict=False):
+        rec = result["variants"][name]
+        part = rec.get("in_domain") or rec["shift"]
+        ax.plot([0, 1], [0, 1], color="0.7", lw=1)
+        for kind, cal in part["calibration"].items():
+            bins = cal["reliability"]
+            b = cal["brier"]
+            label = kind if b is None else f"{kind} (Brier {b['value']:.3f})"
+            ax.plot([x["mean_forecast"] for x in bins], [x["observed"] for x in bins], marker="o",
+                    label=label)  # fmt: skip
+        ax.set_title(f"{name} ({'own' if 'in_domain' in rec else 'default'} training)", fontsize=9)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("P(visitor opens), frames at risk", fontsize=8)
+        ax.set_ylabel("share who opened", fontsize=8)
+        ax.legend(fontsize=7, loc="upper left")
+    for ax in list(axes.flat)[len(names) :]:
+        ax.axis("off")
+    fig.suptitle(f"Suite {result['suite']}: calibration" + SIM, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -22,7 +22,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from sayhi.evaluate._calibration import calibration
 from sayhi.evaluate._compare import compare
+from sayhi.evaluate._hazard import HazardOptions, at_risk, collision_cost_s
 from sayhi.evaluate._options import PolicyOptions
 from sayhi.evaluate._threads import single_threaded
 from sayhi.evaluate._tradeoff import THRESHOLDS, tradeoff_curve
@@ -31,11 +33,12 @@ from sayhi.schema import LABELS
 from sayhi.timing import CommitRule, commit_actions
 
 __all__ = ["KINDS", "SuiteOptions", "QUICK_SUITE", "PaperScores", "ScoredPolicy", "train_kinds", "score_variant",
-           "run_suite", "variant_data"]  # fmt: skip
+           "run_suite", "variant_data", "check_kinds", "calibration_rows"]  # fmt: skip
 
 _NAMES = np.asarray(LABELS, dtype=object)
-PAPER, OURS = "paper pipeline", "sayhi policy"
-KINDS = (PAPER, OURS, "shortcut: mouth cue", "shortcut: distance", "shortcut: distance + time")
+PAPER, OURS, HAZARD = "paper pipeline", "sayhi policy", "hazard policy"
+KINDS = (PAPER, OURS, HAZARD, "shortcut: mouth cue", "shortcut: distance",
+         "shortcut: distance + time")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -54,6 +57,7 @@ class SuiteOptions:
     train_each: bool = False
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     paper: TrainOptions = TrainOptions(epochs=12, frame_step=2)
+    hazard: HazardOptions = field(default_factory=HazardOptions)
     n_train: int | None = None
     n_per_test_seed: int | None = None
     n_test_seeds: int | None = None
@@ -84,6 +88,18 @@ class ScoredPolicy:
 
     def actions(self, scores: np.ndarray, rule: CommitRule | None = None) -> np.ndarray:
         return _NAMES[commit_actions(scores, rule or self.rule)]
+
+
+def check_kinds(kinds) -> tuple[str, ...]:
+    """``kinds`` as a tuple, in :data:`KINDS` order; ConfigError naming the known ones otherwise."""
+    from sayhi.errors import ConfigError
+
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown or not kinds:
+        raise ConfigError(f"--kinds: unknown policy kind {unknown[0]!r}; known: "
+                          f"{', '.join(repr(k) for k in KINDS)}" if unknown else
+                          "--kinds: give at least one policy kind")  # fmt: skip
+    return tuple(k for k in KINDS if k in set(kinds))
 
 
 def variant_data(v, options: SuiteOptions) -> tuple[list, dict]:
@@ -145,8 +161,11 @@ def _paper_fit(train: Sequence, opts: TrainOptions, progress) -> Callable:
 
 def _fit_of(kind: str, train: Sequence, options: SuiteOptions, progress) -> Callable:
     from sayhi.evaluate._baselines import SHORTCUTS, ShortcutScorer
+    from sayhi.evaluate._hazard import HazardScorer
     from sayhi.models import fit_window_classifier
 
+    if kind == HAZARD:
+        return lambda inters: HazardScorer(options.hazard).fit(inters)
     if kind == OURS:
         return lambda inters: fit_window_classifier(inters, options.policy.window)
     if kind == PAPER:
@@ -167,7 +186,11 @@ def train_kinds(train: Sequence, options: SuiteOptions,
         fit = _fit_of(kind, train, options, progress)
         model, rule, record = tune_and_fit(train, fit, options.policy, lambda m: None)
         record.pop("seconds", None)  # the results are the same on every run; times are not
-        out[kind] = ScoredPolicy(model, rule, {**record, "commit_rule": asdict(rule)})
+        record["commit_rule"] = asdict(rule)
+        if kind == HAZARD:  # the price of a collision the tuned threshold stands for
+            cost = collision_cost_s(rule.threshold, options.hazard)
+            record["collision_cost_s"] = None if cost == float("inf") else round(cost, 3)
+        out[kind] = ScoredPolicy(model, rule, record)
     return out
 
 
@@ -193,7 +216,17 @@ def score_variant(policies: dict[str, ScoredPolicy], test: dict[str, list],
     every = [i for inters in test.values() for i in inters]
     curves = {k: tradeoff_curve(every, [s for d in test for s in scores[k][d]], p.rule,
                                 options.thresholds) for k, p in policies.items()}  # fmt: skip
-    return {"comparison": compare(test, rules, reference, options.n_boot), "curves": curves}
+    out = {"comparison": compare(test, rules, reference, options.n_boot), "curves": curves}
+    out["calibration"] = {k: _calibration(p.model, test, options.n_boot) for k, p in policies.items()
+                          if hasattr(p.model, "open_probability")}  # fmt: skip
+    return out
+
+
+def _calibration(model, test: dict[str, list], n_boot: int) -> dict:
+    """Brier score and reliability of ``model.open_probability`` on the TEST frames at risk."""
+    return calibration({d: [(model.open_probability(i.features)[at_risk(i)], i.opener == "user")
+                            for i in inters if i.opener != "unknown"]
+                        for d, inters in test.items()}, n_boot)  # fmt: skip
 
 
 def _variant_job(v, options: SuiteOptions, shift: dict | None, progress=lambda m: None) -> dict:
@@ -329,4 +362,23 @@ def suite_rows(result: dict) -> tuple[list[str], list[list[str]]]:
                 if kind.endswith("no commit rule"):
                     continue
                 rows.append([name, label, kind, *[_fmt(figs[f], f) for f in SUITE_FIGURES]])
+    return cols, rows
+
+
+def calibration_rows(result: dict) -> tuple[list[str], list[list[str]]]:
+    """Columns and rows of the calibration table: per variant and kind with a probability
+    that the visitor will open, its Brier score [95 % interval], the constant's, the skill."""
+    cols = ["variant", "trained on", "policy", "frames at risk", "Brier", "constant's Brier",
+            "skill"]  # fmt: skip
+    rows = []
+    for name, rec in result["variants"].items():
+        for part, label in (("in_domain", "own"), ("shift", "default")):
+            if part not in rec or (part == "shift" and name == "default"):
+                continue
+            for kind, cal in rec[part].get("calibration", {}).items():
+                b = cal["brier"]
+                rows.append([name, label, kind, str(cal["n_frames"]),
+                             "–" if b is None else f"{b['value']:.3f} [{b['low']:.3f}, {b['high']:.3f}]",
+                             "–" if b is None else f"{cal['constant_brier']:.3f}",
+                             "–" if cal["skill"] is None else f"{cal['skill']:.2f}"])  # fmt: skip
     return cols, rows

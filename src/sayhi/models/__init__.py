@@ -27,6 +27,7 @@ _HOMES = {
     "train_forecaster": "_bundle",
     "training_record": "_bundle",
     "ContextOptions": "_context",
+    "context_features": "_context",
     "read_greeting_examples": "_greeting_data",
     "SearchOptions": "_options",
     "TrainOptions": "_options",
