@@ -55,7 +55,8 @@ def test_tuning_sees_only_training_interactions_never_test_seeds(monkeypatch):
         return real_tune(interactions, scores, options)
 
     monkeypatch.setattr(_policy_training, "tune_commit_rule", spy)
-    opts = replace(QUICK_SUITE, variants=("default",), kinds=(*SHORT, "sayhi policy"))
+    opts = replace(QUICK_SUITE, variants=("default",), kinds=(*SHORT, "sayhi policy",
+                                                              "hazard policy"))  # fmt: skip
     result = run_suite(opts, progress=lambda m: None)
     train, test = variant_data(variant("default"), opts)
     scored = {_key(i) for d in test.values() for i in d}
@@ -63,6 +64,9 @@ def test_tuning_sees_only_training_interactions_never_test_seeds(monkeypatch):
     assert scored and not tuned & scored
     rec = result["variants"]["default"]
     assert rec["test_datasets"] == {"seed 7101": 8}
+    assert set(rec["in_domain"]["curves"]) == set(opts.kinds)
+    # only the hazard policy gives a probability that the visitor will open
+    assert set(rec["in_domain"]["calibration"]) == {"hazard policy"}
 
 
 def _quick(tmp_path, name, *extra):
@@ -80,8 +84,11 @@ def test_quick_suite_writes_json_figure_and_progress_and_repeats_exactly(tmp_pat
     assert {"suite", "fingerprint", "sources", "variants", "kinds", "thresholds"} <= set(res)
     rec = res["variants"]["default"]
     assert set(rec["in_domain"]["curves"]) == set(res["kinds"]) == {
-        "paper pipeline", "sayhi policy", "shortcut: mouth cue", "shortcut: distance",
-        "shortcut: distance + time"}  # fmt: skip
+        "paper pipeline", "sayhi policy", "hazard policy", "shortcut: mouth cue",
+        "shortcut: distance", "shortcut: distance + time"}  # fmt: skip
+    cal = rec["in_domain"]["calibration"]["hazard policy"]
+    assert cal["n_frames"] > 0 and 0 <= cal["brier"]["low"] <= cal["brier"]["value"] <= 1
+    assert a.with_name("a-reliability.png").stat().st_size > 10_000
     rules = rec["in_domain"]["comparison"]["rules"]
     assert "paper pipeline, no commit rule" in rules and "collision_rate" in rules["sayhi policy"]
     for curve in rec["in_domain"]["curves"].values():
@@ -95,11 +102,29 @@ def test_quick_suite_writes_json_figure_and_progress_and_repeats_exactly(tmp_pat
     (["--suite", "v9"], "unknown suite 'v9'"),
     (["--suite", "v1", "--only", "nope"], "unknown variant 'nope'"),
     (["--quick"], "need --suite"),
+    (["--kinds", "hazard policy"], "need --suite"),
+    (["--suite", "v1", "--kinds", "nope"], "unknown policy kind 'nope'"),
 ])  # fmt: skip
 def test_suite_refuses_bad_options_in_one_line(args, says, capsys):
     assert main(["benchmark", *args]) == 2
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err
+
+
+def test_kinds_restricts_the_suite_to_the_kinds_given(tmp_path):
+    out = _quick(tmp_path, "k", "--kinds", "shortcut: distance", "--kinds", "hazard policy")
+    res = json.loads(out.read_text())
+    assert res["kinds"] == ["hazard policy", "shortcut: distance"]  # in the suite's order
+    part = res["variants"]["default"]["in_domain"]
+    assert set(part["curves"]) == {"hazard policy", "shortcut: distance"}
+    assert set(part["comparison"]["rules"]) == {
+        "hazard policy", "hazard policy, no commit rule", "shortcut: distance",
+        "shortcut: distance, no commit rule"}  # fmt: skip
+    assert out.with_name("k-reliability.png").stat().st_size > 10_000
+    # positive control: without the hazard policy no kind gives a probability, no plot
+    bare = _quick(tmp_path, "s", "--kinds", "shortcut: distance")
+    assert json.loads(bare.read_text())["variants"]["default"]["in_domain"]["calibration"] == {}
+    assert not bare.with_name("s-reliability.png").exists()
 
 
 def test_single_threaded_holds_blas_and_torch_to_one_thread_and_restores_them():

@@ -164,7 +164,7 @@ def suite_reliability_plot(result: dict, path: Path) -> None:
     Brier score in the legend; the diagonal is perfect calibration."""
     names = [n for n, rec in result["variants"].items()
              if (rec.get("in_domain") or rec["shift"]).get("calibration")]  # fmt: skip
-    cols = 3
+    cols = max(1, min(3, len(names)))
     rows = max(1, (len(names) + cols - 1) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
