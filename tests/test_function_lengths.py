@@ -16,7 +16,7 @@ LIMIT = 80
 #: Each may get shorter (lower its number), none longer; one that drops to
 #: the limit or below is removed from here.
 KNOWN = {
-    "sayhi/cli/_benchmark.py::benchmark": 93,  # grew with the suite (issue 19)
+    "sayhi/cli/_benchmark.py::benchmark": 90,  # grew with the suite (issue 19)
     "sayhi/cli/_features.py::extract_cmd": 104,
     "sayhi/cli/_pipeline.py::evaluate": 92,
     "sayhi/cli/_run.py::run": 147,  # grew with --audio/--camera (issue 23)
