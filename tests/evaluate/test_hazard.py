@@ -5,7 +5,8 @@ import pytest
 
 from sayhi.errors import ConfigError
 from sayhi.evaluate._calibration import calibration, reliability_bins
-from sayhi.evaluate._hazard import HazardOptions, HazardScorer, at_risk, collision_cost_s
+from sayhi.evaluate._hazard import (HazardOptions, HazardScorer, _chosen_c, at_risk,
+                                    collision_cost_s)
 from sayhi.evaluate._suite import QUICK_SUITE, variant_data
 from sayhi.schema import LABELS
 from sayhi.simulate import variant
@@ -82,3 +83,15 @@ def test_the_hazard_model_refuses_bad_options_and_one_sided_data(quick):
     train, _ = quick
     with pytest.raises(ConfigError, match="lack frames at risk of both openers"):
         HazardScorer().fit([i for i in train if i.opener == "user"])
+
+
+def test_the_penalty_is_chosen_strongest_where_nothing_tells_openers_apart():
+    rng = np.random.default_rng(1)
+    groups = np.repeat(np.arange(60), 20)
+    y = np.repeat(rng.random(60) < 0.6, 20)
+    noise = rng.normal(size=(len(y), 10))
+    cs = (0.001, 0.01, 0.1, 1.0)
+    assert _chosen_c(noise, y, groups, cs) == 0.001  # no cue: the probability stays flat
+    cue = noise.copy()
+    cue[:, 0] += 1.5 * y  # positive control: one column tells them apart
+    assert _chosen_c(cue, y, groups, cs) > 0.001

@@ -61,19 +61,17 @@ class HazardOptions:
     """
 
     collision_cost_s: float = 0.5
-    c: float = 0.05
+    #: None: chosen per fit by grouped 3-fold cross-validation (log loss) among ``cs``
+    c: float | None = None
+    cs: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03, 0.1)
     wait_c: float = 1.0
     frame_step: int = 2
-    #: "logistic", or "boosting" (gradient-boosted trees, log loss, for the opener model)
-    model: str = "logistic"
-    max_iter: int = 100
-    min_leaf: int = 200
 
     def check(self) -> None:
         if self.collision_cost_s <= 0:
             raise ConfigError(f"hazard policy: collision_cost_s must be positive, got "
                               f"{self.collision_cost_s}")  # fmt: skip
-        if self.c <= 0 or self.wait_c <= 0:
+        if (self.c is not None and self.c <= 0) or self.wait_c <= 0 or min(self.cs) <= 0:
             raise ConfigError(f"hazard policy: c and wait_c must be positive, got {self.c}, "
                               f"{self.wait_c}")  # fmt: skip
         if int(self.frame_step) < 1:
@@ -110,20 +108,30 @@ def _features(x: np.ndarray) -> np.ndarray:
     return context_features(x, _NO_PCA_MEAN, _NO_PCA)
 
 
-def _boosting(options: HazardOptions):
-    from sklearn.ensemble import HistGradientBoostingClassifier
-
-    return HistGradientBoostingClassifier(max_iter=options.max_iter, max_depth=4,
-                                          min_samples_leaf=options.min_leaf, l2_regularization=1.0,
-                                          early_stopping=False, random_state=0)  # fmt: skip
-
-
 def _logistic(c: float):
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
     return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=2000))
+
+
+def _chosen_c(x: np.ndarray, y: np.ndarray, groups: np.ndarray, cs: Sequence[float]) -> float:
+    """The ``C`` of ``cs`` with the least held-out log loss over 3 folds of interactions.
+
+    Where the features tell openers from waiters apart, a weak penalty
+    wins; where nothing does (no cue), the strongest one, and the
+    probability stays near the openers' share.
+    """
+    from sklearn.metrics import log_loss
+    from sklearn.model_selection import GroupKFold
+
+    folds = [(tr, te) for tr, te in GroupKFold(3).split(x, y, groups) if len(set(y[tr])) == 2]
+    if not folds:
+        return float(min(cs))
+    loss = [np.mean([log_loss(y[te], _logistic(c).fit(x[tr], y[tr]).predict_proba(x[te])[:, 1],
+                              labels=[False, True]) for tr, te in folds]) for c in cs]  # fmt: skip
+    return float(cs[int(np.argmin(loss))])
 
 
 class HazardScorer:
@@ -138,22 +146,25 @@ class HazardScorer:
         from threadpoolctl import threadpool_limits
 
         step = slice(None, None, self.options.frame_step)
-        feats, risk, opens, wait = [], [], [], []
-        for inter in interactions:
+        feats, risk, opens, wait, ids = [], [], [], [], []
+        for k, inter in enumerate(interactions):
             f = _features(inter.features)
-            r = at_risk(inter)
             feats.append(f[step])
-            risk.append(r[step])
+            risk.append(at_risk(inter)[step])
             opens.append(np.full(len(f), inter.opener == "user")[step])
             wait.append((np.asarray(inter.labels, dtype=object) == "wait")[step])
-        x, risk, opens, wait = (np.concatenate(a) for a in (feats, risk, opens, wait))
+            ids.append(np.full(len(f), k)[step])
+        x, risk, opens, wait, ids = (np.concatenate(a) for a in (feats, risk, opens, wait, ids))
         for what, y in (("frames at risk of both openers", opens[risk]),
                         ("frames labelled wait and others", wait)):  # fmt: skip
             if len(set(y.tolist())) < 2:
                 raise ConfigError(f"hazard policy: the training interactions lack {what}")
         with threadpool_limits(1):
-            est = _boosting(self.options) if self.options.model == "boosting" else _logistic(self.options.c)
-            self.opener_ = est.fit(x[risk], opens[risk])
+            c = self.options.c
+            if c is None:
+                c = _chosen_c(x[risk], opens[risk], ids[risk], self.options.cs)
+            self.c_ = c
+            self.opener_ = _logistic(c).fit(x[risk], opens[risk])
             self.wait_ = _logistic(self.options.wait_c).fit(x, wait)
         self.base_rate_ = float(opens[risk].mean())
         return self
