@@ -5,8 +5,7 @@ import pytest
 
 from sayhi.errors import ConfigError
 from sayhi.evaluate._calibration import calibration, reliability_bins
-from sayhi.evaluate._hazard import (HazardOptions, HazardScorer, _chosen_c, at_risk,
-                                    collision_cost_s)
+from sayhi.evaluate._hazard import HazardOptions, HazardScorer, _chosen_c, at_risk, collision_cost_s
 from sayhi.evaluate._suite import QUICK_SUITE, variant_data
 from sayhi.schema import LABELS
 from sayhi.simulate import variant
