@@ -65,7 +65,12 @@ def test_quick_demo_writes_report_model_and_consistent_json(tmp_path, capsys):
         assert (report / "figures" / f"{png}.png").stat().st_size > 5000
     res = json.loads((report / "results.json").read_text())
     held = res["comparison"]["held-out seeds"]
-    assert held["datasets"] == {"seed 1": 12, "seed 2": 12, "seed 3": 12}
+    from sayhi.simulate import variant
+
+    test_seeds = variant("default").test_seeds  # the suite's TEST seeds, never the dev seeds 1-3
+    assert held["datasets"] == {f"seed {s}": 12 for s in test_seeds}
+    assert set(test_seeds).isdisjoint(variant("default").dev_seeds)
+    assert "Headline (SIMULATED; seed 7101" in out and "sayhi policy: collisions" in out
     for rule in (
         "paper pipeline",
         "sayhi policy",

@@ -351,7 +351,7 @@ def demo(
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
     from sayhi.evaluate import PRESETS, compare_policies, run_experiment
-    from sayhi.evaluate.report import experiment_tables, write_report
+    from sayhi.evaluate.report import experiment_tables, headline, write_report
     from sayhi.models import save_bundle
     from sayhi.timing import save_window_policy
 
@@ -378,3 +378,4 @@ def demo(
                   f"\nmodel (sayhi policy): {ours}"
                   f"\ndataset: {data_dir}\n(total {time.perf_counter() - t0:.0f} s; "
                   "all figures from simulated data)")  # fmt: skip
+    console.print("\n".join(headline(result.figures)), markup=False, soft_wrap=True)

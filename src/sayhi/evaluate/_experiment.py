@@ -71,7 +71,9 @@ class Preset:
     smoothing_hysteresis: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3)
     #: sayhi's policy, and the held-out simulated datasets (seeds x interactions).
     policy: PolicyOptions = field(default_factory=PolicyOptions)
-    holdout_seeds: tuple[int, ...] = (1, 2, 3)
+    #: The frozen suite's TEST seeds of its default variant: no choice was ever made on them
+    #: (the development seeds 1-3 were looked at while policy and simulator were tuned).
+    holdout_seeds: tuple[int, ...] = field(default_factory=lambda: _suite_test_seeds())
     holdout_n: int = 60
     n_boot: int = 1000
 
@@ -97,6 +99,12 @@ class Preset:
         if self.n_interactions != 201:
             out.append(f"{self.n_interactions} simulated interactions (paper: 201)")
         return out
+
+
+def _suite_test_seeds() -> tuple[int, ...]:
+    from sayhi.simulate import SUITE_VERSION, variant
+
+    return variant("default", SUITE_VERSION).test_seeds
 
 
 PRESETS = {
@@ -337,7 +345,7 @@ def compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset,
 
 def _compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset, progress,
                       seed: int) -> None:  # fmt: skip
-    from sayhi.simulate import SimulationOptions, simulate
+    from sayhi.simulate import SUITE_VERSION, simulate, variant, variant_options
 
     train = list(ds.interactions("train"))
     test = list(ds.interactions("test"))
@@ -348,8 +356,9 @@ def _compare_policies(res: ExperimentResult, ds: Dataset, preset: Preset, progre
     times["train_sayhi_policy"] = _seconds(t0)
     paper = TimingClassifier(res.bundle.forecaster, ActionScorer(res.bundle.action))
     rules = standard_rules({PAPER_PIPELINE: paper, OURS: res.policy}, train)
-    held = {f"seed {s}": [i for i in simulate(SimulationOptions(
-        n_interactions=preset.holdout_n, n_test=1, seed=s))] for s in preset.holdout_seeds}  # fmt: skip
+    default = variant("default", SUITE_VERSION)  # the same datasets as the suite's TEST seeds
+    held = {f"seed {s}": list(simulate(variant_options(default, s, preset.holdout_n)))
+            for s in preset.holdout_seeds}  # fmt: skip
     out = res.figures.setdefault("comparison", {})
     t0 = time.perf_counter()
     progress(f"comparing on the {len(test)} test interactions")

@@ -136,6 +136,31 @@ def experiment_tables(fig: dict) -> list[Table]:
     return tables
 
 
+#: The figures of the demo's headline: what a visitor feels, missed greetings counted.
+_HEADLINE = (("collision_rate", "collisions"), ("ready_rate", "clean ready"),
+             ("greeted_2s_rate", "waiting visitors greeted within 2 s"),
+             ("median_delay_s", "median greeting delay (missed = never)"),
+             ("missed_rate", "missed"))  # fmt: skip
+
+
+def headline(figures: dict, where: str = "held-out seeds") -> list[str]:
+    """The demo's last lines: each policy on the held-out TEST seeds, with 95 % intervals."""
+    from sayhi.evaluate._compare import _fmt
+
+    cmp = figures.get("comparison", {}).get(where)
+    if cmp is None:
+        return []
+    sets = ", ".join(cmp["datasets"])
+    lines = [f"Headline (SIMULATED; {sets} of the frozen suite's default variant, its TEST "
+             "seeds, on which no choice was made; rates in %):"]  # fmt: skip
+    for rule, figs in cmp["rules"].items():
+        if rule.endswith("no commit rule") or "shortcut" in rule or "Furhat" in rule:
+            continue
+        parts = [f"{label} {_fmt(figs[f], f)}" for f, label in _HEADLINE if f in figs]
+        lines.append(f"  {rule}: " + "; ".join(parts))
+    return lines
+
+
 def _s(x) -> str:
     return "–" if x is None else x if isinstance(x, str) else f"{x:.1f} s"
 
