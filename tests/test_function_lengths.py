@@ -31,8 +31,6 @@ KNOWN = {
     "sayhi/server/_view.py::view_router": 137,
     "sayhi/server/_viewhub.py::replay_timeline": 82,
     "sayhi/server/migrations/versions/0001_initial.py::upgrade": 85,
-    "sayhi/simulate/_render.py::render": 151,
-    "sayhi/simulate/_scenario.py::play": 142,
 }
 
 

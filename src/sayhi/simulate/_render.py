@@ -144,7 +144,38 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     s = v.height / REF_HEIGHT
     out = np.zeros((n, N_FEATURES), dtype=np.float64)
 
-    # ---- skeleton in the body frame, animated -------------------------------
+    body, head_c, head_rot = _skeleton(sc)
+    pivot = np.broadcast_to(head_c, (n, 3))
+    meshes, real_bs = face_templates()
+    face = _face_mesh(sc, meshes, s, head_c, pivot, head_rot)
+    hands = _hands(sc, body, s)
+
+    world_pose = _to_world(body, sc)
+    world_face = _to_world(face, sc)
+    world_hands = [_to_world(h, sc) for h in hands]
+    head_world = _to_world(np.broadcast_to(head_c, (n, 1, 3)).copy(), sc)[:, 0]
+    depth = head_world[:, 2]
+
+    pose_ok = _render_pose(rng, out, world_pose, sc, cam, depth)
+    face_ok = _render_face(rng, out, world_face, sc, cam, depth, s)
+    _render_blendshapes(rng, out, sc, depth, real_bs)
+    hand_ok = _render_hands(rng, out, world_hands, sc, cam, s)
+
+    detected = np.stack([pose_ok, face_ok, *hand_ok], axis=1)
+    out[~detected[:, 0], POSE_SLICE] = 0.0
+    out[~detected[:, 1], FACE_SLICE] = 0.0
+    out[~detected[:, 1], BLENDSHAPE_SLICE] = 0.0
+    out[~detected[:, 2], LEFT_HAND_SLICE] = 0.0
+    out[~detected[:, 3], RIGHT_HAND_SLICE] = 0.0
+    feats = out.astype(np.float32)
+    apply_visibility_rule(feats)
+    return feats, detected
+
+
+def _skeleton(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The skeleton in the body frame, animated: (body (N, 33, 3), head centre, head rotations)."""
+    v = sc.visitor
+    n = len(sc.x)
     body = np.broadcast_to(pose_template(v.height, v.shoulder_scale), (n, 33, 3)).copy()
     swing = 0.40 * sc.gait_amp * np.sin(sc.gait)  # leg swing, rad
     hips = body[:, [23, 24]]
@@ -162,9 +193,20 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     head_rot = np.einsum("nij,njk->nik", _rot_y(sc.head_yaw), _rot_x(-sc.head_pitch))
     pivot = np.broadcast_to(head_c, (n, 3))
     body[:, HEAD_POINTS] = _about(body[:, HEAD_POINTS], pivot, head_rot)
+    return body, head_c, head_rot
 
-    # ---- face mesh with jaw opening -----------------------------------------
-    meshes, real_bs = face_templates()
+
+def _face_mesh(
+    sc: Scenario,
+    meshes: np.ndarray,
+    s: float,
+    head_c: np.ndarray,
+    pivot: np.ndarray,
+    head_rot: np.ndarray,
+) -> np.ndarray:
+    """The face mesh (N, 468, 3) in the body frame, with the jaw opening."""
+    v = sc.visitor
+    n = len(sc.x)
     mix = np.asarray(v.face_mix)
     mesh = np.einsum("k,kpd->pd", mix, meshes) * s  # a blend of real identities
     mesh[:, 1] = (mesh[:, 1] - mesh[:, 1].mean()) * v.face_aspect + mesh[:, 1].mean()
@@ -173,9 +215,13 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     below = np.clip((mouth_y - mesh[:, 1]) / (mouth_y - chin_y), 0.0, 1.0)  # 0 above mouth
     face = np.broadcast_to(mesh + head_c, (n, 468, 3)).copy()
     face[..., 1] -= 0.03 * s * sc.jaw[:, None] * below[None, :]
-    face = _about(face, pivot, head_rot)
+    return _about(face, pivot, head_rot)
 
-    # ---- hands: hanging from the wrists, thumbs forward; a waving hand is up -
+
+def _hands(sc: Scenario, body: np.ndarray, s: float) -> list[np.ndarray]:
+    """Both hands (N, 21, 3) in the body frame: hanging from the wrists, thumbs
+    forward; a waving hand is up."""
+    n = len(sc.x)
     tmpl = hand_template() * s
     hands = []
     for wrist, side, raised in ((15, 1.0, np.zeros(n)), (16, -1.0, sc.wave)):
@@ -184,14 +230,14 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
         flip = np.where(raised > 0.5, np.pi, 0.0)
         h = np.einsum("nij,nkj->nki", _rot_z(flip), h)
         hands.append(h + body[:, wrist][:, None])
+    return hands
 
-    world_pose = _to_world(body, sc)
-    world_face = _to_world(face, sc)
-    world_hands = [_to_world(h, sc) for h in hands]
-    head_world = _to_world(np.broadcast_to(head_c, (n, 1, 3)).copy(), sc)[:, 0]
-    depth = head_world[:, 2]
 
-    # ---- pose: projection, relative depth, visibility, jitter ---------------
+def _render_pose(
+    rng, out: np.ndarray, world_pose: np.ndarray, sc: Scenario, cam: Camera, depth: np.ndarray
+) -> np.ndarray:
+    """Pose into ``out``: projection, relative depth, visibility, jitter; returns detected."""
+    n = len(sc.x)
     px, py = _project(world_pose, cam)
     hip_depth = world_pose[:, [23, 24], 2].mean(axis=1)
     pz = (world_pose[..., 2] - hip_depth[:, None]) * cam.fx / hip_depth[:, None]
@@ -210,9 +256,20 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     vis = np.clip(vis + rng.normal(0, 0.04, vis.shape) - 0.02, 0.0, 1.0)
     pose = np.stack([px, py, pz, vis], -1)  # -> (N, 33, 4)
     out[:, POSE_SLICE] = pose.reshape(n, -1)
-    pose_ok = _tracked(rng, np.full(n, 0.8)) & (inside.max(axis=1) > 0)
+    return _tracked(rng, np.full(n, 0.8)) & (inside.max(axis=1) > 0)
 
-    # ---- face: detected when large enough and turned to the camera ----------
+
+def _render_face(
+    rng,
+    out: np.ndarray,
+    world_face: np.ndarray,
+    sc: Scenario,
+    cam: Camera,
+    depth: np.ndarray,
+    s: float,
+) -> np.ndarray:
+    """Face mesh into ``out``; detected when large enough and turned to the camera."""
+    n = len(sc.x)
     fx_, fy_ = _project(world_face, cam)
     fz = (world_face[..., 2] - depth[:, None]) * cam.fx / depth[:, None]
     face_px = cam.fx * 0.15 * s / depth * cam.width_px
@@ -225,11 +282,19 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     fy_ = fy_ + rng.normal(0, 1, fy_.shape) * fj + shift[:, 1:]
     fz = fz + rng.normal(0, 0.002, fz.shape)
     out[:, FACE_SLICE] = np.stack([fx_, fy_, fz], -1).reshape(n, -1)
+    return face_ok
 
-    # ---- blendshapes ------------------------------------------------------------
-    # The resting face: the median of the real faces' scores (one of them,
-    # the astronaut, smiles broadly for the photographer; visitors at the
-    # robot do not), varied per person.
+
+def _render_blendshapes(
+    rng, out: np.ndarray, sc: Scenario, depth: np.ndarray, real_bs: np.ndarray
+) -> None:
+    """Blendshape scores into ``out``.
+
+    The resting face: the median of the real faces' scores (one of them,
+    the astronaut, smiles broadly for the photographer; visitors at the
+    robot do not), varied per person.
+    """
+    n = len(sc.x)
     base_bs = np.median(real_bs, axis=0)
     person = base_bs * rng.lognormal(0.0, 0.35, base_bs.shape)
     bs = np.broadcast_to(person, (n, 52)).copy()
@@ -256,7 +321,12 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
     bs += rng.normal(0, 1, bs.shape) * noise_sd
     out[:, BLENDSHAPE_SLICE] = np.clip(bs, 0.0, 1.0)
 
-    # ---- hands --------------------------------------------------------------------
+
+def _render_hands(
+    rng, out: np.ndarray, world_hands: list[np.ndarray], sc: Scenario, cam: Camera, s: float
+) -> list[np.ndarray]:
+    """Both hands into ``out``; returns detected for the left and the right hand."""
+    n = len(sc.x)
     hand_ok = []
     for sl, h in zip((LEFT_HAND_SLICE, RIGHT_HAND_SLICE), world_hands, strict=True):
         hx, hy = _project(h, cam)
@@ -272,13 +342,4 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
         hy = hy + rng.normal(0, 1, hy.shape) * hj
         out[:, sl] = np.stack([hx, hy, hz + rng.normal(0, 0.005, hz.shape)], -1).reshape(n, -1)
         hand_ok.append(ok)
-
-    detected = np.stack([pose_ok, face_ok, *hand_ok], axis=1)
-    out[~detected[:, 0], POSE_SLICE] = 0.0
-    out[~detected[:, 1], FACE_SLICE] = 0.0
-    out[~detected[:, 1], BLENDSHAPE_SLICE] = 0.0
-    out[~detected[:, 2], LEFT_HAND_SLICE] = 0.0
-    out[~detected[:, 3], RIGHT_HAND_SLICE] = 0.0
-    feats = out.astype(np.float32)
-    apply_visibility_rule(feats)
-    return feats, detected
+    return hand_ok

@@ -225,14 +225,61 @@ def _smooth(rng, n: int, sd: float, tau_s: float) -> np.ndarray:
 
 def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
     """Play one interaction of visitor ``v``: positions, gaze, mouth, labels."""
-    dt = 1.0 / FPS
     close_m = float(np.clip(rng.normal(*b.close_m), 1.6, 3.2))
+    x, z, walking = _walk(rng, v)
+    dist = np.hypot(x, z)
+    cross = int(np.argmax(dist <= close_m)) if np.any(dist <= close_m) else len(x) - 1
+    user = v.opener == "user"
+    x, z, walking, leaving, end_close, utter_i = _after_crossing(rng, v, b, x, z, walking, cross)
+    n = len(x)
+    utterance_s = utter_i / FPS if user else float("nan")
+    body_yaw, head_yaw, head_pitch, look, near = _orientation(
+        rng, v, b, x, z, walking, leaving, cross
+    )
+    jaw = _jaw(rng, v, b, near, end_close, utter_i)
+    smile = np.clip(v.smile * look + _smooth(rng, n, 0.05, 2.0), 0, 1)
+
+    wave = np.zeros(n)
+    if v.wave and end_close - cross > 8:
+        w0 = rng.integers(cross, end_close - 6)
+        wave[w0 : w0 + 12] = np.hanning(14)[1:-1][: len(wave[w0 : w0 + 12])]
+
+    arms = np.zeros(n)
+    if v.crosses_arms and end_close - cross > 20:
+        a0 = int(rng.integers(cross + 10, end_close - 10))
+        a1 = min(n, a0 + int(rng.uniform(2.0, 8.0) * FPS))
+        arms[a0:a1] = 1.0
+        arms = _ema(arms, 0.3)
+
+    close = np.arange(n) >= cross
+    labels = np.where(close, "listen" if user else "speak", "wait").astype(object)
+    if not user:
+        labels[end_close:] = "wait"  # the visitor has given up: too late to greet
+    return Scenario(
+        visitor=v,
+        x=x,
+        z=z,
+        body_yaw=body_yaw,
+        head_yaw=head_yaw,
+        head_pitch=head_pitch,
+        gait=np.cumsum(walking) * 2 * np.pi * 0.9 / FPS,
+        gait_amp=_ema(walking, 0.3),
+        jaw=jaw,
+        smile=smile,
+        wave=wave,
+        arms=arms,
+        labels=labels,
+        utterance_s=utterance_s,
+    )
+
+
+def _walk(rng, v: Visitor) -> tuple[np.ndarray, np.ndarray, list[bool]]:
+    """The walk: linger, walk (maybe pause), slow down, stop; (x, z, walking) per frame."""
+    dt = 1.0 / FPS
     z0 = rng.uniform(5.5, 8.0)
     x0 = rng.uniform(-2.0, 2.0)
     xs = rng.normal(0.0, 0.2)
     zs = v.stop_m
-
-    # --- the walk: linger, walk (maybe pause), slow down, stop -----------------
     linger = rng.exponential(1.0)
     pause_at = rng.uniform(0.35, 0.7) if rng.random() < 0.35 else None
     pause_s = rng.uniform(1.0, 4.0) if pause_at is not None else 0.0
@@ -259,13 +306,17 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
         zs_.append(z0 + f * (zs - z0))
         walking.append(step > 0)
     walking.append(False)
-    x = np.array(xs_)
-    z = np.array(zs_)
-    n_walk = len(x)
-    dist = np.hypot(x, z)
-    cross = int(np.argmax(dist <= close_m)) if np.any(dist <= close_m) else n_walk - 1
+    return np.array(xs_), np.array(zs_), walking
 
-    # --- after crossing: stand until the utterance, or wait and then leave ------
+
+def _after_crossing(rng, v: Visitor, b: Behaviour, x: np.ndarray, z: np.ndarray,
+                    walking: list[bool], cross: int):  # fmt: skip
+    """After crossing: stand until the utterance, or wait and then leave.
+
+    Returns x, z, walking (floats) and leaving per frame of the whole
+    interaction, the end of the close phase and the frame of the first word.
+    """
+    n_walk = len(x)
     close_total = max(1.0, rng.gamma(3.0, b.close_mean_s(v.opener) / 3.0))
     user = v.opener == "user"
     n_close = max(2, int(round(close_total * FPS)))
@@ -282,7 +333,6 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
     walking = np.array(walking[:n], dtype=float)
     end_close = cross + n_close  # end of the trimmed recording, or the visitor turns to leave
     utter_i = end_close - n_talk
-    utterance_s = utter_i / FPS if user else float("nan")
     leaving = np.zeros(n)
     if not user:  # turn away and walk off sideways
         k = np.arange(n - end_close)
@@ -290,14 +340,19 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
         side = rng.choice([-1.0, 1.0])
         x = x + side * np.concatenate([np.zeros(end_close), np.cumsum(0.09 * leaving[end_close:])])
         walking = np.maximum(walking, (leaving > 0.5).astype(float))
+    return x, z, walking, leaving, end_close, utter_i
 
-    # --- orientation and gaze ----------------------------------------------------
+
+def _orientation(rng, v: Visitor, b: Behaviour, x: np.ndarray, z: np.ndarray,
+                 walking: np.ndarray, leaving: np.ndarray, cross: int):  # fmt: skip
+    """Orientation and gaze: body yaw, head yaw, head pitch, looking at the robot
+    (0/1) and nearness to the visitor's attention distance, per frame."""
+    n = len(x)
     vx, vz = np.gradient(x), np.gradient(z)
     heading = np.where(walking > 0, np.arctan2(vx, -vz), 0.0)
     facing_robot = np.arctan2(-x, z)  # standing: turn to face the robot
     body_yaw = np.where(walking > 0, heading, facing_robot) + _smooth(rng, n, 0.08, 2.0)
     body_yaw = _ema(body_yaw, 0.5)
-    close = np.arange(n) >= cross
     waited = np.maximum(0, np.arange(n) - cross) / FPS
     bored = 1.0 - np.exp(-waited / v.patience_s)  # standing there, attention drifts
     # Gaze turns to the robot as the visitor approaches, at a distance of the
@@ -315,8 +370,13 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
     head_pitch = _smooth(rng, n, 0.06, 1.5) + np.where(look > 0, 0.0, -0.1)
     if v.read_share > 0:  # off by default (Behaviour.read_share)
         head_pitch = head_pitch - v.read_pitch * _reading(rng, v, look, walking, np.hypot(x, z))
+    return body_yaw, head_yaw, head_pitch, look, near
 
-    # --- mouth: spontaneous movements for everyone, speech onset for openers ---
+
+def _jaw(rng, v: Visitor, b: Behaviour, near: np.ndarray, end_close: int,
+         utter_i: int) -> np.ndarray:  # fmt: skip
+    """The mouth: spontaneous movements for everyone, speech onset for openers."""
+    n = len(near)
     jaw = np.zeros(n)
     for _ in range(rng.poisson(v.fidget_rate * n / FPS)):
         start = rng.integers(0, n)
@@ -326,45 +386,12 @@ def play(rng: np.random.Generator, v: Visitor, b: Behaviour) -> Scenario:
             * np.hanning(length + 2)[1:-1][: len(jaw[start : start + length])]
         )
     jaw += _mouth_cues(rng, v, b, near * _cue_span(n, end_close, utter_i, b.cue_last_s))
-    if user:
+    if v.opener == "user":
         pre = int(round(v.mouth_pre_s * FPS))
         s0 = max(0, utter_i - pre)
         jaw[s0:utter_i] += np.linspace(0.0, v.mouth_amp, utter_i - s0)
         jaw[utter_i:] += _talking(rng, n - utter_i)
-    jaw = np.clip(jaw + np.abs(_smooth(rng, n, 0.015, 0.5)), 0, 1)
-    smile = np.clip(v.smile * look + _smooth(rng, n, 0.05, 2.0), 0, 1)
-
-    wave = np.zeros(n)
-    if v.wave and end_close - cross > 8:
-        w0 = rng.integers(cross, end_close - 6)
-        wave[w0 : w0 + 12] = np.hanning(14)[1:-1][: len(wave[w0 : w0 + 12])]
-
-    arms = np.zeros(n)
-    if v.crosses_arms and end_close - cross > 20:
-        a0 = int(rng.integers(cross + 10, end_close - 10))
-        a1 = min(n, a0 + int(rng.uniform(2.0, 8.0) * FPS))
-        arms[a0:a1] = 1.0
-        arms = _ema(arms, 0.3)
-
-    labels = np.where(close, "listen" if user else "speak", "wait").astype(object)
-    if not user:
-        labels[end_close:] = "wait"  # the visitor has given up: too late to greet
-    return Scenario(
-        visitor=v,
-        x=x,
-        z=z,
-        body_yaw=body_yaw,
-        head_yaw=head_yaw,
-        head_pitch=head_pitch,
-        gait=np.cumsum(walking) * 2 * np.pi * 0.9 / FPS,
-        gait_amp=_ema(walking, 0.3),
-        jaw=jaw,
-        smile=smile,
-        wave=wave,
-        arms=arms,
-        labels=labels,
-        utterance_s=utterance_s,
-    )
+    return np.clip(jaw + np.abs(_smooth(rng, n, 0.015, 0.5)), 0, 1)
 
 
 def _reading(rng, v: Visitor, look: np.ndarray, walking: np.ndarray, dist: np.ndarray):
