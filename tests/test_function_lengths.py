@@ -21,8 +21,6 @@ KNOWN = {
     "sayhi/cli/_pipeline.py::evaluate": 92,
     "sayhi/cli/_run.py::run": 147,  # grew with --audio/--camera (issue 23)
     "sayhi/cli/_serve.py::serve": 168,
-    "sayhi/data/annotations/_frames.py::label_frames": 87,
-    "sayhi/data/annotations/io.py::apply_annotations": 86,
     "sayhi/evaluate/_experiment.py::_run_experiment": 152,  # run_experiment's body
     "sayhi/evaluate/report.py::experiment_tables": 89,
     "sayhi/features/_extractor.py::FeatureExtractor._process": 90,  # the scan phases (21)

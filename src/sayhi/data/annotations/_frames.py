@@ -297,6 +297,30 @@ def label_frames(
         timestamps = np.asarray(timestamps, dtype=np.float64)
         if duration is None and len(timestamps):
             duration = float(timestamps[-1]) + 1.0 / FPS
+    _refuse_unusable(annotation, mapped, problems, duration)
+    if timestamps is None:
+        # to the end of the last segment, mapped or not: unmapped time at the
+        # end is a gap (labelled or dropped, and reported), not silently cut
+        end = duration if duration is not None else max(s.end_s for s in annotation.segments)
+        timestamps = frame_times(_n_frames_until(end))
+    problems += find_problems(mapped, file, duration, timestamps)
+    labels = frame_labels(mapped, timestamps)
+    frames = np.arange(len(timestamps), dtype=np.int64)
+    if options.gaps == "wait":
+        labels[labels == None] = "wait"  # noqa: E711  (elementwise on an object array)
+    else:
+        keep = labels != None  # noqa: E711
+        frames, timestamps, labels = frames[keep], timestamps[keep], labels[keep]
+    opener = _opener(annotation, label_map, problems)
+    problems = _in_report_order([*annotation.problems, *problems])
+    return FrameLabels(frames, timestamps, labels, tuple(problems), opener)
+
+
+def _refuse_unusable(
+    annotation: Annotation, mapped: list, problems: list[Problem], duration: float | None
+) -> None:
+    """Raise AnnotationError for an annotation that labels nothing of the video."""
+    file = annotation.file
     if duration is not None:
         inside = [s for s in mapped if s.start_s < duration]
         if mapped and not inside:
@@ -318,29 +342,18 @@ def label_frames(
             )
             + "; give a mapping with --map TOOL_LABEL=wait|speak|listen"
         )
-    if timestamps is None:
-        # to the end of the last segment, mapped or not: unmapped time at the
-        # end is a gap (labelled or dropped, and reported), not silently cut
-        end = duration if duration is not None else max(s.end_s for s in annotation.segments)
-        timestamps = frame_times(_n_frames_until(end))
-    problems += find_problems(mapped, file, duration, timestamps)
-    labels = frame_labels(mapped, timestamps)
-    frames = np.arange(len(timestamps), dtype=np.int64)
-    if options.gaps == "wait":
-        labels[labels == None] = "wait"  # noqa: E711  (elementwise on an object array)
-    else:
-        keep = labels != None  # noqa: E711
-        frames, timestamps, labels = frames[keep], timestamps[keep], labels[keep]
-    opener = _opener(annotation, label_map, problems)
+
+
+def _in_report_order(problems: list[Problem]) -> list[Problem]:
+    """Problems by kind (choices first), then by time."""
     kinds = ("choice", "point", "unmapped", "overlap", "gap", "past_end")
-    problems = [*annotation.problems, *problems]
     problems.sort(
         key=lambda p: (
             kinds.index(p.kind) if p.kind in kinds else 99,
             -1 if p.start_s is None else p.start_s,
         )
     )
-    return FrameLabels(frames, timestamps, labels, tuple(problems), opener)
+    return problems
 
 
 def _opener(annotation: Annotation, label_map: LabelMap, problems: list[Problem]) -> str | None:

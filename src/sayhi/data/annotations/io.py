@@ -41,7 +41,7 @@ from sayhi.data.annotations._model import (
     ReadOptions,
     Segment,
 )
-from sayhi.data.io import INFO_FILE, DatasetWriter, open_dataset
+from sayhi.data.io import INFO_FILE, Dataset, DatasetWriter, open_dataset
 from sayhi.errors import AnnotationError, ConfigError, SayhiError
 from sayhi.schema import FPS
 
@@ -446,6 +446,28 @@ def apply_annotations(
     ds = open_dataset(dataset, require_labels=False)
     ids = set(ds.ids)
     report = ApplyReport()
+    matched = _match_annotations(annotations, ids, read_options, report, progress)
+    updates = _label_matched(ds, matched, label_map, options, report)
+    writer = DatasetWriter(ds.root, ds.info)
+    for inter in updates:
+        writer.add(inter, require_labels=True)
+    report.unlabelled = [i for i in ds.ids if i not in report.labelled]
+    return report
+
+
+def _match_annotations(
+    annotations: Iterable[str | os.PathLike],
+    ids: set[str],
+    read_options: ReadOptions,
+    report: ApplyReport,
+    progress: Callable[[Path], None] | None,
+) -> dict[str, Annotation]:
+    """Read every annotation file and match each annotation to an interaction id.
+
+    Files that cannot be read and interactions annotated twice go to
+    ``report.failures``, annotations of no interaction in the dataset to
+    ``report.problems``.
+    """
     matched: dict[str, Annotation] = {}
     for path in find_annotation_files(annotations):
         if progress is not None:
@@ -476,6 +498,21 @@ def apply_annotations(
                 )
             else:
                 matched[iid] = ann
+    return matched
+
+
+def _label_matched(
+    ds: Dataset,
+    matched: dict[str, Annotation],
+    label_map: LabelMap,
+    options: LabelOptions,
+    report: ApplyReport,
+) -> list[Interaction]:
+    """Label each matched interaction; returns the relabelled ones to write.
+
+    Fills ``report.labelled`` and ``report.problems``; an annotation that
+    fails, or labels too few frames, goes to ``report.failures``.
+    """
     updates = []
     for iid, ann in matched.items():
         inter = ds.interaction(iid)
@@ -496,11 +533,7 @@ def apply_annotations(
             continue
         updates.append(_relabelled(inter, labels))
         report.labelled[iid] = labels
-    writer = DatasetWriter(ds.root, ds.info)
-    for inter in updates:
-        writer.add(inter, require_labels=True)
-    report.unlabelled = [i for i in ds.ids if i not in report.labelled]
-    return report
+    return updates
 
 
 def _candidate_ids(media: str, path: Path, n_in_file: int) -> list[str]:
