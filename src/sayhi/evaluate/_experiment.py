@@ -180,8 +180,21 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
     # ---- pose forecasters (the same stage as `sayhi train`) ----------------------
     opts = TrainOptions(epochs=preset.epochs, max_samples_per_ts=preset.max_samples_per_ts,
                         frame_step=preset.frame_step, seed=seed)  # fmt: skip
-    progress(f"training the BlockRNN forecaster ({preset.epochs} epochs)")
-    blockrnn, times["train_blockrnn"] = train_forecaster(data, opts)
+    forecasters = _forecasters(ds, data, opts, test, fig, progress)
+    svc = _action_classifiers(res, data, opts, forecasters["blockrnn"], test, progress)
+    paper_runs = _timing_classifier(fig, forecasters, svc, test, progress)
+    _baselines(fig, train, test)
+    _smoothing_sweep(fig, preset, paper_runs, test)
+    fig["seconds"] = {k: round(v, 2) for k, v in times.items()}
+    _timelines(res, paper_runs, test)
+    return res
+
+
+def _forecasters(ds: Dataset, data: TrainingData, opts: TrainOptions, test: list, fig: dict,
+                 progress) -> dict:  # fmt: skip
+    """Train the BlockRNN and its two baselines; score their forecasts on ``test``."""
+    progress(f"training the BlockRNN forecaster ({opts.epochs} epochs)")
+    blockrnn, fig["seconds"]["train_blockrnn"] = train_forecaster(data, opts)
     one = TrainingData(ds, data.series[:1], data.X[:1], data.y[:1], data.groups[:1])
     forecasters = {
         "blockrnn": blockrnn,
@@ -193,8 +206,14 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
         name: forecast_errors(f, [i.features for i in test]).to_dict()
         for name, f in forecasters.items()
     }
+    return forecasters
 
-    # ---- action classifiers (Table II, III) ------------------------------------
+
+def _action_classifiers(res: ExperimentResult, data: TrainingData, opts: TrainOptions,
+                        blockrnn, test: list, progress) -> ActionScorer:  # fmt: skip
+    """Train and score the action classifiers (Tables II, III); keep the paper's
+    model (SVC on all features) as ``res.bundle``; returns its scorer."""
+    fig, times, preset = res.figures, res.figures["seconds"], res.preset
     Xt = np.concatenate([i.features for i in test])
     yt = np.concatenate([i.labels for i in test])
     scorers, table_ii = {}, {}
@@ -236,9 +255,14 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
             record["preset"] = preset.name
             res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record)
     fig["table_ii"] = table_ii
+    return scorers[("svc", "all")]
 
-    # ---- timing classifier (Tables IV, V) and its variants ------------------------
-    svc = scorers[("svc", "all")]
+
+def _timing_classifier(fig: dict, forecasters: dict, svc: ActionScorer, test: list,
+                       progress) -> dict:  # fmt: skip
+    """The timing classifier (Tables IV, V) with each forecaster, and without one;
+    returns the paper's runs (BlockRNN) per interaction."""
+    times = fig["seconds"]
     variants = {}
     for name, f in forecasters.items():
         progress(f"running the timing classifier (forecaster: {name}) over the test stream")
@@ -252,19 +276,19 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
     fig["timing_ahead"] = main["ahead"].to_json()
     fig["events"] = {"timing classifier (paper protocol)": main["events"].to_json()}
     fig["timing_variants"] = {}
+    variants["no forecast (classify each frame)"] = {
+        i.interaction_id: svc(i.features) for i in test
+    }
     for name, runs in variants.items():
         ev = evaluate_runs(runs, test)
         fig["timing_variants"][name] = {"now": ev["now"].to_json(), "ahead": ev["ahead"].to_json(),
                                         "events": ev["events"].to_json()}  # fmt: skip
-    direct = {i.interaction_id: svc(i.features) for i in test}
-    ev = evaluate_runs(direct, test)
-    fig["timing_variants"]["no forecast (classify each frame)"] = {
-        "now": ev["now"].to_json(),
-        "ahead": ev["ahead"].to_json(),
-        "events": ev["events"].to_json(),
-    }
+    return paper_runs
 
-    # ---- baselines without learning --------------------------------------------------
+
+def _baselines(fig: dict, train: list, test: list) -> None:
+    """Baselines without learning: Furhat's rule and waiting the median wait."""
+    yt = np.concatenate([i.labels for i in test])
     wait_s = median_wait_s([i.labels for i in train])
     baselines = {
         "Furhat rule (distance proxy < 1 m -> speak)": lambda i: furhat_rule(i.features, 1.0),
@@ -282,7 +306,9 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
         fig["baselines"][name] = {"now": rep.to_json()}
         fig["events"][name] = evs.to_json()
 
-    # ---- smoothing sweep (cheap: scores are computed once) ------------------------
+
+def _smoothing_sweep(fig: dict, preset: Preset, paper_runs: dict, test: list) -> None:
+    """The smoothing sweep (cheap: scores are computed once) and its best on test."""
     sweep = []
     for dwell in preset.smoothing_dwell:
         for hyst in preset.smoothing_hysteresis:
@@ -301,9 +327,9 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
         "events"
     ].to_json()
 
-    fig["seconds"] = {k: round(v, 2) for k, v in times.items()}
 
-    # ---- timelines of a few test interactions -------------------------------------
+def _timelines(res: ExperimentResult, paper_runs: dict, test: list) -> None:
+    """Timelines of a few test interactions: two the user opened, two the robot."""
     users = [i for i in test if i.opener == "user"][:2]
     robots = [i for i in test if i.opener == "robot"][:2]
     for inter in users + robots:
@@ -313,7 +339,6 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
             "labels": list(inter.labels), "actions": list(np.asarray(LABELS)[np.argmax(sc, 1)]),
             "scores": sc.tolist(), "utterance_frame": inter.utterance_frame,
         })  # fmt: skip
-    return res
 
 
 PAPER_PIPELINE = "paper pipeline"
