@@ -21,7 +21,6 @@ KNOWN = {
     "sayhi/cli/_pipeline.py::evaluate": 92,
     "sayhi/cli/_run.py::run": 147,  # grew with --audio/--camera (issue 23)
     "sayhi/cli/_serve.py::serve": 168,
-    "sayhi/evaluate/report.py::experiment_tables": 89,
     "sayhi/features/_extractor.py::FeatureExtractor._process": 90,  # the scan phases (21)
     "sayhi/models/_forecast_darts.py::fit_block_rnn": 111,
     "sayhi/server/_kb.py::parse_knowledge_base": 100,

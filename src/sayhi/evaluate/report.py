@@ -49,6 +49,19 @@ def experiment_tables(fig: dict) -> list[Table]:
     """Every table of the report, in order."""
     sim = fig["dataset"]["simulated"]
     note = SIMULATED_NOTE if sim else ""
+    return [
+        *_paper_tables(fig, note),
+        _forecast_table(fig, note),
+        _variants_table(fig, note),
+        _events_table(fig, note),
+        _smoothing_table(fig, note),
+        *_comparison_tables(fig, note),
+    ]
+
+
+def _paper_tables(fig: dict, note: str) -> list[Table]:
+    """The paper's Tables I-V, and the timing classifier against the label 5 frames ahead."""
+    sim = fig["dataset"]["simulated"]
     tables = []
     dist = fig["table_i"]
     import pandas as pd
@@ -78,13 +91,25 @@ def experiment_tables(fig: dict) -> list[Table]:
                         ["", "precision", "recall", "F1", "accuracy"],
                         metrics_rows(fig["timing_ahead"], None), note))  # fmt: skip
 
+    return tables
+
+
+def _forecast_table(fig: dict, note: str) -> Table:
+    """Forecast RMSE of each forecaster, overall and per step."""
     rows = []
     for name, f in fig["forecast"].items():
         rows.append([name, f"{f['rmse']:.4f}", *[f"{x:.4f}" for x in f["rmse_per_step"]]])
     rows.append(["paper (BlockRNN)", f"{PAPER_FORECAST_RMSE:.4f}", "", "", "", "", ""])
-    tables.append(Table("Forecast RMSE on the test interactions, overall and per step (0.1 s each)",
-                        ["forecaster", "RMSE", "+1", "+2", "+3", "+4", "+5"], rows, note))  # fmt: skip
+    return Table(
+        "Forecast RMSE on the test interactions, overall and per step (0.1 s each)",
+        ["forecaster", "RMSE", "+1", "+2", "+3", "+4", "+5"],
+        rows,
+        note,
+    )
 
+
+def _variants_table(fig: dict, note: str) -> Table:
+    """The timing variants and the baselines without learning."""
     rows = []
     for name, v in fig["timing_variants"].items():
         rows.append([name, pct(v["now"]["accuracy"]), pct(v["now"]["macro_f1"]),
@@ -94,35 +119,60 @@ def experiment_tables(fig: dict) -> list[Table]:
         ev = fig["events"][name]
         rows.append([name, pct(v["now"]["accuracy"]), pct(v["now"]["macro_f1"]), "",
                      pct(ev["ready_rate"]), pct(ev["collision_rate"])])  # fmt: skip
-    tables.append(Table("Timing variants and baselines without learning (test stream)",
-                        ["decision rule", "accuracy", "macro F1", "accuracy +5", "ready",
-                         "collision"], rows, note))  # fmt: skip
+    return Table(
+        "Timing variants and baselines without learning (test stream)",
+        ["decision rule", "accuracy", "macro F1", "accuracy +5", "ready", "collision"],
+        rows,
+        note,
+    )
 
+
+def _events_table(fig: dict, note: str) -> Table:
+    """Event metrics per interaction for every decision rule."""
     rows = []
     for name, ev in fig["events"].items():
         rows.append([name, f"{ev['n_user']}/{ev['n_robot']}", pct(ev["ready_rate"]),
                      _s(ev["median_lead_s"]), pct(ev["collision_rate"]), pct(ev["greeted_rate"]),
                      pct(ev["premature_rate"]), _s(ev["median_delay_s"]),
                      _s(ev["median_greet_s"])])  # fmt: skip
-    tables.append(Table(
+    return Table(
         "Event metrics per interaction (what a visitor experiences)",
-        ["decision rule", "user/robot", "ready", "lead", "collision", "greeted",
-         "premature", "delay", "greeted at"],
+        [
+            "decision rule",
+            "user/robot",
+            "ready",
+            "lead",
+            "collision",
+            "greeted",
+            "premature",
+            "delay",
+            "greeted at",
+        ],
         rows,
         note + " The robot greets at its first 'speak' decision. ready: in listen at the user's"
         " first utterance; lead: median seconds in listen before it; collision: greeted before"
         " the user spoke; greeted/premature/delay: robot-opened interactions, delay from the"
         " first frame labelled speak (negative = premature); greeted at: median seconds from"
         " the start of the interaction to the greeting.",
-    ))  # fmt: skip
+    )
 
+
+def _smoothing_table(fig: dict, note: str) -> Table:
+    """The decision smoothing sweep."""
     rows = [[str(r["min_dwell"]), f"{r['hysteresis']:.1f}", pct(r["accuracy"]), pct(r["macro_f1"]),
              pct(r["ready_rate"]), pct(r["collision_rate"]), _s(r["median_delay_s"])]
             for r in fig["smoothing"]]  # fmt: skip
-    tables.append(Table("Decision smoothing sweep (min dwell frames × hysteresis)",
-                        ["dwell", "hysteresis", "accuracy", "macro F1", "ready", "collision",
-                         "median delay"], rows,
-                        note + " Sensitivity on the test set; not used to select a model."))  # fmt: skip
+    return Table(
+        "Decision smoothing sweep (min dwell frames × hysteresis)",
+        ["dwell", "hysteresis", "accuracy", "macro F1", "ready", "collision", "median delay"],
+        rows,
+        note + " Sensitivity on the test set; not used to select a model.",
+    )
+
+
+def _comparison_tables(fig: dict, note: str) -> list[Table]:
+    """The policies side by side, one table per place compared (test split, held-out sets)."""
+    tables = []
     for where, cmp in fig.get("comparison", {}).items():
         cols, rows = comparison_rows(cmp)
         sets = ", ".join(f"{d} ({n})" for d, n in cmp["datasets"].items())
