@@ -71,44 +71,21 @@ def fit_block_rnn(
     with _quiet(), _torch_threads(n_threads):
         from darts import TimeSeries
         from darts.models import BlockRNNModel
-        from pytorch_lightning.callbacks import Callback
         from torch import nn
 
         from sayhi.models._forecast_net import MaskedMSELoss
 
-        class _History(Callback):
-            def __init__(self) -> None:
-                self.train: list[float] = []
-                self.val: list[float] = []
-                self.seconds: list[float] = []
-                self._started = 0.0
-
-            def on_train_epoch_start(self, trainer, pl_module) -> None:
-                self._started = time.perf_counter()
-
-            def on_train_epoch_end(self, trainer, pl_module) -> None:
-                # validation runs before this hook, so its time is included
-                self.seconds.append(time.perf_counter() - self._started)
-                metrics = trainer.callback_metrics
-                if "train_loss" in metrics:
-                    self.train.append(float(metrics["train_loss"]))
-                if "val_loss" in metrics:
-                    self.val.append(float(metrics["val_loss"]))
-
-        history = _History()
-        callbacks: list = [history]
-        if show_progress:
-            from pytorch_lightning.callbacks import RichProgressBar
-
-            callbacks.append(RichProgressBar(leave=True))
-
+        history = _epoch_history()
+        network = (
+            output_module(model, deltas, zero_undetected) if deltas or zero_undetected else model
+        )
+        train = [TimeSeries.from_values(s) for s in series]
+        val = None if val_series is None else [TimeSeries.from_values(s) for s in val_series]
         with tempfile.TemporaryDirectory(prefix="sayhi-darts-") as work_dir:
             darts_model = BlockRNNModel(
                 input_chunk_length=input_chunk_length,
                 output_chunk_length=output_chunk_length,
-                model=output_module(model, deltas, zero_undetected)
-                if deltas or zero_undetected
-                else model,
+                model=network,
                 loss_fn=MaskedMSELoss() if masked_loss else nn.MSELoss(),  # darts' default
                 hidden_dim=hidden_dim,
                 n_rnn_layers=n_rnn_layers,
@@ -121,33 +98,74 @@ def fit_block_rnn(
                 save_checkpoints=False,
                 log_tensorboard=False,
                 work_dir=work_dir,
-                pl_trainer_kwargs={
-                    "accelerator": "cpu",
-                    "enable_progress_bar": show_progress,
-                    "enable_model_summary": False,
-                    "logger": False,
-                    "enable_checkpointing": False,
-                    "callbacks": callbacks,
-                },
+                pl_trainer_kwargs=_trainer_kwargs(history, show_progress),
             )
             darts_model.fit(
-                [TimeSeries.from_values(s) for s in series],
-                val_series=None
-                if val_series is None
-                else [TimeSeries.from_values(s) for s in val_series],
+                train,
+                val_series=val,
                 max_samples_per_ts=max_samples_per_ts,
                 # darts asks for pinned memory, which warns on a CPU-only machine.
                 dataloader_kwargs={"pin_memory": False},
                 verbose=show_progress,
             )
-    # darts' module also holds its loss criteria and metric collections; only
-    # the network's own parameters are ours to copy.
-    state = {
+    state = _network_state(darts_model)
+    return DartsFit(darts_model, state, history.train, history.val, history.seconds)
+
+
+def _epoch_history():
+    """A Lightning callback that keeps each epoch's train and validation loss and seconds."""
+    from pytorch_lightning.callbacks import Callback
+
+    class _History(Callback):
+        def __init__(self) -> None:
+            self.train: list[float] = []
+            self.val: list[float] = []
+            self.seconds: list[float] = []
+            self._started = 0.0
+
+        def on_train_epoch_start(self, trainer, pl_module) -> None:
+            self._started = time.perf_counter()
+
+        def on_train_epoch_end(self, trainer, pl_module) -> None:
+            # validation runs before this hook, so its time is included
+            self.seconds.append(time.perf_counter() - self._started)
+            metrics = trainer.callback_metrics
+            if "train_loss" in metrics:
+                self.train.append(float(metrics["train_loss"]))
+            if "val_loss" in metrics:
+                self.val.append(float(metrics["val_loss"]))
+
+    return _History()
+
+
+def _trainer_kwargs(history, show_progress: bool) -> dict:
+    """Lightning's trainer: on the CPU, no logger, checkpoints or model summary."""
+    callbacks: list = [history]
+    if show_progress:
+        from pytorch_lightning.callbacks import RichProgressBar
+
+        callbacks.append(RichProgressBar(leave=True))
+    return {
+        "accelerator": "cpu",
+        "enable_progress_bar": show_progress,
+        "enable_model_summary": False,
+        "logger": False,
+        "enable_checkpointing": False,
+        "callbacks": callbacks,
+    }
+
+
+def _network_state(darts_model) -> dict:
+    """A copy of the network's own parameters.
+
+    darts' module also holds its loss criteria and metric collections; only
+    the network's own parameters are ours to copy.
+    """
+    return {
         k: v.detach().clone()
         for k, v in darts_model.model.state_dict().items()
         if k.startswith(("rnn.", "up_sampler.", "fc."))
     }
-    return DartsFit(darts_model, state, history.train, history.val, history.seconds)
 
 
 @functools.cache
