@@ -95,8 +95,36 @@ def parse_knowledge_base(text: str, source: str = "<knowledge base>") -> Knowled
         If the YAML is malformed or the document breaks the format; the message
         names the file and the line.
     """
+    doc = _load(text, source)
+    if not isinstance(doc, dict):
+        raise KnowledgeBaseError(f"knowledge base '{source}': the top level must be a mapping")
+    languages = doc.get("languages", ["de", "en"])
+    if not (isinstance(languages, list) and languages and all(_is_code(x) for x in languages)):
+        raise _fail(
+            source, doc, "'languages' must be a non-empty list of language codes such as [de, en]"
+        )
+    languages = tuple(languages)
+    fallback = _per_language(source, languages, doc.get("fallback"), doc, "'fallback'", many=False)
+    threshold = doc.get("threshold")
+    if threshold is not None and not (
+        isinstance(threshold, int | float) and not isinstance(threshold, bool) and 0 < threshold < 1
+    ):
+        raise _fail(source, doc, f"'threshold' must be a number between 0 and 1, got {threshold!r}")
+    intents = _intents(source, languages, doc)
+    name = doc.get("name", source)
+    return KnowledgeBase(
+        name=str(name),
+        languages=languages,
+        intents=tuple(intents),
+        fallback=fallback,
+        threshold=None if threshold is None else float(threshold),
+    )
+
+
+def _load(text: str, source: str) -> Any:
+    """The YAML document, each mapping with its line; invalid YAML is refused with its line."""
     try:
-        doc = yaml.load(text, Loader=_LineLoader)  # noqa: S506  (a SafeLoader subclass)
+        return yaml.load(text, Loader=_LineLoader)  # noqa: S506  (a SafeLoader subclass)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f", line {mark.line + 1}" if mark is not None else ""
@@ -109,72 +137,71 @@ def parse_knowledge_base(text: str, source: str = "<knowledge base>") -> Knowled
             f"knowledge base '{source}'{where}: invalid YAML: {problem}"
         ) from exc
 
-    def fail(node: Any, what: str) -> KnowledgeBaseError:
-        line = node.get(_LINE) if isinstance(node, dict) else None
-        where = f", line {line}" if line else ""
-        return KnowledgeBaseError(f"knowledge base '{source}'{where}: {what}")
 
-    if not isinstance(doc, dict):
-        raise KnowledgeBaseError(f"knowledge base '{source}': the top level must be a mapping")
-    languages = doc.get("languages", ["de", "en"])
-    if not (isinstance(languages, list) and languages and all(_is_code(x) for x in languages)):
-        raise fail(doc, "'languages' must be a non-empty list of language codes such as [de, en]")
-    languages = tuple(languages)
+def _fail(source: str, node: Any, what: str) -> KnowledgeBaseError:
+    """The error for ``node`` of ``source``, naming its line where it has one."""
+    line = node.get(_LINE) if isinstance(node, dict) else None
+    where = f", line {line}" if line else ""
+    return KnowledgeBaseError(f"knowledge base '{source}'{where}: {what}")
 
-    def per_language(node: Any, owner: Any, what: str, many: bool) -> dict:
-        if not isinstance(node, dict):
-            raise fail(owner, f"{what} must map each language ({', '.join(languages)}) to text")
-        out = {}
-        for lang in languages:
-            value = node.get(lang)
-            if many:
-                ok = isinstance(value, list) and value and all(_is_text(v) for v in value)
-                if not ok:
-                    raise fail(node, f"{what} needs a non-empty list of phrases for '{lang}'")
-                out[lang] = tuple(v.strip() for v in value)
-            else:
-                if not _is_text(value):
-                    raise fail(node, f"{what} needs a non-empty text for '{lang}'")
-                out[lang] = value.strip()
-        extra = sorted(k for k in node if k != _LINE and k not in languages)
-        if extra:
-            raise fail(node, f"{what} has unknown language(s) {extra}; declared: {list(languages)}")
-        return out
 
-    fallback = per_language(doc.get("fallback"), doc, "'fallback'", many=False)
-    threshold = doc.get("threshold")
-    if threshold is not None and not (
-        isinstance(threshold, int | float) and not isinstance(threshold, bool) and 0 < threshold < 1
-    ):
-        raise fail(doc, f"'threshold' must be a number between 0 and 1, got {threshold!r}")
+def _per_language(
+    source: str, languages: tuple[str, ...], node: Any, owner: Any, what: str, many: bool
+) -> dict:
+    """A text (or, ``many``, a list of phrases) for each declared language, and no other."""
+    if not isinstance(node, dict):
+        raise _fail(
+            source, owner, f"{what} must map each language ({', '.join(languages)}) to text"
+        )
+    out = {}
+    for lang in languages:
+        value = node.get(lang)
+        if many:
+            ok = isinstance(value, list) and value and all(_is_text(v) for v in value)
+            if not ok:
+                raise _fail(source, node, f"{what} needs a non-empty list of phrases for '{lang}'")
+            out[lang] = tuple(v.strip() for v in value)
+        else:
+            if not _is_text(value):
+                raise _fail(source, node, f"{what} needs a non-empty text for '{lang}'")
+            out[lang] = value.strip()
+    extra = sorted(k for k in node if k != _LINE and k not in languages)
+    if extra:
+        raise _fail(
+            source, node, f"{what} has unknown language(s) {extra}; declared: {list(languages)}"
+        )
+    return out
+
+
+def _intents(source: str, languages: tuple[str, ...], doc: dict) -> list[Intent]:
+    """The document's intents: each with a unique id, examples and an answer."""
     raw_intents = doc.get("intents")
     if not isinstance(raw_intents, list) or not raw_intents:
-        raise fail(doc, "'intents' must be a non-empty list")
+        raise _fail(source, doc, "'intents' must be a non-empty list")
     intents: list[Intent] = []
     seen: set[str] = set()
     for k, item in enumerate(raw_intents):
         if not isinstance(item, dict):
-            raise fail(doc, f"intent #{k + 1} must be a mapping with id, examples and answer")
+            raise _fail(
+                source, doc, f"intent #{k + 1} must be a mapping with id, examples and answer"
+            )
         intent_id = item.get("id")
         if not _is_text(intent_id):
-            raise fail(item, f"intent #{k + 1} needs an 'id' (text)")
+            raise _fail(source, item, f"intent #{k + 1} needs an 'id' (text)")
         if intent_id in seen:
-            raise fail(item, f"intent id '{intent_id}' is used twice")
+            raise _fail(source, item, f"intent id '{intent_id}' is used twice")
         seen.add(intent_id)
         unknown = sorted(set(item) - {_LINE, "id", "examples", "answer"})
         if unknown:
-            raise fail(item, f"intent '{intent_id}' has unknown key(s) {unknown}")
-        examples = per_language(item.get("examples"), item, f"intent '{intent_id}' examples", True)
-        answer = per_language(item.get("answer"), item, f"intent '{intent_id}' answer", False)
+            raise _fail(source, item, f"intent '{intent_id}' has unknown key(s) {unknown}")
+        examples = _per_language(
+            source, languages, item.get("examples"), item, f"intent '{intent_id}' examples", True
+        )
+        answer = _per_language(
+            source, languages, item.get("answer"), item, f"intent '{intent_id}' answer", False
+        )
         intents.append(Intent(id=intent_id, examples=examples, answer=answer))
-    name = doc.get("name", source)
-    return KnowledgeBase(
-        name=str(name),
-        languages=languages,
-        intents=tuple(intents),
-        fallback=fallback,
-        threshold=None if threshold is None else float(threshold),
-    )
+    return intents
 
 
 def _is_text(value: Any) -> bool:
