@@ -5,7 +5,7 @@ matching), ``_dialogue`` (prompt, history, answer limits), ``_experiment``
 (block randomisation), ``_viewhub`` (the live view's in-memory state and
 replay timeline). Edge parts: ``_llm`` (Ollama client), ``_db``
 (SQLAlchemy + Alembic), ``_service`` (transactions), ``_edge`` (request
-limits), ``_logsafe`` (log filter), ``_auth`` (keys and roles), ``_api``
+limits), ``_logsafe`` (log filter), ``_auth`` (keys and roles, the live view's too), ``_api``
 (the FastAPI app) and its routers ``_api_*``, ``_view`` (the live view at
 ``/view``, and its own small server for a robot without a back-end). The
 paper's station: ``_station`` (recording settings, recordings, tablet

@@ -17,11 +17,8 @@ annotations at definition time.
 
 import asyncio
 import datetime as dt
-import hashlib
-import hmac
 import json
 import logging
-import secrets
 import threading
 import time
 import uuid
@@ -42,6 +39,7 @@ from sqlalchemy import exists, func, select
 from sqlalchemy.orm import sessionmaker
 
 from sayhi.errors import ConfigError
+from sayhi.server._auth import COOKIE, ViewKeys, backend_keys, view_key, view_role
 from sayhi.server._db import READ_ONLY, Event, as_utc
 from sayhi.server._db import Session as SessionRow
 from sayhi.server._schemas import STATION_PATTERN
@@ -51,7 +49,6 @@ from sayhi.server._viewhub import ViewEventError, ViewHub, replay_timeline, stat
 __all__ = ["ViewKeys", "ViewServer", "ViewedService", "create_view_app", "view_router"]
 
 log = logging.getLogger("sayhi.server.view")
-COOKIE = "sayhi_view"
 _FIRST_DAY, _LAST_DAY = dt.date(2000, 1, 1), dt.date(2199, 12, 31)  # the stored times' range
 _STATIC = {  # name -> media type: the only files served (no paths from the request)
     "view.js": "text/javascript",
@@ -66,110 +63,6 @@ _SECURITY_HEADERS = {
     "Referrer-Policy": "no-referrer",
     "Cache-Control": "no-store",
 }
-
-
-# --- keys ---------------------------------------------------------------------------
-
-
-class ViewKeys:
-    """Which keys open the view (admin, viewer), which are refused (robot), and the logins.
-
-    A login (:meth:`login`) gets a random token, the cookie's value: kept
-    here only as its SHA-256, valid ``login_ttl_s`` seconds, revoked by
-    :meth:`logout`. Nobody can compute it from a key, and an old cookie dies
-    with its logout or its time (the cookie was an HMAC of the key before: the
-    same at every login, never expired). Logins live in this process's memory:
-    a restart logs everyone out.
-
-    Parameters
-    ----------
-    allowed : dict
-        Role -> key, e.g. ``{"admin": ..., "viewer": ...}``; None values are left out.
-    refused : dict
-        Role -> key of keys that are valid elsewhere but may not view (403).
-    login_ttl_s : float
-        How long a login lasts.
-    max_logins : int
-        Logins kept at once; beyond, the oldest ends (a flood of logins stays bounded).
-    clock : callable
-        Seconds, monotonic (for tests).
-    """
-
-    def __init__(
-        self,
-        allowed: dict[str, str | None],
-        refused: dict[str, str] | None = None,
-        login_ttl_s: float = 12 * 3600,
-        max_logins: int = 1000,
-        clock=time.monotonic,
-    ):
-        self.allowed = {r: k for r, k in allowed.items() if k}
-        self.refused = dict(refused or {})
-        if not self.allowed:
-            raise ConfigError("the live view needs at least one key (admin or viewer)")
-        for role, key in self.allowed.items():
-            if len(key) < 16:
-                raise ConfigError(f"{role} key must be at least 16 characters long")
-        self.login_ttl_s = login_ttl_s
-        self.max_logins = max_logins
-        self._clock = clock
-        self._logins: dict[str, tuple[str, float]] = {}  # sha256(token) -> (role, expiry)
-        self._lock = threading.Lock()
-
-    def login(self, role: str) -> str:
-        """A new random login token for ``role`` (the cookie's value)."""
-        token = secrets.token_urlsafe(32)
-        now = self._clock()
-        with self._lock:
-            for digest, (_, until) in list(self._logins.items()):
-                if until <= now:
-                    del self._logins[digest]
-            while len(self._logins) >= self.max_logins:
-                del self._logins[next(iter(self._logins))]  # the oldest
-            self._logins[_digest(token)] = (role, now + self.login_ttl_s)
-        return token
-
-    def logout(self, token: str | None) -> None:
-        """End the login of ``token`` (nothing if it is unknown)."""
-        with self._lock:
-            self._logins.pop(_digest(token or ""), None)
-
-    def _login_role(self, token: str | None) -> str | None:
-        if not token:
-            return None
-        with self._lock:
-            role, until = self._logins.get(_digest(token), (None, 0.0))
-        return role if until > self._clock() else None
-
-    def role(self, key: str | None = None, cookie: str | None = None) -> str | None:
-        """The role of a key or a login cookie; None when neither is valid.
-
-        Raises
-        ------
-        HTTPException
-            403 for a key of a refused role.
-        """
-        given = (key or "").encode()
-        found = None
-        # compare against every key (no early exit), so timing says nothing.
-        for role, k in self.allowed.items():
-            found = found or (role if hmac.compare_digest(given, k.encode()) else None)
-        refused = [hmac.compare_digest(given, k.encode()) for k in self.refused.values()]
-        if found is None and any(refused):
-            raise HTTPException(status.HTTP_403_FORBIDDEN, "this key may not open the live view")
-        return found or self._login_role(cookie)
-
-
-def _digest(token: str) -> str:
-    return hashlib.sha256(token.encode("utf-8", "replace")).hexdigest()
-
-
-def backend_keys(config) -> ViewKeys:
-    """The view keys of a back-end: admin and viewer allowed, robot refused."""
-    return ViewKeys(
-        {"admin": config.admin_key, "viewer": getattr(config, "viewer_key", None)},
-        {"robot": config.robot_key},
-    )
 
 
 # --- the back-end's feed ------------------------------------------------------------
@@ -424,28 +317,22 @@ def view_router(
         How often the event stream sends what changed (0.1 s: up to 10 updates a second).
     """
     router = APIRouter(prefix="/view", tags=["view"])
+    viewer = Annotated[str, Depends(view_key(keys))]
+    _login_routes(router, keys)
+    _live_routes(router, hub, viewer, sessions=service is not None, push_interval_s=push_interval_s)
+    if service is not None:
+        _stored_routes(router, service, viewer)
+    return router
 
-    def role_of(request: Request) -> str | None:
-        return keys.role(request.headers.get("x-api-key"), request.cookies.get(COOKIE))
 
-    def viewer(request: Request) -> str:
-        role = role_of(request)
-        if role is None:
-            raise HTTPException(
-                status.HTTP_401_UNAUTHORIZED,
-                "missing or wrong key: log in at /view or send the admin or viewer key "
-                "in the X-API-Key header",
-                headers={"WWW-Authenticate": "ApiKey"},
-            )
-        return role
-
-    Viewer = Annotated[str, Depends(viewer)]
+def _login_routes(router: APIRouter, keys: ViewKeys) -> None:
+    """The page (or the login form), logging in and out."""
 
     @router.get("", response_class=HTMLResponse, include_in_schema=False)
     def page(request: Request):
         """The page (the login form without a valid key)."""
         try:
-            role = role_of(request)
+            role = view_role(keys, request)
         except HTTPException as exc:
             return _login_page(exc.detail, exc.status_code)
         if role is None:
@@ -475,6 +362,12 @@ def view_router(
         response.delete_cookie(COOKIE, path="/view")
         return response
 
+
+def _live_routes(router: APIRouter, hub: ViewHub, viewer, sessions: bool,
+                 push_interval_s: float) -> None:  # fmt: skip
+    """The page's files, what the view offers, and the live event stream."""
+    Viewer = viewer
+
     @router.get("/static/{name}", include_in_schema=False)
     def static(name: str, _: Viewer):
         if name not in _STATIC:
@@ -485,35 +378,39 @@ def view_router(
     @router.get("/api/config")
     def config(role: Viewer) -> dict:
         """What this view offers: ``sessions`` (stored sessions and replays) or live only."""
-        return {"role": role, "sessions": service is not None, "window_s": hub.options.window_s}
+        return {"role": role, "sessions": sessions, "window_s": hub.options.window_s}
 
     @router.get("/stream", include_in_schema=False)  # text/event-stream, never ends
     async def stream(request: Request, _: Viewer):
         """Server-sent events: ``snapshot`` (all items shown now), then ``items`` as they come."""
+        headers = {**_SECURITY_HEADERS, "X-Accel-Buffering": "no"}
+        return StreamingResponse(_events(hub, request, push_interval_s),
+                                 media_type="text/event-stream", headers=headers)  # fmt: skip
 
-        async def events():
+
+async def _events(hub: ViewHub, request: Request, push_interval_s: float):
+    """The event stream's messages, until the hub closes or the client goes."""
+    seq, items = hub.snapshot()
+    yield _sse("snapshot", items)
+    quiet_since = time.monotonic()
+    while not (hub.closed or await request.is_disconnected()):
+        await asyncio.sleep(push_interval_s)
+        new = hub.since(seq)
+        if new is None:  # fell behind the backlog: start over
             seq, items = hub.snapshot()
             yield _sse("snapshot", items)
+        elif new:
+            seq = new[-1]["seq"]
+            yield _sse("items", new)
             quiet_since = time.monotonic()
-            while not (hub.closed or await request.is_disconnected()):
-                await asyncio.sleep(push_interval_s)
-                new = hub.since(seq)
-                if new is None:  # fell behind the backlog: start over
-                    seq, items = hub.snapshot()
-                    yield _sse("snapshot", items)
-                elif new:
-                    seq = new[-1]["seq"]
-                    yield _sse("items", new)
-                    quiet_since = time.monotonic()
-                elif time.monotonic() - quiet_since > 15:
-                    yield b": keep-alive\n\n"
-                    quiet_since = time.monotonic()
+        elif time.monotonic() - quiet_since > 15:
+            yield b": keep-alive\n\n"
+            quiet_since = time.monotonic()
 
-        headers = {**_SECURITY_HEADERS, "X-Accel-Buffering": "no"}
-        return StreamingResponse(events(), media_type="text/event-stream", headers=headers)
 
-    if service is None:
-        return router
+def _stored_routes(router: APIRouter, service: Service, viewer) -> None:
+    """The back-end's stored sessions and their replays."""
+    Viewer = viewer
 
     @router.get("/api/sessions")
     def sessions(
@@ -539,8 +436,6 @@ def view_router(
     def replay(session_id: uuid.UUID, _: Viewer) -> dict:
         """A stored session's timeline: decisions, scores, presence, greeting, utterances."""
         return session_replay(service, str(session_id))
-
-    return router
 
 
 def attach_view(app: FastAPI, service: ViewedService, config) -> None:
