@@ -452,6 +452,22 @@ def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -
         t = _t(item) if "data" in item else None
         return round(t if t is not None else _wall(item[wall_key]).timestamp() - zero, 3)
 
+    decisions, out = _events_on_timeline(events, t_of)
+    out["utterances"] = _utterances_on_timeline(utterances, t_of)
+    out["decisions"] = decisions
+    skipped = _unusable_numbers(events)
+    out["notices"] = [f"{skipped} stored numbers (t or scores) are not finite numbers in range "
+                      "and are left out"] if skipped else []  # fmt: skip
+    times = decisions["t"] + [i["t"] for i in out["utterances"]] + [c["t"] for c in out["commits"]]
+    if out["end"]:
+        times.append(out["end"]["t"])
+    out["duration"] = max(times, default=0.0)
+    return out
+
+
+def _events_on_timeline(events: list[dict], t_of) -> tuple[dict, dict]:
+    """The replay's decisions (parallel lists) and its commits, greeting, presence,
+    states, latency and end, from the stored events in order."""
     decisions = {k: [] for k in ("t", "wait", "speak", "listen", "action", "forecasted", "pose2d")}
     out = {"commits": [], "greeting": None, "presence": [], "states": [], "latency": [],
            "end": None}  # fmt: skip
@@ -479,20 +495,17 @@ def replay_timeline(session: dict, events: list[dict], utterances: list[dict]) -
             out["latency"].append({"t": t, "stages": d.get("stages", {})})
         elif e["type"] == "session_end":
             out["end"] = {"t": t, "reason": d.get("reason")}
+    return decisions, out
+
+
+def _utterances_on_timeline(utterances: list[dict], t_of) -> list[dict]:
+    """The utterances in order, each with its ``t``; an answer never before its question."""
     keys = ("seq", "speaker", "text", "source", "intent", "score", "latency_ms", "language")
-    out["utterances"], said = [], {}
+    out, said = [], {}
     for u in sorted(utterances, key=lambda u: u.get("seq", 0)):
         # An answer is stamped by the server's clock, its question by the robot's:
         # never show an answer before its question.
         t = max(t_of(u, "spoken_at"), said.get(u.get("reply_to"), float("-inf")))
         said[u.get("id")] = t
-        out["utterances"].append({"t": t, **{k: u.get(k) for k in keys}})
-    out["decisions"] = decisions
-    skipped = _unusable_numbers(events)
-    out["notices"] = [f"{skipped} stored numbers (t or scores) are not finite numbers in range "
-                      "and are left out"] if skipped else []  # fmt: skip
-    times = decisions["t"] + [i["t"] for i in out["utterances"]] + [c["t"] for c in out["commits"]]
-    if out["end"]:
-        times.append(out["end"]["t"])
-    out["duration"] = max(times, default=0.0)
+        out.append({"t": t, **{k: u.get(k) for k in keys}})
     return out
