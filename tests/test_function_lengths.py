@@ -22,7 +22,6 @@ KNOWN = {
     "sayhi/cli/_run.py::run": 147,  # grew with --audio/--camera (issue 23)
     "sayhi/cli/_serve.py::serve": 168,
     "sayhi/features/_extractor.py::FeatureExtractor._process": 90,  # the scan phases (21)
-    "sayhi/server/migrations/versions/0001_initial.py::upgrade": 85,
 }
 
 

@@ -17,6 +17,20 @@ TS = sa.DateTime(timezone=True)
 
 
 def upgrade() -> None:
+    _consents()
+    _sessions()
+    _utterances()
+    _events()
+    _counters()
+    _audit_log()
+
+
+def downgrade() -> None:
+    for table in ("audit_log", "counters", "events", "utterances", "sessions", "consents"):
+        op.drop_table(table)
+
+
+def _consents() -> None:
     op.create_table(
         "consents",
         sa.Column("id", sa.String(36), primary_key=True),
@@ -30,6 +44,9 @@ def upgrade() -> None:
     )
     op.create_index("ix_consents_station_id", "consents", ["station_id"])
     op.create_index("ix_consents_given_at", "consents", ["given_at"])
+
+
+def _sessions() -> None:
     op.create_table(
         "sessions",
         sa.Column("id", sa.String(36), primary_key=True),
@@ -44,6 +61,9 @@ def upgrade() -> None:
     )
     op.create_index("ix_sessions_station_id", "sessions", ["station_id"])
     op.create_index("ix_sessions_started_at", "sessions", ["started_at"])
+
+
+def _utterances() -> None:
     op.create_table(
         "utterances",
         sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
@@ -71,6 +91,9 @@ def upgrade() -> None:
         sa.UniqueConstraint("reply_to", name="uq_utterances_reply_to"),
     )
     op.create_index("ix_utterances_session_id", "utterances", ["session_id"])
+
+
+def _events() -> None:
     op.create_table(
         "events",
         sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
@@ -87,11 +110,17 @@ def upgrade() -> None:
         sa.UniqueConstraint("session_id", "seq", name="uq_events_session_seq"),
     )
     op.create_index("ix_events_session_id", "events", ["session_id"])
+
+
+def _counters() -> None:
     op.create_table(
         "counters",
         sa.Column("name", sa.String(64), primary_key=True),
         sa.Column("value", sa.Integer, nullable=False),
     )
+
+
+def _audit_log() -> None:
     op.create_table(
         "audit_log",
         sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
@@ -101,8 +130,3 @@ def upgrade() -> None:
         sa.Column("detail", sa.JSON, nullable=False),
     )
     op.create_index("ix_audit_log_at", "audit_log", ["at"])
-
-
-def downgrade() -> None:
-    for table in ("audit_log", "counters", "events", "utterances", "sessions", "consents"):
-        op.drop_table(table)
