@@ -4,13 +4,15 @@ Pure parts (no I/O): ``_kb`` (knowledge-base format), ``_nlu`` (intent
 matching), ``_dialogue`` (prompt, history, answer limits), ``_experiment``
 (block randomisation), ``_viewhub`` (the live view's in-memory state and
 replay timeline). Edge parts: ``_llm`` (Ollama client), ``_db``
-(SQLAlchemy + Alembic), ``_service`` (transactions), ``_edge`` (request
-limits), ``_logsafe`` (log filter), ``_auth`` (keys and roles, the live view's too), ``_api``
-(the FastAPI app) and its routers ``_api_*``, ``_view`` (the live view at
-``/view``, and its own small server for a robot without a back-end). The
-paper's station: ``_station`` (recording settings, recordings, tablet
-tokens in the service), ``_media`` (the recordings' files), ``_tablet`` (the
-visitor's tablet at ``/tablet``), ``_errors`` (the service's errors).
+(SQLAlchemy + Alembic), ``_service`` (transactions; its parts per resource
+``_presence``, ``_sessions``, ``_utterances``, ``_events``, ``_admin``),
+``_edge`` (request limits), ``_logsafe`` (log filter), ``_auth`` (keys and
+roles, the live view's too), ``_api`` (the FastAPI app) and its routers
+``_api_*``, ``_view`` (the live view at ``/view``, and its own small server
+for a robot without a back-end). The paper's station: ``_station``
+(recording settings, recordings, tablet tokens in the service), ``_media``
+(the recordings' files), ``_tablet`` (the visitor's tablet at ``/tablet``),
+``_errors`` (the service's errors).
 
 The names below are imported on first use, so ``sayhi --help`` and the
 CLI's option defaults (read from :class:`ServerConfig`) do not load
