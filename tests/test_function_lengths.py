@@ -21,18 +21,7 @@ KNOWN = {
     "sayhi/cli/_pipeline.py::evaluate": 92,
     "sayhi/cli/_run.py::run": 147,  # grew with --audio/--camera (issue 23)
     "sayhi/cli/_serve.py::serve": 168,
-    "sayhi/data/annotations/_frames.py::label_frames": 87,
-    "sayhi/data/annotations/io.py::apply_annotations": 86,
-    "sayhi/evaluate/_experiment.py::_run_experiment": 152,  # run_experiment's body
-    "sayhi/evaluate/report.py::experiment_tables": 89,
     "sayhi/features/_extractor.py::FeatureExtractor._process": 90,  # the scan phases (21)
-    "sayhi/models/_forecast_darts.py::fit_block_rnn": 111,
-    "sayhi/server/_kb.py::parse_knowledge_base": 100,
-    "sayhi/server/_view.py::view_router": 137,
-    "sayhi/server/_viewhub.py::replay_timeline": 82,
-    "sayhi/server/migrations/versions/0001_initial.py::upgrade": 85,
-    "sayhi/simulate/_render.py::render": 151,
-    "sayhi/simulate/_scenario.py::play": 142,
 }
 
 
