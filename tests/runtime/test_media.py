@@ -216,6 +216,65 @@ def test_a_writer_that_cannot_keep_up_drops_recorded_frames_and_counts_them(tmp_
     assert media.dropped > 0 and written + media.dropped == 40
 
 
+def _audio_seconds(path) -> float:
+    import av
+
+    with av.open(str(path)) as c:
+        return sum(f.samples for f in c.decode(audio=0)) / 16_000
+
+
+def _slow_writer(monkeypatch, seconds=0.01):
+    """Each video frame takes the writer ``seconds`` more: a writer behind the loop."""
+    from sayhi.runtime import _media
+
+    encode = _media._Track.video
+
+    def slow(self, t, rgb):
+        time.sleep(seconds)
+        encode(self, t, rgb)
+
+    monkeypatch.setattr(_media._Track, "video", slow)
+
+
+def test_under_back_pressure_video_frames_are_dropped_and_every_audio_sample_kept(
+    tmp_path, monkeypatch
+):
+    _slow_writer(monkeypatch)
+    media = SessionMedia(tmp_path, "s-1", video=True, audio=True, queue_size=4)
+    chunk = 512  # 32 ms at 16 kHz, as the microphone gives them
+    fed = 0
+    for frame in _frames(60, others=2):  # 6 s of three cameras, fed at once
+        media.frame(frame, None)
+        while fed < (frame.t + 0.1) * 16_000:
+            media.audio(fed / 16_000, np.full(chunk, 0.1, np.float32))
+            fed += chunk
+    media.close()
+    media.join(60)
+    assert media.dropped > 0  # the writer was behind: video frames were dropped ...
+    kept = sum(media.summary()["frames"].values()) if hasattr(media, "summary") else None
+    assert kept is None or kept + media.dropped == 180
+    # ... and not one audio sample: the written audio is as long as the fed, to one AAC frame
+    assert abs(_audio_seconds(tmp_path / "audio.m4a") - fed / 16_000) <= 1024 / 16_000
+
+
+def test_the_audio_is_on_the_sessions_timeline_from_its_start_to_its_end(tmp_path):
+    media = SessionMedia(tmp_path, "s-1", video=False, audio=True, t0=10.0)
+    for k in range(int(16 * 16_000 / 512)):  # loop times 0 .. 16 s; the session is 10 .. 13 s
+        media.audio(k * 512 / 16_000, np.full(512, 0.1, np.float32))
+    media.close(13.0)
+    media.join()
+    assert abs(_audio_seconds(tmp_path / "audio.m4a") - 3.0) <= 1024 / 16_000
+
+
+def test_a_gap_in_the_audio_is_filled_with_silence_so_it_stays_in_step(tmp_path):
+    media = SessionMedia(tmp_path, "s-1", video=False, audio=True)
+    for t in (0.0, 0.032, 1.0, 1.032):  # nothing came between 0.064 and 1.0 s
+        media.audio(t, np.full(512, 0.1, np.float32))
+    media.close(1.064)
+    media.join()
+    assert abs(_audio_seconds(tmp_path / "audio.m4a") - 1.064) <= 1024 / 16_000
+
+
 def test_video_off_writes_no_file(tmp_path):  # features only: the default
     done = []
     media = SessionMedia(tmp_path, "s-1", video=False, audio=False,
@@ -257,6 +316,29 @@ def test_a_lab_records_each_camera_of_a_consented_session(tiny_model, tmp_path):
     assert sorted(p.name for p in folder.glob("*.mp4")) == ["camera-0.mp4", "camera-1.mp4"]
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["record_video"] is True
+
+
+@pytest.mark.slow  # a sayhi run of its own, over 20 s
+def test_a_lab_recording_with_a_microphone_has_audio_as_long_as_its_video(tiny_model, tmp_path):
+    import av
+    from audio_helpers import mux_with_video
+
+    noise = np.random.default_rng(0).normal(0, 0.05, 16_000 * 4).astype(np.float32)
+    clip = mux_with_video(CARPHONE, noise, tmp_path / "clip.mp4")  # the carphone man, 4 s
+    log = tmp_path / "log"
+    proc = _run(["--model", str(tiny_model), "--video", str(clip), "--video", str(CARPHONE),
+                 "--audio", str(clip), "--greeting", "Hallo!", "--log", str(log),
+                 "--record-video"])  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (folder,) = [p for p in log.iterdir() if (p / "session.jsonl").is_file()]
+    with av.open(str(folder / "camera-0.mp4")) as c:
+        video_s = sum(1 for _ in c.decode(video=0)) / 10
+    assert video_s > 2.0
+    assert abs(_audio_seconds(folder / "audio.m4a") - video_s) <= 0.15  # to about a frame
+    lines = [json.loads(x) for x in (folder / "session.jsonl").read_text().splitlines()]
+    assert [x["type"] for x in lines[-2:]] == ["recording", "session_end"]
+    said = lines[-2]["data"]
+    assert said["frames"]["camera-0.mp4"] == round(video_s * 10) and said["dropped"] == 0
 
 
 @pytest.mark.slow  # a sayhi run of its own, over 20 s

@@ -32,7 +32,7 @@ def _write_session(root, sid, widths, events):
     for k, w in enumerate(widths):
         log(Record("timing_decision", {"frame": k, "t": round(0.1 * (k + 1), 3), "action": "wait"},
                    sid))  # fmt: skip
-        log.frame(sid, _row(w), None)
+        log.frame(sid, _row(w))
     for type_, data in events:
         log(Record(type_, data, sid))
     log(Record("session_end", {"reason": "user_left", "t": 9.9}, sid))

@@ -249,18 +249,18 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
 
 
 def _media(o: LaunchOptions, log_root: Path, backend, notice):
-    """``(session_id, recording) -> SessionMedia | None``: a consented session's recording."""
+    """``(session_id, recording, t0) -> SessionMedia | None``: a consented session's recording."""
     from sayhi.runtime._media import SessionMedia
 
     if o.replay is not None:
         return None  # a replay has no images or sound
 
-    def open_media(session_id: str, recording: dict | None):
+    def open_media(session_id: str, recording: dict | None, t0: float):
         allowed = recording or {}
         video, audio = bool(allowed.get("video")), bool(allowed.get("audio")) and bool(o.audio)
         if not (video or audio):
             return None  # features only: the default
-        return SessionMedia(log_root / session_id, session_id, video=video, audio=audio,
+        return SessionMedia(log_root / session_id, session_id, video=video, audio=audio, t0=t0,
                             blur=o.blur_faces, on_done=backend.upload, notice=notice)  # fmt: skip
 
     return open_media

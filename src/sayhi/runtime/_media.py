@@ -7,19 +7,30 @@ lab without a back-end: ``--record-video``). Files, in the session's folder::
     camera-0.mp4  the decision camera (H.264), camera-1.mp4 ... the others
     audio.m4a     the microphone (AAC, 16 kHz mono), with --audio
 
-Frames and audio chunks go into a bounded queue; a writer thread blurs the
-faces (``--blur-faces``: the decision camera by its face landmarks, the
-others by OpenCV's shipped Haar face detector), encodes (PyAV) and writes.
-If the writer cannot keep up, recorded frames are dropped and counted
-(``dropped``), never the loop's decision frames. A file is written under a
+Both on the session's timeline: time 0 is the session's start on the loop's
+clock (``t0``), a video frame is placed at its time on the 10 fps grid and
+an audio chunk at its time to the sample, so the files play in step.
+
+The loop hands frames over by reference (no copy); a writer thread of its
+own, at a lower CPU priority than the loop (``nice`` +10 for that thread, on
+Linux), blurs the faces (``--blur-faces``: the decision camera by its face
+landmarks, the others by OpenCV's shipped Haar face detector), encodes
+(PyAV: x264 ``ultrafast``, one thread per file; AAC) and writes. **Audio is
+never dropped**: its chunks (64 KB a second) wait in a queue without bound
+and the writer takes them first. If the writer cannot keep up, recorded
+*video* frames are dropped past ``queue_size`` waiting frames and counted
+(:meth:`SessionMedia.summary`: the ``recording`` record of the session
+log), never the loop's decision frames. A file is written under a
 temporary name and renamed when complete; ``on_done(session_id, files)``
 is called from the writer thread at the end (the back-end's upload).
 """
 
 from __future__ import annotations
 
-import queue
+import os
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
@@ -34,6 +45,13 @@ CONTENT_TYPES = {".mp4": "video/mp4", ".m4a": "audio/mp4", ".wav": "audio/wav",
                  ".mkv": "video/x-matroska"}  # fmt: skip
 AUDIO_FILE = "audio.m4a"
 _RATE = 16_000
+#: x264's settings: ``ultrafast`` takes about 3 ms of one core per 640x480 frame (the
+#: default preset about 22 ms), one thread per file (no pool of threads per camera).
+X264_OPTIONS = {"preset": "ultrafast", "threads": "1"}
+#: Seconds the writer waits after the session's end for audio still on its way.
+AUDIO_GRACE_S = 1.0
+#: The writer thread's ``nice`` increment (the loop's thread keeps its priority).
+WRITER_NICE = 10
 
 
 def camera_file(k: int) -> str:
@@ -41,14 +59,20 @@ def camera_file(k: int) -> str:
 
 
 class _Track:
-    """One PyAV output file (video or audio), opened on its first data, renamed when done."""
+    """One PyAV output file (video or audio), opened on its first data, renamed when done.
+
+    Times are seconds on the session's timeline (0: its start).
+    """
 
     def __init__(self, path: Path, kind: str):
         self.path, self.kind = path, kind
         self.part = path.with_name(path.name + ".part")
         self._out = self._stream = None
-        self._pts = -1
-        self._pending = np.zeros(0, dtype=np.float32)
+        self._pts = -1  # video: the last frame's pts (10 fps grid)
+        self.samples = 0  # audio: samples placed on the timeline (written or pending)
+        self.gap_samples = 0  # audio: silence put where no chunk came
+        self._pending: list[np.ndarray] = []
+        self._n_pending = 0
 
     def _open(self, rgb: np.ndarray | None) -> None:
         import av
@@ -56,12 +80,13 @@ class _Track:
         self._out = av.open(str(self.part), "w", format="mp4" if self.kind == "video" else "ipod")
         if self.kind == "video":
             h, w = rgb.shape[:2]
-            self._stream = self._out.add_stream("libx264", rate=int(FPS))
+            self._stream = self._out.add_stream("libx264", rate=int(FPS), options=X264_OPTIONS)
             self._stream.width, self._stream.height = w - w % 2, h - h % 2
             self._stream.pix_fmt = "yuv420p"
             self._stream.codec_context.time_base = Fraction(1, int(FPS))
         else:
             self._stream = self._out.add_stream("aac", rate=_RATE, layout="mono")
+            self._pts = 0
 
     def video(self, t: float, rgb: np.ndarray) -> None:
         import av
@@ -75,21 +100,43 @@ class _Track:
         frame.pts = pts
         self._out.mux(self._stream.encode(frame.reformat(format="yuv420p")))
 
-    def audio(self, chunk: np.ndarray) -> None:
+    def audio(self, t: float, chunk: np.ndarray, t_end: float | None = None) -> None:
+        """``chunk`` (16 kHz mono) starting at ``t``: placed at its sample on the timeline.
+
+        Samples before 0, before what is placed already (a repeat) or after
+        ``t_end`` are left out; a gap before ``t`` is filled with silence.
+        """
+        start = int(round(t * _RATE))
+        stop = start + len(chunk)
+        if t_end is not None:
+            stop = min(stop, int(round(t_end * _RATE)))
+        lo = max(start, self.samples)
+        if stop <= lo:
+            return
         if self._out is None:
             self._open(None)
-        self._pending = np.concatenate([self._pending, chunk.astype(np.float32)])
+        if lo > self.samples:
+            self.gap_samples += lo - self.samples
+            self._add(np.zeros(lo - self.samples, dtype=np.float32))
+        self._add(np.asarray(chunk[lo - start : stop - start], dtype=np.float32))
+
+    def _add(self, block: np.ndarray) -> None:
+        self._pending.append(block)
+        self._n_pending += len(block)
+        self.samples += len(block)
         size = self._stream.codec_context.frame_size or 1024
-        while len(self._pending) >= size:
-            self._encode_audio(self._pending[:size])
-            self._pending = self._pending[size:]
+        if self._n_pending >= size:
+            data = np.concatenate(self._pending)
+            n = len(data) - len(data) % size
+            for k in range(0, n, size):
+                self._encode_audio(data[k : k + size])
+            self._pending, self._n_pending = [data[n:]], len(data) - n
 
     def _encode_audio(self, block: np.ndarray) -> None:
         import av
 
         frame = av.AudioFrame.from_ndarray(block.reshape(1, -1), format="fltp", layout="mono")
         frame.sample_rate = _RATE
-        self._pts = 0 if self._pts < 0 else self._pts
         frame.pts = self._pts
         self._pts += len(block)
         self._out.mux(self._stream.encode(frame))
@@ -97,6 +144,8 @@ class _Track:
     def finish(self) -> Path | None:
         if self._out is None:
             return None
+        if self.kind == "audio" and self._n_pending:  # the last, short frame
+            self._encode_audio(np.concatenate(self._pending))
         self._out.mux(self._stream.encode(None))
         self._out.close()
         self.part.replace(self.path)
@@ -121,56 +170,89 @@ class SessionMedia:
     session_id : str
     video, audio : bool
         What the back-end (or the lab's ``--record-video``) allows.
+    t0 : float
+        The session's start on the loop's clock (time 0 of the files).
     blur : bool
         Blur faces on every camera.
     on_done : callable
         ``on_done(session_id, [paths])`` from the writer thread when the files are complete.
     queue_size : int
-        Frames/chunks waiting for the writer; more are dropped (``dropped``).
+        Video frames waiting for the writer; more are dropped and counted
+        (``dropped``). Audio is never dropped.
     """
 
     def __init__(self, folder: Path, session_id: str, *, video: bool, audio: bool,
-                 blur: bool = False, on_done: Callable = lambda sid, files: None,
+                 t0: float = 0.0, blur: bool = False,
+                 on_done: Callable = lambda sid, files: None,
                  notice: Callable[[str], None] = print, queue_size: int = 64):  # fmt: skip
         self.folder, self.session_id = Path(folder), session_id
         self.video_on, self.audio_on, self.blur = video, audio, blur
+        self.t0, self.queue_size = float(t0), queue_size
         self.on_done, self.notice = on_done, notice
         self.dropped = 0
-        self._closed = False
+        self.kept: dict[str, int] = {}  # per camera file: video frames handed to the writer
+        self._cond = threading.Condition()
+        self._video: deque = deque()
+        self._audio: deque = deque()  # no bound: audio is never dropped
+        self._t_end: float | None = None  # set by close(), on the session's timeline
+        self._horizon = 0.0  # the loop's time on the timeline: audio after it waits
+        self._closed_at: float | None = None
+        self._sealed = False  # takes no more audio
         self._tracks: dict[str, _Track] = {}
-        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
-        self._blur_other = haar_blur() if blur and video else None
+        self._blur_other = None
         self._thread = threading.Thread(target=self._run, name=f"media-{session_id[:8]}",
                                         daemon=True)  # fmt: skip
         self._thread.start()
 
     # ------------------------------------------------------- the loop's side
     def frame(self, frame, row: np.ndarray | None) -> None:
-        """The decision frame (with its feature row, for the blur) and the other cameras'."""
-        if not self.video_on or frame is None or frame.rgb is None:
+        """The decision frame (with its feature row, for the blur) and the other cameras'.
+
+        Also the loop's time: audio read ahead of it (a file in step) waits for it.
+        """
+        if frame is None:
             return
-        self._put(("video", 0, frame.t, frame.rgb, row))
-        for k, view in enumerate(frame.others, 1):
-            self._put(("video", k, frame.t, view.rgb, None))
+        with self._cond:
+            self._horizon = max(self._horizon, frame.t - self.t0 + 1 / FPS)
+            self._cond.notify()
+        if not self.video_on or frame.rgb is None:
+            return
+        items = [(camera_file(0), frame.t - self.t0, frame.rgb, row)]
+        items += [
+            (camera_file(k), v.t - self.t0, v.rgb, None) for k, v in enumerate(frame.others, 1)
+        ]
+        with self._cond:
+            for item in items:
+                if len(self._video) >= self.queue_size:
+                    self.dropped += 1  # the writer is behind: a recorded frame, not the loop's
+                    continue
+                self._video.append(item)
+                self.kept[item[0]] = self.kept.get(item[0], 0) + 1
+            self._cond.notify()
 
     def audio(self, t: float, chunk: np.ndarray) -> None:
-        """A microphone chunk (from the audio reader's thread)."""
-        if self.audio_on:
-            self._put(("audio", 0, t, chunk, None))
+        """A microphone chunk starting at loop time ``t`` (any thread); never dropped."""
+        if not self.audio_on or self._sealed:
+            return
+        with self._cond:
+            self._audio.append((t - self.t0, chunk))
+            self._cond.notify()
 
-    def _put(self, item) -> None:
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
-            self.dropped += 1  # the writer is behind: a recorded frame is lost, not the loop's
+    def wants_audio(self) -> bool:
+        return self.audio_on and not self._sealed
 
-    def close(self) -> None:
-        """End of the session: the writer finishes the files (never waited for here)."""
-        self._closed = True
-        try:
-            self._queue.put_nowait(None)
-        except queue.Full:
-            pass  # the writer sees _closed once it has emptied the queue
+    def summary(self) -> dict:
+        """What the session log's ``recording`` record says: frames kept and dropped per camera."""
+        return {"video": self.video_on, "audio": self.audio_on,
+                "frames": dict(self.kept), "dropped": self.dropped}  # fmt: skip
+
+    def close(self, t_end: float | None = None) -> None:
+        """End of the session at loop time ``t_end``: the writer finishes the files (never
+        waited for here); audio up to ``t_end`` still on its way is taken for a moment."""
+        with self._cond:
+            self._t_end = None if t_end is None else t_end - self.t0
+            self._closed_at = time.monotonic()
+            self._cond.notify()
 
     def join(self, timeout_s: float = 10.0) -> None:
         self._thread.join(timeout_s)
@@ -180,25 +262,39 @@ class SessionMedia:
         return self._thread.is_alive()
 
     # ------------------------------------------------------------ the thread
-    def _items(self):
-        while True:
-            try:
-                item = self._queue.get(timeout=0.2)
-            except queue.Empty:
-                if self._closed:
-                    return
-                continue
-            if item is None:
-                return
-            yield item
+    def _audio_short(self) -> bool:
+        """Closed, but the audio does not reach the session's end yet (within the grace)."""
+        if not self.audio_on or self._t_end is None:
+            return False
+        track = self._tracks.get(AUDIO_FILE)
+        placed = 0.0 if track is None else track.samples / _RATE
+        return placed < self._t_end - 1 / _RATE and \
+            time.monotonic() < self._closed_at + AUDIO_GRACE_S  # fmt: skip
+
+    def _next(self):
+        """The next item (audio up to the loop's time first), or None once closed and done."""
+        with self._cond:
+            while True:
+                horizon = self._horizon if self._t_end is None else self._t_end
+                if self._audio and (self._audio[0][0] < horizon or self._sealed):
+                    return ("audio", *self._audio.popleft())
+                if self._video:
+                    return ("video", *self._video.popleft())
+                if self._closed_at is not None and not self._audio_short():
+                    self._sealed = True  # what is left is after the end: left out
+                    if not self._audio:
+                        return None
+                    continue
+                self._cond.wait(0.05 if self._closed_at is not None else None)
 
     def _run(self) -> None:
+        _lower_priority()
         failed = None
-        for item in self._items():
+        while (item := self._next()) is not None:
             if failed is None:
                 try:
-                    self._write(*item)
-                except Exception as exc:  # noted below; the queue is still emptied
+                    self._write(item)
+                except Exception as exc:  # noted below; the queues are still emptied
                     failed = exc
         try:
             files = [] if failed else [p for p in (t.finish() for t in self._tracks.values())
@@ -211,23 +307,37 @@ class SessionMedia:
             self.notice(f"session {self.session_id}: recording failed ({failed}); no media kept")
             return
         if self.dropped:
-            self.notice(f"session {self.session_id}: {self.dropped} recorded frame(s) dropped "
-                        "(the writer was behind)")  # fmt: skip
+            self.notice(f"session {self.session_id}: {self.dropped} recorded video frame(s) "
+                        "dropped (the writer was behind); the audio is whole")  # fmt: skip
         self.on_done(self.session_id, files)
 
-    def _write(self, kind: str, k: int, t: float, data: np.ndarray, row) -> None:
-        name = camera_file(k) if kind == "video" else AUDIO_FILE
-        track = self._tracks.get(name) or self._tracks.setdefault(
-            name, _Track(self.folder / name, kind)
-        )
-        if kind == "audio":
-            track.audio(data)
+    def _track(self, name: str, kind: str) -> _Track:
+        track = self._tracks.get(name)
+        if track is None:
+            track = self._tracks[name] = _Track(self.folder / name, kind)
+        return track
+
+    def _write(self, item: tuple) -> None:
+        if item[0] == "audio":
+            _, t, chunk = item
+            self._track(AUDIO_FILE, "audio").audio(t, chunk, self._t_end)
             return
+        _, name, t, data, row = item
         if self.blur:
             from sayhi.runtime.recording import blur_faces
 
+            if row is None and self._blur_other is None:
+                self._blur_other = haar_blur()  # loaded here: not on the loop's thread
             data = blur_faces(data, row) if row is not None else self._blur_other(data)
-        track.video(t, data)
+        self._track(name, "video").video(t, data)
+
+
+def _lower_priority() -> None:
+    """The calling thread (only) at ``nice`` +WRITER_NICE: the loop's frame goes first."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), WRITER_NICE)
+    except (AttributeError, OSError):  # not Linux, or not allowed: the same priority
+        pass
 
 
 def haar_blur(max_width: int = 640):

@@ -29,7 +29,9 @@ robot's thread; a file run as fast as possible: waiting for them),
 from __future__ import annotations
 
 import datetime as dt
+import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -42,6 +44,9 @@ from sayhi.schema import FPS
 __all__ = ["Clock", "LiveLoop", "RunOptions", "RunSummary"]
 
 _timer = time.perf_counter  # the stages' clock (a test replaces it)
+_AUDIO_RATE = 16_000
+#: The microphone's chunks kept in memory (about 8 s; never written before a session opens).
+_HEARD_CHUNKS = 256
 
 
 class Clock:
@@ -126,8 +131,10 @@ class LiveLoop:
     notice : callable
         Lines for the operator (nothing about a person).
     media : callable, optional
-        ``media(session_id, recording) -> SessionMedia | None``: a session's
-        recording, opened at its start with what the back-end records then.
+        ``media(session_id, recording, t0) -> SessionMedia | None``: a session's
+        recording, opened at its start (loop time ``t0``) with what the back-end
+        records then. Before the ``session_end`` record a ``recording`` record
+        says the video frames it kept and dropped.
     microphone : Microphone, optional
         ``--audio``: the visitor's voice (``events(t)``), the robot's masked
         out (``mask(t, speaking)``); its threads started with the source's.
@@ -149,7 +156,9 @@ class LiveLoop:
         self._recording: dict[str, dict] = {}  # session id -> what the back-end records
         self._media = None  # the open session's SessionMedia
         self._finishing: list = []  # closed ones whose writer may still be at work
-        if microphone is not None:
+        self._heard: deque = deque(maxlen=_HEARD_CHUNKS)  # the microphone's last chunks
+        self._tap_lock = threading.Lock()
+        if microphone is not None and media is not None:
             microphone.taps.append(self._audio_tap)
         self.features, self.presence, self.log = features, presence, log
         self.sinks = list(sinks)
@@ -308,34 +317,54 @@ class LiveLoop:
                 self._record(effect, features, frame)
 
     def _record(self, record: Record, features, frame) -> None:
+        if record.type == "session_end" and self._media is not None:  # before the last record
+            self._record(Record("recording", {"t": record.data.get("t"),
+                                              **self._media.summary()}, record.session_id),
+                         None, None)  # fmt: skip
         self.log(record)
         sid = record.session_id
         if sid is not None:
             if record.type == "session_start" and self.open_media is not None:
-                self._media = self.open_media(sid, self._recording.pop(sid, None))
+                self._open_media(sid, frame)
             if record.type == "timing_decision":
-                self.log.frame(sid, features, frame.rgb)
+                self.log.frame(sid, features)
                 if self._media is not None:
                     self._media.frame(frame, features)
             ended = record.type == "session_end"
             if ended:
                 self.log.close_session(sid)
-                self._close_media()
+                self._close_media(self.clock() + 1.0 / self.options.fps)  # the frame's end
                 self.summary.sessions.append(self.station.ended[-1])
             self.backend.notify(sid, live=not ended)
         for sink in self.sinks:
             sink(record)
 
-    def _audio_tap(self, t: float, chunk) -> None:
-        media = self._media  # on the audio reader's thread
-        if media is not None:
-            media.audio(t, chunk)
+    def _open_media(self, sid: str, frame) -> None:
+        """The session's recording, from its first frame's time; the microphone's chunks
+        of that time already heard go in first (a file in step is read ahead of the loop)."""
+        t0 = frame.t if frame is not None else self.clock()
+        with self._tap_lock:
+            self._media = self.open_media(sid, self._recording.pop(sid, None), t0)
+            if self._media is not None:
+                for t, chunk in self._heard:
+                    if t + len(chunk) / _AUDIO_RATE > t0:
+                        self._media.audio(t, chunk)
 
-    def _close_media(self) -> None:
-        media, self._media = self._media, None
-        if media is not None:
-            media.close()  # its writer finishes and hands the files to the back-end
-            self._finishing = [m for m in self._finishing if m.finishing] + [media]
+    def _audio_tap(self, t: float, chunk) -> None:
+        """A microphone chunk (on the audio reader's thread): to the open recording and to
+        a closed one still waiting for its last audio."""
+        with self._tap_lock:
+            self._heard.append((t, chunk))
+            for media in (self._media, *self._finishing):
+                if media is not None and media.wants_audio():
+                    media.audio(t, chunk)
+
+    def _close_media(self, t_end: float) -> None:
+        with self._tap_lock:
+            media, self._media = self._media, None
+            if media is not None:
+                media.close(t_end)  # its writer finishes and hands the files to the back-end
+                self._finishing = [m for m in self._finishing if m.finishing] + [media]
 
     def _join_media(self) -> None:
         for media in self._finishing:  # at the end: the files complete before the upload

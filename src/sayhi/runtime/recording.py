@@ -1,4 +1,4 @@
-"""Session recordings on disk: the local log, features, optional video; datasets from them.
+"""Session recordings on disk: the local log and features; datasets from them.
 
 One folder per session, named by its session id (the back-end's uuid, so an
 erasure by session id finds it), created only when a session opens (after
@@ -7,7 +7,6 @@ consent)::
     <log>/<session_id>/meta.json      station, start time (UTC), source, model
     <log>/<session_id>/session.jsonl  every record: {n, type, at, data} (docs/runtime-events.md)
     <log>/<session_id>/features.f32   the session's feature rows, float32, N x N_FEATURES
-    <log>/<session_id>/video.mp4      only with --record-video (faces blurred with --blur-faces)
     <log>/<session_id>/sent           records acknowledged by the back-end
 
 :func:`sessions_to_dataset` turns recorded sessions into a sayhi dataset
@@ -29,13 +28,12 @@ import numpy as np
 from sayhi._atomic import atomic_write_bytes
 from sayhi.errors import DatasetError
 from sayhi.runtime._machine import Record
-from sayhi.schema import FPS, N_FEATURES, DistanceOptions, distance_m
+from sayhi.schema import N_FEATURES, DistanceOptions, distance_m
 
 __all__ = ["LabelRule", "SessionLog", "blur_faces", "finish_orphans", "prune_sessions",
            "session_interaction", "sessions_to_dataset"]  # fmt: skip
 
-LOG_FILE, FEATURES_FILE, META_FILE, VIDEO_FILE = "session.jsonl", "features.f32", "meta.json", \
-    "video.mp4"  # fmt: skip
+LOG_FILE, FEATURES_FILE, META_FILE = "session.jsonl", "features.f32", "meta.json"
 
 
 _DURABLE = ("session_start", "utterance", "greeting", "latency", "session_end")
@@ -62,8 +60,6 @@ class SessionLog:
         The log folder (``--log``, default ``sayhi-run/``).
     meta : dict
         Written to each session's ``meta.json`` (source, model, station).
-    record_video, blur : bool
-        Keep the session's frames in ``video.mp4`` (faces blurred).
     locate : callable, optional
         ``clock_t -> (interaction_id, clock time of its first frame)`` of a
         replay (:meth:`ReplaySource.locate`): each session's ``meta.json``
@@ -71,11 +67,9 @@ class SessionLog:
         ``t`` carry ``interaction_t``, seconds from the interaction's start.
     """
 
-    def __init__(self, root: str | os.PathLike, meta: dict | None = None, *,
-                 record_video: bool = False, blur: bool = False, locate=None):  # fmt: skip
+    def __init__(self, root: str | os.PathLike, meta: dict | None = None, *, locate=None):
         self.root = Path(root)
         self.meta = dict(meta or {})
-        self.record_video, self.blur = record_video, blur
         self.locate = locate
         self._open: dict[str, dict] = {}
         self._replayed: dict[str, tuple[str, float]] = {}  # session -> (interaction, offset s)
@@ -91,7 +85,7 @@ class SessionLog:
             meta = {**self.meta, "session_id": session_id, "started_at": _now()}
             atomic_write_bytes(folder / META_FILE, json.dumps(meta, indent=2).encode())
             s = {"log": (folder / LOG_FILE).open("a", encoding="utf-8"), "n": 0,
-                 "features": (folder / FEATURES_FILE).open("ab"), "video": None}  # fmt: skip
+                 "features": (folder / FEATURES_FILE).open("ab")}  # fmt: skip
             self._open[session_id] = s
         return s
 
@@ -125,18 +119,10 @@ class SessionLog:
                 "interaction_offset_s": offset}  # fmt: skip
         atomic_write_bytes(path, json.dumps(meta, indent=2).encode())
 
-    def frame(self, session_id: str, row: np.ndarray, rgb: np.ndarray | None) -> None:
-        """Keep one frame's features (and, with ``record_video``, its image)."""
+    def frame(self, session_id: str, row: np.ndarray) -> None:
+        """Keep one frame's features (images and sound: ``SessionMedia``)."""
         s = self._session(session_id)
         s["features"].write(np.asarray(row, dtype=np.float32).tobytes())
-        if self.record_video and rgb is not None:
-            if s["video"] is None:
-                from sayhi.features.video import VideoWriter
-
-                h, w = rgb.shape[:2]
-                s["video"] = VideoWriter(self.folder(session_id) / VIDEO_FILE, FPS, (w, h))
-                s["video"].__enter__()
-            s["video"].write(blur_faces(rgb, row) if self.blur else rgb)
 
     def close_session(self, session_id: str) -> None:
         self._replayed.pop(session_id, None)
@@ -145,8 +131,6 @@ class SessionLog:
             return
         s["log"].close()
         s["features"].close()
-        if s["video"] is not None:
-            s["video"].__exit__(None, None, None)
 
     def close(self) -> None:
         for sid in list(self._open):
