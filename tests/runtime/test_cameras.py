@@ -161,3 +161,22 @@ def test_a_missing_other_video_is_refused_before_anything_opens(tiny_model, tmp_
                  str(tmp_path / "nope.mp4"), "--log", str(tmp_path / "l")])  # fmt: skip
     assert proc.returncode != 0
     assert "nope.mp4' does not exist" in proc.stderr and "Traceback" not in proc.stderr
+
+
+
+def test_another_file_in_real_time_keeps_to_the_clock_however_slow_its_consumer():
+    import time
+
+    import av
+
+    from sayhi.runtime._cameras import video_frames
+
+    with av.open(str(CARPHONE)) as c:
+        n_frames = sum(1 for _ in c.decode(video=0))  # 4 s at 30 fps
+    served = []
+    for t, _ in video_frames(CARPHONE, realtime=True)():
+        time.sleep(0.3)  # a detector much slower than the frames come
+        served.append(t)
+    # late frames were skipped, not queued up behind the clock (the old way served them all)
+    assert len(served) < n_frames / 2
+    assert served == sorted(served) and served[-1] > 3.5  # the file still plays to its end

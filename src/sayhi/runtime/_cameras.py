@@ -191,7 +191,11 @@ def camera_frames(index: int | str, clock_t0: Callable[[], float], timeout_s: fl
 
 
 def video_frames(path, *, realtime: bool):
-    """``frames`` for :class:`OtherCamera`: a file, at its own rate or on the 10 fps grid."""
+    """``frames`` for :class:`OtherCamera`: a file, at its own rate or on the 10 fps grid.
+
+    In real time a frame more than a tenth of a second late is skipped (decoded, not
+    handed on): the file keeps to the clock as a camera does, however slow its detector.
+    """
     from sayhi.runtime.sources import VideoSource
 
     def frames():
@@ -204,6 +208,8 @@ def video_frames(path, *, realtime: bool):
                     delay = t_start + frame.t - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
+                    elif delay < -1.0 / FPS:
+                        continue  # behind (a slow detector): on to the frame of now, as a camera
                 yield frame.t, frame.rgb
         finally:
             source.close()
