@@ -120,6 +120,19 @@ def test_recordings_need_the_robot_key_to_send_and_the_admin_key_to_read(client)
     assert _put(client, missing, "camera-0.mp4").status_code == 404
 
 
+def test_a_recording_whose_file_was_removed_by_hand_is_a_clear_410(client, tmp_path):
+    _record(client)
+    sid = start_session(client)
+    assert _put(client, sid, "camera-0.mp4").status_code == 201
+    assert _put(client, sid, "audio.m4a", b"m4a" * 100, AUDIO).status_code == 201
+    (tmp_path / "media" / sid / "camera-0.mp4").unlink()  # outside the server
+    got = client.get(f"/admin/sessions/{sid}/media/camera-0.mp4", headers=ADMIN)
+    assert got.status_code == 410, got.text
+    assert "camera-0.mp4" in got.json()["detail"] and "missing" in got.json()["detail"]
+    other = client.get(f"/admin/sessions/{sid}/media/audio.m4a", headers=ADMIN)  # the control
+    assert other.status_code == 200 and other.content == b"m4a" * 100
+
+
 def test_the_setting_at_the_sessions_start_decides_per_kind(client, tmp_path):
     _record(client, video=False, audio=True)
     sid = start_session(client)

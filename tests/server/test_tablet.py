@@ -107,6 +107,47 @@ def test_the_tablet_shows_only_the_last_turns_of_a_long_session(client):
     assert len(turns) == 40 and turns[0]["seq"] == 6 and turns[-1]["text"] == "robot line 44"
 
 
+def test_a_session_its_station_left_open_leaves_the_tablet_once_it_sends_nothing(
+    client, db_url
+):
+    import datetime as dt
+
+    from sqlalchemy.orm import Session as OrmSession
+
+    from sayhi.server._db import Event, Session, Utterance
+    from sayhi.server._station import TABLET_IDLE_S
+
+    token = _token(client)
+    sid = start_session(client)
+    _say(client, sid, "Hallo!")
+    event = {"type": "latency", "data": {"t": 1.0}}
+    assert client.post(f"/sessions/{sid}/events", json=event, headers=ROBOT).status_code == 201
+    assert _dialogue(client, token).json()["active"] is True  # alive: shown (the control)
+
+    def age(seconds: float) -> None:  # everything of the session is this much older
+        back = dt.timedelta(seconds=seconds)
+        engine = create_engine(db_url)
+        with OrmSession(engine) as db, db.begin():
+            for row in db.scalars(select(Session).where(Session.id == sid)):
+                row.started_at -= back
+            for row in db.scalars(select(Event).where(Event.session_id == sid)):
+                row.at -= back
+            for row in db.scalars(select(Utterance).where(Utterance.session_id == sid)):
+                row.received_at -= back
+        engine.dispose()
+
+    age(TABLET_IDLE_S / 2)
+    assert _dialogue(client, token).json()["active"] is True  # quiet for a while: still shown
+    age(TABLET_IDLE_S)
+    assert _dialogue(client, token).json() == {"active": False, "language": None,
+                                               "utterances": []}  # fmt: skip
+    assert client.post(f"/sessions/{sid}/events", json=event, headers=ROBOT).status_code == 201
+    assert _dialogue(client, token).json()["active"] is True  # the station is back: shown again
+    nxt = start_session(client)  # a new session of the station is shown at once
+    _say(client, nxt, "Do you have a café?", language="en")
+    assert _dialogue(client, token).json()["utterances"][0]["text"] == "Do you have a café?"
+
+
 def test_nothing_is_shown_after_an_erasure(client):
     token = _token(client)
     sid = start_session(client)

@@ -150,10 +150,19 @@ def list_media(session_id: uuid.UUID, service: ServiceDep, _: AdminKey) -> list[
     "/admin/sessions/{session_id}/media/{name}",
     tags=["maintenance"],
     response_class=FileResponse,
-    responses={**MISSING, 200: {"content": {t: {} for t in CONTENT_TYPES}}},
+    responses={
+        **MISSING,
+        200: {"content": {t: {} for t in CONTENT_TYPES}},
+        410: {"description": "listed, but its file is gone from the media folder"},
+    },
 )
 def get_media(session_id: uuid.UUID, name: MediaName, service: ServiceDep, _: AdminKey):
-    """Download one recording (streamed from disk)."""
+    """Download one recording (streamed from disk); 410 when its file was removed from the
+    media folder by hand (the row is kept: the list still says what was stored)."""
     row, path = service.media_file(str(session_id), name)
+    if not path.is_file():
+        raise MediaRefused(410, f"recording '{name}' of session '{session_id}' is listed but "
+                           "its file is missing from the media folder (removed outside the "
+                           "server)")  # fmt: skip
     return FileResponse(path, media_type=row.content_type, filename=row.name,
                         headers={"X-Content-SHA256": row.sha256})  # fmt: skip

@@ -20,24 +20,29 @@ import hashlib
 import secrets
 from pathlib import Path
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session as OrmSession
 
 from sayhi.server._db import (
     Consent,
+    Event,
     MediaFile,
     Session,
     StationRecording,
     TabletToken,
     Utterance,
+    as_utc,
     utcnow,
 )
 from sayhi.server._errors import ConflictError, NotFoundError
 
-__all__ = ["TABLET_TURNS", "StationOps", "recording_setting", "token_digest"]
+__all__ = ["TABLET_IDLE_S", "TABLET_TURNS", "StationOps", "recording_setting", "token_digest"]
 
 #: The most recent utterances the tablet shows.
 TABLET_TURNS = 40
+#: Seconds without anything from an open session (start, event, utterance) after which the
+#: tablet leaves it: a live session sends its ``latency`` record once a second.
+TABLET_IDLE_S = 120.0
 
 
 def token_digest(token: str) -> str:
@@ -182,7 +187,9 @@ class StationOps:
         """What the station's tablet shows: its current session's last utterances.
 
         Empty when no session is running there (before consent, between
-        sessions, after one ended); ``language`` is the visitor's latest one.
+        sessions, after one ended, and once the newest open session has sent
+        nothing for :data:`TABLET_IDLE_S`: a session its station left open
+        when it died); ``language`` is the visitor's latest one.
         """
         with self._read() as db:
             sid = db.scalar(
@@ -191,6 +198,8 @@ class StationOps:
                 .order_by(Session.started_at.desc())
                 .limit(1)
             )
+            if sid is not None and _idle_s(db, sid) > TABLET_IDLE_S:
+                sid = None  # left open by a station that died: not the visitor's now
             rows = [] if sid is None else db.execute(
                 select(Utterance.seq, Utterance.speaker, Utterance.text, Utterance.language)
                 .where(Utterance.session_id == sid)
@@ -204,6 +213,19 @@ class StationOps:
         said = [t["language"] for t in turns if t["speaker"] == "user" and t["language"]]
         return {"active": sid is not None, "language": said[-1] if said else None,
                 "utterances": turns}  # fmt: skip
+
+
+def _idle_s(db: OrmSession, session_id: str) -> float:
+    """Seconds since the session's latest sign of life: its start (the server's clock), its
+    latest event (``at``, the station's clock) or utterance received (the server's)."""
+    latest = [
+        db.scalar(select(Session.started_at).where(Session.id == session_id)),
+        db.scalar(select(func.max(Event.at)).where(Event.session_id == session_id)),
+        db.scalar(
+            select(func.max(Utterance.received_at)).where(Utterance.session_id == session_id)
+        ),
+    ]
+    return (utcnow() - max(as_utc(t) for t in latest if t is not None)).total_seconds()
 
 
 def recording_setting(db: OrmSession, station_id: str) -> tuple[bool, bool]:
