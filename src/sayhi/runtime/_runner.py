@@ -333,7 +333,7 @@ class LiveLoop:
             ended = record.type == "session_end"
             if ended:
                 self.log.close_session(sid)
-                self._close_media(self.clock() + 1.0 / self.options.fps)  # the frame's end
+                self._close_media(self.clock.t + 1.0 / self.options.fps)  # its frame's end
                 self.summary.sessions.append(self.station.ended[-1])
             self.backend.notify(sid, live=not ended)
         for sink in self.sinks:
