@@ -16,9 +16,9 @@ Prints median and p99 of the whole frame's compute (``total``: the loop's
 own stage times, waiting for the next frame excluded) for each run and, over
 the rounds (median of the rounds), the difference and the ratio of the
 ``with`` to the ``without`` baseline (target, issue 23: at most +5 ms p99).
-Also the CPU time per frame, of the loop's thread and of the whole process
-(every thread), means over each run: on a loaded machine the wall-clock
-p99 is mostly the other jobs', while the CPU times say where the work went.
+Also the CPU time per second of each run, of the loop's thread and of the
+whole process (every thread): on a loaded machine the wall-clock p99 is
+mostly the other jobs', while the CPU times say where the work went.
 Console robot, consent ``always``, no back-end; a small simulated model (the
 policy's cost is not what is measured). Say the machine's load beside the
 figures (printed at the start and the end).
@@ -53,15 +53,16 @@ def _run(videos: list[Path], audio: Path, model: Path, log: Path, *, with_media:
                       station=StationOptions(consent="always"))  # fmt: skip
     loop = build_loop(o, constant_greeter("Hallo!"), notice=lambda _: None,
                       robot_options={"out": io.StringIO()})  # fmt: skip
-    cpu0, loop0 = _process_cpu(), time.thread_time()
+    cpu0, loop0, wall0 = _process_cpu(), time.thread_time(), time.monotonic()
     summary = loop.run()
     cpu, loop_cpu = _process_cpu() - cpu0, time.thread_time() - loop0
+    wall = time.monotonic() - wall0
     total = summary.stages["total"]
     media = sorted(p.name for p in log.glob("*/*") if p.suffix in (".mp4", ".m4a"))
     return {"median": total["median_ms"], "p99": total["p99_ms"], "frames": summary.frames,
             "dropped": summary.dropped, "sessions": len(summary.sessions),
-            "media": len(media), "cpu_ms": 1000 * cpu / max(1, summary.frames),
-            "loop_cpu_ms": 1000 * loop_cpu / max(1, summary.frames)}  # fmt: skip
+            "media": len(media), "cpu_ms": 1000 * cpu / wall,
+            "loop_cpu_ms": 1000 * loop_cpu / wall}  # fmt: skip
 
 
 def _process_cpu() -> float:
@@ -93,8 +94,8 @@ def main() -> None:
                 rows[name].append(res)
                 print(f"round {r} {name:8s} {res['frames']} frames, {res['dropped']} dropped, "
                       f"{res['sessions']} session(s), {res['media']} media file(s): median "
-                      f"{res['median']:.1f} ms, p99 {res['p99']:.1f} ms; CPU per frame: loop's "
-                      f"thread {res['loop_cpu_ms']:.1f} ms, all threads {res['cpu_ms']:.1f} ms",
+                      f"{res['median']:.1f} ms, p99 {res['p99']:.1f} ms; CPU per second: loop's "
+                      f"thread {res['loop_cpu_ms']:.0f} ms, all threads {res['cpu_ms']:.0f} ms",
                       flush=True)  # fmt: skip
     med = {k: float(np.median([x["median"] for x in v])) for k, v in rows.items()}
     p99 = {k: float(np.median([x["p99"] for x in v])) for k, v in rows.items()}
@@ -109,9 +110,9 @@ def main() -> None:
     cpu = {k: float(np.median([x["cpu_ms"] for x in v])) for k, v in rows.items()}
     loop = {k: float(np.median([x["loop_cpu_ms"] for x in v])) for k, v in rows.items()}
     print(
-        f"CPU per frame (mean over the run, median of the rounds): loop's thread "
-        f"{loop['without']:.1f} -> {loop['with']:.1f} ms, all threads {cpu['without']:.1f} -> "
-        f"{cpu['with']:.1f} ms (the VAD's and the writer's threads: the difference)"
+        f"CPU ms per second of the run (median of the rounds): loop's thread "
+        f"{loop['without']:.0f} -> {loop['with']:.0f}, all threads {cpu['without']:.0f} -> "
+        f"{cpu['with']:.0f} (the VAD's and the writer's threads: the difference)"
     )
     print(f"load average at the end: {os.getloadavg()}")
 
