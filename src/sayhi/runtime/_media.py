@@ -308,7 +308,7 @@ class SessionMedia:
             return
         if self.dropped:
             self.notice(f"session {self.session_id}: {self.dropped} recorded video frame(s) "
-                        "dropped (the writer was behind); the audio is whole")  # fmt: skip
+                        "dropped (the writer was behind; no audio dropped)")  # fmt: skip
         self.on_done(self.session_id, files)
 
     def _track(self, name: str, kind: str) -> _Track:
