@@ -11,6 +11,7 @@ read at import by ``sayhi --help``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import MISSING, field
 from typing import Any
 
@@ -22,7 +23,7 @@ CLI = "sayhi.cli"
 
 def option(
     default: Any = MISSING,
-    help: str = "",  # noqa: A002  (click's name)
+    help: str | Callable[[], str] = "",  # noqa: A002  (click's name)
     *,
     default_factory: Any = MISSING,
     flag: str | tuple[str, ...] | None = None,
@@ -41,8 +42,9 @@ def option(
     ----------
     default, default_factory
         The field's default (as :func:`dataclasses.field`); the option's too.
-    help : str
-        The option's help text.
+    help : str or callable
+        The option's help text (a callable returning it: read when the CLI
+        is built, e.g. from a registry that packages extend).
     flag : str or tuple of str, optional
         Its spelling (default: ``--field-name``), e.g. ``"--kb"``,
         ``("--out", "-o")``, ``"--realtime/--as-fast-as-possible"``.

@@ -65,7 +65,12 @@ class OptionField:
         if env is None and env_prefix is not None:
             env = env_prefix + self.flags[0].split("/")[0].lstrip("-").upper().replace("-", "_")
         extra = {k: spec[k] for k in ("min", "max", "show_default") if k in spec}
-        return typer.Option(default, *self.flags, help=spec.get("help"), envvar=env, **extra)
+        return typer.Option(default, *self.flags, help=self.help(), envvar=env, **extra)
+
+    def help(self) -> str:
+        """The help text (a callable one is called: a registry's kinds, read when asked)."""
+        text = self.spec.get("help", "")
+        return text() if callable(text) else text
 
 
 def _annotation(cls: type, f: dataclasses.Field, spec: dict):
@@ -77,7 +82,7 @@ def _annotation(cls: type, f: dataclasses.Field, spec: dict):
             kind = eval(kind, vars(sys.modules[cls.__module__]))  # noqa: S307  (the class's own)
     if spec.get("many"):
         args = [a for a in typing.get_args(kind) if a is not Ellipsis]
-        return list[args[0] if args else str]
+        return list[args[0] if args else kind]
     return kind
 
 

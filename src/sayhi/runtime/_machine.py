@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sayhi._option import option
 from sayhi.errors import ConfigError
 from sayhi.runtime._greeter import Greeter
 from sayhi.runtime._robot import RobotEvent
@@ -91,21 +92,26 @@ class StationOptions:
     into the paper's pipeline via ``load_policy``), never applied twice.
     """
 
-    station_id: str = "station-1"
+    station_id: str = option("station-1", "Station id at the back-end.", flag="--station")
     consent: str = "server"
-    locale: str = "de"
-    reminder_text: str = (
+    locale: str = option("de", "Language the robot opens in (de, en).")
+    reminder_text: str = option(
         "Hallo! Wenn Sie mit mir sprechen möchten, drücken Sie bitte den Knopf: "
-        "damit stimmen Sie unserer Datenschutzerklärung zu."
-    )
-    reminder_interval_s: float = 60.0
+        "damit stimmen Sie unserer Datenschutzerklärung zu.",
+        "Said to a person without consent.", flag="--reminder")
+    reminder_interval_s: float = option(60.0, "Seconds between reminders.",
+                                        flag="--reminder-interval")
     consent_poll_s: float = 1.0
     confirm_frames: int = 3
-    lost_after_s: float = 3.0
-    listen_timeout_s: float = 6.0
+    lost_after_s: float = option(3.0, "Seconds without a person that end a session.",
+                                 flag="--lost-after")
+    listen_timeout_s: float = option(
+        6.0, "Paper's pipeline: greet after listening this long in silence (a window policy's "
+        "commit rule holds its own deadline).", flag="--listen-timeout")
     answer_timeout_s: float = 10.0
     dialogue_idle_s: float = 30.0
-    session_timeout_s: float = 300.0
+    session_timeout_s: float = option(300.0, "Longest session, seconds.",
+                                      flag="--session-timeout")
     goodbye_intents: tuple[str, ...] = ("farewell",)
     greeting_intents: tuple[str, ...] = ("greeting",)
     fallback_answer: dict = field(

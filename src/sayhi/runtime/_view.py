@@ -13,6 +13,7 @@ import secrets
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from sayhi._option import option
 from sayhi.runtime._machine import Record
 
 
@@ -31,9 +32,10 @@ class ViewOptions:
         is generated and printed.
     """
 
-    host: str = "127.0.0.1"
-    port: int = 8001
-    viewer_key: str | None = None
+    host: str = option("127.0.0.1", "With --view: address to listen on.", flag="--view-host")
+    port: int = option(8001, "With --view: port (0: a free one).", flag="--view-port")
+    viewer_key: str | None = option(None, "With --view: the page's key (default: generated).",
+                                    envvar="SAYHI_VIEWER_KEY", repr=False)
 
 
 class ViewSink:
