@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
+from sayhi._option import option
 from sayhi.cli._app import app
+from sayhi.cli._options import Parsed, with_options
 
 console = Console(width=None if Console().is_terminal else 130)
 #: Progress (what is being done, bars) goes to stderr, so stdout holds only results.
@@ -108,44 +111,33 @@ def simulate(
 
 
 from sayhi.evaluate import PolicyOptions  # noqa: E402
-from sayhi.models import TrainOptions  # noqa: E402
+from sayhi.models import TrainOptions, WindowOptions  # noqa: E402
 from sayhi.timing import LIVE_SMOOTHING, ConductOptions, Smoothing  # noqa: E402
 
 _T, _S, _P, _C = TrainOptions(), Smoothing(), PolicyOptions(), ConductOptions()
 
 
+@dataclass(frozen=True)
+class TrainCommandOptions:
+    """The options of ``sayhi train`` that belong to neither kind's training options."""
+
+    out: Path = option(Path("sayhi-model"), "Model folder to write.", flag=("--out", "-o"))
+    policy: str = option("paper", "paper (BlockRNN + action classifier) or window (sayhi's policy).")
+    grid: bool = option(False, "Grid search (paper's grid).", flag="--grid/--no-grid")
+    folds: int | None = option(
+        None, f"Grouped CV folds: of the grid search (default {_T.search.folds}, the paper's) or "
+        f"of the window policy's commit-rule tuning (default {_P.folds}).")  # fmt: skip
+    scheduler: str | None = option(None, "Dask scheduler address for the grid search.")
+    seed: int = option(_T.seed, "Seed of the training (either kind).")
+
+
 @app.command()
+@with_options(TrainOptions, WindowOptions, TrainCommandOptions)
 def train(
+    args: Parsed,
     dataset: Path = typer.Argument(
         ..., help="Dataset folder (see `sayhi simulate`, `sayhi extract`)."
     ),
-    out: Path = typer.Option(Path("sayhi-model"), "--out", "-o", help="Model folder to write."),
-    policy: str = typer.Option(
-        "paper", help="paper (BlockRNN + action classifier) or window (sayhi's policy)."
-    ),
-    epochs: int = typer.Option(_T.epochs, help="BlockRNN epochs (paper: 200)."),
-    forecaster: str = typer.Option(_T.forecaster, help="blockrnn, zero or constant (baselines)."),
-    forecast_loss: str = typer.Option(
-        _T.forecast_loss,
-        help="BlockRNN loss: plain (MSE, the paper's) or masked (undetected entries ignored).",
-    ),
-    forecast_target: str = typer.Option(
-        _T.forecast_target,
-        help="BlockRNN forecasts rows (the paper's) or deltas (change from the last frame).",
-    ),
-    action: str = typer.Option(_T.action, help="Action classifier: svc (paper's choice) or rf."),
-    groups: str = typer.Option(_T.groups, help="Feature groups, e.g. all, face, all+distance."),
-    grid: bool = typer.Option(False, "--grid/--no-grid", help="Grid search (paper's grid)."),
-    folds: int = typer.Option(
-        None,
-        help=f"Grouped CV folds: of the grid search (default "
-        f"{_T.search.folds}, the paper's) or of the window policy's "
-        f"commit-rule tuning (default {_P.folds}).",
-    ),
-    max_iter: int = typer.Option(_P.window.max_iter, help="Window policy: boosting iterations."),
-    frame_step: int = typer.Option(_T.frame_step, help="Train the classifier on every k-th frame."),
-    scheduler: str = typer.Option(None, help="Dask scheduler address for the grid search."),
-    seed: int = typer.Option(_T.seed),
 ) -> None:
     """Train a timing policy on a dataset's train split.
 
@@ -158,26 +150,23 @@ def train(
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
 
-    if policy not in ("paper", "window"):
-        raise ConfigError(f"--policy must be paper or window, got {policy!r}")
+    o = args.build(TrainCommandOptions)
+    if o.policy not in ("paper", "window"):
+        raise ConfigError(f"--policy must be paper or window, got {o.policy!r}")
     ds = open_dataset(dataset)
-    if policy == "window":
+    if o.policy == "window":
         from sayhi.evaluate import train_policy
         from sayhi.timing import save_window_policy
 
-        opts = replace(
-            _P, folds=folds or _P.folds, window=replace(_P.window, seed=seed, max_iter=max_iter)
-        )
+        window = args.build(WindowOptions, base=_P.window, seed=o.seed)
+        opts = replace(_P, folds=o.folds or _P.folds, window=window)
         pol, record = train_policy(_train_split(ds), opts, _progress_printer())
         record |= {"dataset": str(ds.root), "simulated": bool(ds.info.simulated)}
-        save_window_policy(pol, out, record)
+        save_window_policy(pol, o.out, record)
     else:
-        _train_paper(ds, out, replace(_T, forecaster=forecaster, epochs=epochs, action=action,
-                                      groups=groups, frame_step=frame_step, seed=seed,
-                                      forecast_loss=forecast_loss,
-                                      forecast_target=forecast_target),
-                     grid, folds or _T.search.folds, scheduler)  # fmt: skip
-    console.print(f"model written to [bold]{out}[/bold]")
+        _train_paper(ds, o.out, args.build(TrainOptions, base=_T, seed=o.seed), o.grid,
+                     o.folds or _T.search.folds, o.scheduler)  # fmt: skip
+    console.print(f"model written to [bold]{o.out}[/bold]")
 
 
 def _train_split(ds) -> list:
@@ -272,18 +261,10 @@ def evaluate(
         standard_rules,
     )
     from sayhi.evaluate import station_runs as run_station
-    from sayhi.timing import load_policy
 
-    if protocol not in ("station", "paper"):
-        raise ConfigError(f"--protocol must be station or paper, got {protocol!r}")
     if split not in ("test", "train", "all"):
         raise ConfigError(f"--split must be test, train or all, got {split!r}")
-    station = None
-    if protocol == "station":
-        station = ConductOptions(listen_timeout_s=listen_timeout, lost_after_s=lost_after)
-    default = LIVE_SMOOTHING if station else _S
-    pol = load_policy(model, Smoothing(default.min_dwell if min_dwell is None else min_dwell,
-                                       default.hysteresis if hysteresis is None else hysteresis))  # fmt: skip
+    pol, station = _policy_as(model, protocol, min_dwell, hysteresis, listen_timeout, lost_after)
     ds = open_dataset(dataset)
     inters = list(ds.interactions(None if split == "all" else split))
     if not inters:
@@ -298,15 +279,34 @@ def evaluate(
                   name, n_boot)  # fmt: skip
     _print_evaluation(ev, cmp, bool(ds.info.simulated), protocol)
     if out:
-        from sayhi._atomic import atomic_write_bytes
+        _write_results(out, {"protocol": protocol, "now": ev["now"].to_json(),
+                             "ahead": ev["ahead"].to_json(), "events": ev["events"].to_json(),
+                             "comparison": cmp, "per_interaction": per})  # fmt: skip
 
-        out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(out, json.dumps({"protocol": protocol, "now": ev["now"].to_json(),
-                                            "ahead": ev["ahead"].to_json(),
-                                            "events": ev["events"].to_json(),
-                                            "comparison": cmp, "per_interaction": per},
-                                           indent=1).encode())  # fmt: skip
-        console.print(f"results written to [bold]{out}[/bold]")
+
+def _policy_as(model: Path, protocol: str, min_dwell: int | None, hysteresis: float | None,
+               listen_timeout: float, lost_after: float):  # fmt: skip
+    """(the policy, the station's conduct or None) that ``--protocol`` scores."""
+    from sayhi.errors import ConfigError
+    from sayhi.timing import load_policy
+
+    if protocol not in ("station", "paper"):
+        raise ConfigError(f"--protocol must be station or paper, got {protocol!r}")
+    station = None
+    if protocol == "station":
+        station = ConductOptions(listen_timeout_s=listen_timeout, lost_after_s=lost_after)
+    default = LIVE_SMOOTHING if station else _S
+    pol = load_policy(model, Smoothing(default.min_dwell if min_dwell is None else min_dwell,
+                                       default.hysteresis if hysteresis is None else hysteresis))  # fmt: skip
+    return pol, station
+
+
+def _write_results(out: Path, results: dict) -> None:
+    from sayhi._atomic import atomic_write_bytes
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out, json.dumps(results, indent=1).encode())
+    console.print(f"results written to [bold]{out}[/bold]")
 
 
 def _print_evaluation(ev: dict, cmp: dict, simulated: bool, protocol: str) -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import typer
 
-from sayhi.cli._app import app, dataset_app
 from sayhi._option import option
+from sayhi.cli._app import app, dataset_app
 from sayhi.cli._options import Parsed, with_options
 from sayhi.runtime import LIVE_SMOOTHING, LaunchOptions, StationOptions, ViewOptions
 from sayhi.runtime.recording import LabelRule

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sayhi._option import option
 from sayhi.errors import ConfigError
 
 __all__ = ["FORECAST_LOSSES", "FORECAST_TARGETS", "SearchOptions", "TrainOptions"]
@@ -59,17 +60,19 @@ class TrainOptions:
         Train the action classifier on every ``frame_step``-th frame (1 = all).
     """
 
-    forecaster: str = "blockrnn"
-    epochs: int = 200
+    forecaster: str = option("blockrnn", "blockrnn, zero or constant (baselines).")
+    epochs: int = option(200, "BlockRNN epochs (paper: 200).")
     hidden_dim: int = 25
     batch_size: int = 32
     max_samples_per_ts: int | None = None
-    forecast_loss: str = "plain"
-    forecast_target: str = "rows"
-    action: str = "svc"
-    groups: str = "all"
+    forecast_loss: str = option(
+        "plain", "BlockRNN loss: plain (MSE, the paper's) or masked (undetected entries ignored).")
+    forecast_target: str = option(
+        "rows", "BlockRNN forecasts rows (the paper's) or deltas (change from the last frame).")
+    action: str = option("svc", "Action classifier: svc (paper's choice) or rf.")
+    groups: str = option("all", "Feature groups, e.g. all, face, all+distance.")
     search: SearchOptions = SearchOptions()
-    frame_step: int = 1
+    frame_step: int = option(1, "Train the classifier on every k-th frame.")
     seed: int = 0
 
     def check(self) -> None:

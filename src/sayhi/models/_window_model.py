@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sayhi._option import option
 from sayhi.errors import ConfigError, ModelError
 from sayhi.models._context import ContextOptions, ContextState, base_rows, context_features
 from sayhi.models._trees import TreeEnsemble
@@ -53,7 +54,7 @@ class WindowOptions:
 
     n_components: int = 24
     context: ContextOptions = field(default_factory=ContextOptions)
-    max_iter: int = 160
+    max_iter: int = option(160, "sayhi's window policy: boosting iterations.")
     learning_rate: float = 0.1
     max_depth: int = 6
     max_leaf_nodes: int = 31
