@@ -16,11 +16,6 @@ LIMIT = 80
 #: Each may get shorter (lower its number), none longer; one that drops to
 #: the limit or below is removed from here.
 KNOWN = {
-    "sayhi/cli/_benchmark.py::benchmark": 93,  # grew with the suite (issue 19)
-    "sayhi/cli/_features.py::extract_cmd": 104,
-    "sayhi/cli/_pipeline.py::evaluate": 92,
-    "sayhi/cli/_run.py::run": 147,  # grew with --audio/--camera (issue 23)
-    "sayhi/cli/_serve.py::serve": 168,
     "sayhi/data/annotations/_frames.py::label_frames": 87,
     "sayhi/data/annotations/io.py::apply_annotations": 86,
     "sayhi/evaluate/_experiment.py::_run_experiment": 152,  # run_experiment's body

@@ -4,77 +4,59 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import typer
 
+from sayhi._option import option
 from sayhi.cli._app import app
+from sayhi.cli._options import Parsed, with_options
 from sayhi.cli._pipeline import _P, console
+from sayhi.evaluate import SuiteOptions
+from sayhi.models import WindowOptions
+
+
+@dataclass(frozen=True)
+class BenchmarkOptions:
+    """The options of ``sayhi benchmark`` that are not the suite's or the window policy's."""
+
+    seeds: tuple[int, ...] = option(
+        (1, 2, 3), "Seeds of the held-out datasets (repeat the option; default: the development "
+        "seeds 1-3; --suite uses each variant's own TEST seeds instead).", flag="--seed",
+        many=True)  # fmt: skip
+    n: int = option(60, "Interactions per held-out dataset.")
+    train: Path | None = option(
+        None, "Dataset whose train split fits the shortcut baselines (distance only; distance + "
+        "time since close).")  # fmt: skip
+    dataset: Path | None = option(
+        None, "Instead: grouped k-fold over this dataset (your own recordings): sayhi's policy "
+        "and the baselines refitted per fold.")  # fmt: skip
+    folds: int = option(5, "Folds of --dataset.")
+    out: Path | None = option(None, "Write the comparison as JSON here.", flag=("--out", "-o"))
+    variant: str | None = option(
+        None, "Simulate the held-out datasets with this variant of the frozen suite "
+        "(`sayhi simulate --help`); --separation / --user-opens-share override its knobs.")
+    separation: float | None = option(None, "Simulator difficulty (0..1) of the datasets.")
+    user_opens_share: float | None = option(None, "Share of visitors who open (0..1).")
+    suite: str | None = option(
+        None, "Run every policy kind on every variant of this frozen suite (v1) on the "
+        "variants' TEST seeds: the model folders given (or, without any, every kind trained "
+        "on the default variant's training set) on each variant, every kind with the same "
+        "commit-rule tuning, and a trade-off curve each. Progress on stderr.")  # fmt: skip
+    scheduler: str | None = option(
+        None, "--suite: Dask scheduler address; the variants run on its workers.")
+    figure: Path | None = option(
+        None, "--suite: write the trade-off curves here (PNG; default: beside --out).")
 
 
 @app.command()
+@with_options(BenchmarkOptions, WindowOptions, SuiteOptions)
 def benchmark(
+    args: Parsed,
     models: list[Path] = typer.Argument(
         None,
         help="Model folders (either kind); the first is the reference of the paired differences.",
-    ),
-    seeds: list[int] = typer.Option(
-        [1, 2, 3],
-        "--seed",
-        help="Seeds of the held-out datasets (repeat the option; default: the development "
-        "seeds 1-3; --suite uses each variant's own TEST seeds instead).",
-    ),
-    n: int = typer.Option(60, help="Interactions per held-out dataset."),
-    train: Path = typer.Option(
-        None,
-        help="Dataset whose train split fits the shortcut "
-        "baselines (distance only; distance + time since close).",
-    ),
-    dataset: Path = typer.Option(
-        None,
-        help="Instead: grouped k-fold over this dataset (your "
-        "own recordings): sayhi's policy and the baselines refitted "
-        "per fold.",
-    ),
-    folds: int = typer.Option(5, help="Folds of --dataset."),
-    max_iter: int = typer.Option(
-        _P.window.max_iter, help="--dataset: boosting iterations of sayhi's policy."
-    ),
-    n_boot: int = typer.Option(1000, help="Bootstrap replicates of the 95 % intervals."),
-    out: Path = typer.Option(None, "--out", "-o", help="Write the comparison as JSON here."),
-    variant: str = typer.Option(
-        None,
-        help="Simulate the held-out datasets with this variant of the frozen suite "
-        "(`sayhi simulate --help`); --separation / --user-opens-share override its knobs.",
-    ),
-    separation: float = typer.Option(None, help="Simulator difficulty (0..1) of the datasets."),
-    user_opens_share: float = typer.Option(None, help="Share of visitors who open (0..1)."),
-    suite: str = typer.Option(
-        None,
-        help="Run every policy kind on every variant of this frozen suite (v1) on the "
-        "variants' TEST seeds: the model folders given (or, without any, every kind trained "
-        "on the default variant's training set) on each variant, every kind with the same "
-        "commit-rule tuning, and a trade-off curve each. Progress on stderr.",
-    ),
-    train_each: bool = typer.Option(
-        False,
-        "--train-each",
-        help="--suite: also train every kind on each variant's own training set (in-domain; "
-        "beside the default-trained models run on it: shift); the time it takes: "
-        "docs/policy.md.",
-    ),
-    quick: bool = typer.Option(
-        False, "--quick", help="--suite: tiny (few interactions, 1 test seed, small training)."
-    ),
-    only: list[str] = typer.Option(
-        None, "--only", help="--suite: only these variants (repeat the option)."
-    ),
-    scheduler: str = typer.Option(
-        None, help="--suite: Dask scheduler address; the variants run on its workers."
-    ),
-    figure: Path = typer.Option(
-        None, help="--suite: write the trade-off curves here (PNG; default: beside --out)."
     ),
 ) -> None:
     """Policies side by side with 95 % intervals: over held-out simulated datasets, k-fold,
@@ -86,30 +68,34 @@ def benchmark(
     are compared with the first on the same interactions (SIMULATED data).
     With ``--dataset``: grouped k-fold over that dataset instead (the paper's
     pipeline is not refitted per fold: its BlockRNN takes minutes a fit).
+    ``--max-iter`` is for ``--dataset``.
     """
     from sayhi.errors import ConfigError
     from sayhi.evaluate import comparison_rows
     from sayhi.evaluate.tables import Table
 
-    models = models or []
-    if suite is not None:
-        return _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figure)
-    if train_each or quick or only or scheduler or figure:
+    models, o = models or [], args.build(BenchmarkOptions)
+    suite = args.build(SuiteOptions)
+    if o.suite is not None:
+        return _suite(models, o, suite)
+    if suite.train_each or suite.quick or suite.variants or o.scheduler or o.figure:
         raise ConfigError("--train-each, --quick, --only, --scheduler and --figure need --suite")
-    if dataset is not None:
+    if o.dataset is not None:
         if models:
             raise ConfigError("give either model folders or --dataset (k-fold), not both")
-        result, title, note = _kfold(dataset, folds, max_iter, n_boot)
+        window = args.build(WindowOptions, base=_P.window)
+        result, title, note = _kfold(o.dataset, o.folds, window, suite.n_boot)
     else:
-        knobs = {"separation": separation, "user_opens_share": user_opens_share}
-        result, title, note = _held_out(models, seeds, n, train, variant, knobs, n_boot)
+        knobs = {"separation": o.separation, "user_opens_share": o.user_opens_share}
+        result, title, note = _held_out(models, o.seeds, o.n, o.train, o.variant, knobs,
+                                        suite.n_boot)  # fmt: skip
     cols, rows = comparison_rows(result)
     console.print(Table(title, cols, rows, note + " Value [95 % bootstrap interval]; rates in %, "
                         "times in s; mean over datasets / folds.").rich())  # fmt: skip
-    _write_json(result, out)
+    _write_json(result, o.out)
 
 
-def _kfold(dataset: Path, folds: int, max_iter: int, n_boot: int) -> tuple[dict, str, str]:
+def _kfold(dataset: Path, folds: int, window, n_boot: int) -> tuple[dict, str, str]:
     from sayhi.data import open_dataset
     from sayhi.errors import ConfigError
     from sayhi.evaluate import kfold_comparison
@@ -121,7 +107,7 @@ def _kfold(dataset: Path, folds: int, max_iter: int, n_boot: int) -> tuple[dict,
     inters = list(ds.interactions(None))
     if len(inters) < folds:
         raise ConfigError(f"dataset '{dataset}' has {len(inters)} interactions for {folds} folds")
-    opts = replace(_P, window=replace(_P.window, max_iter=max_iter))
+    opts = replace(_P, window=window)
     result = kfold_comparison(inters, folds, opts, n_boot=n_boot, progress=console.print)
     title = f"Grouped {folds}-fold over {dataset} ({len(inters)} interactions)"
     return result, title, SIMULATED_NOTE if ds.info.simulated else ""
@@ -179,28 +165,28 @@ def _folder_policies(models: list[Path]) -> dict:
     return out
 
 
-def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figure) -> None:
+def _suite(models: list[Path], o: BenchmarkOptions, given: SuiteOptions) -> None:
     import sys
-    from dataclasses import replace
 
     from rich.console import Console
 
     from sayhi.errors import ConfigError
-    from sayhi.evaluate import QUICK_SUITE, SuiteOptions, run_suite, suite_curves_plot, suite_rows
+    from sayhi.evaluate import QUICK_SUITE, run_suite, suite_curves_plot, suite_rows
     from sayhi.evaluate.tables import SIMULATED_NOTE, Table
     from sayhi.simulate import SOURCES, SUITES, variant
 
+    suite, quick = o.suite, given.quick
     if suite not in SUITES:
         raise ConfigError(f"--suite: unknown suite {suite!r}; known: {', '.join(SUITES)}")
-    for name in only or []:
+    for name in given.variants or []:
         variant(name, suite)
-    opts = replace(QUICK_SUITE if quick else SuiteOptions(), suite=suite, train_each=train_each,
-                   variants=tuple(only) if only else None,
-                   n_boot=QUICK_SUITE.n_boot if quick else n_boot)  # fmt: skip
-    given = _folder_policies(models) if models else None
+    opts = replace(QUICK_SUITE if quick else SuiteOptions(), suite=suite,
+                   train_each=given.train_each, variants=given.variants,
+                   n_boot=QUICK_SUITE.n_boot if quick else given.n_boot)  # fmt: skip
+    folders = _folder_policies(models) if models else None
     err, t0 = Console(stderr=True), time.perf_counter()
     result = run_suite(opts, lambda m: err.print(f"{time.perf_counter() - t0:7.1f}s {m}"),
-                       scheduler, given)  # fmt: skip
+                       o.scheduler, folders)  # fmt: skip
     cols, rows = suite_rows(result)
     console.print(Table(f"Suite {suite}{' (quick)' if quick else ''}: TEST seeds of every variant",
                         cols, rows, SIMULATED_NOTE + " Value [95 % bootstrap interval]; rates in "
@@ -210,8 +196,8 @@ def _suite(models, suite, train_each, quick, only, scheduler, n_boot, out, figur
                         "figures it drives (assumptions)"],
                         [[s.behaviour, f"{s.kind}: {s.detail}", s.drives] for s in SOURCES]
                         ).rich())  # fmt: skip
-    _write_json(result, out)
-    figure = figure or (out.with_suffix(".png") if out else None)
+    _write_json(result, o.out)
+    figure = o.figure or (o.out.with_suffix(".png") if o.out else None)
     if figure:
         figure.parent.mkdir(parents=True, exist_ok=True)
         suite_curves_plot(result, figure)

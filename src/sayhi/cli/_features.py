@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
+from sayhi._option import option
 from sayhi.cli._app import app
+from sayhi.cli._options import Parsed, with_options
+from sayhi.features import (
+    BatchOptions,
+    CheckOptions,
+    ExtractorOptions,
+    ModelPaths,
+    PeopleOptions,
+    VideoOptions,
+)
 
 console = Console()
 err_console = Console(stderr=True)
@@ -159,109 +170,35 @@ class _Progress:
         )
 
 
-def _given(**values):
-    """The options the user gave: ``None`` means "the options dataclass's default"."""
-    return {k: v for k, v in values.items() if v is not None}
+@dataclass(frozen=True)
+class ExtractCommandOptions:
+    """The options of ``sayhi extract`` that are not the extraction options' fields."""
+
+    out: Path = option(help="Dataset folder (created, or resumed).", flag=("--out", "-o"))
+    check: bool = option(
+        False, "Apply the paper's pre-processing checks; reject failing videos (with --people "
+        "all, single_user is answered by the split).", flag="--check")  # fmt: skip
 
 
-def _extract_options(
-    *, models, download, start, end, people, topic, max_people, mirrored, interaction_area,
-    check, max_multi_person, min_fully_visible, entrance_min_m, start_window, workers,
-    scheduler, name,
-):  # fmt: skip
-    """BatchOptions from `sayhi extract`'s options; what is not given keeps its dataclass default."""
-    from sayhi.features import (
-        BatchOptions,
-        CheckOptions,
-        ExtractorOptions,
-        PeopleOptions,
-        VideoOptions,
-    )
+_EXTRACT_OPTIONS = (ExtractCommandOptions, VideoOptions, ModelPaths, ExtractorOptions,
+                    PeopleOptions, CheckOptions, BatchOptions)  # fmt: skip
 
-    extractor = ExtractorOptions(
-        models=_model_paths(models, download), **_given(max_people=max_people, mirrored=mirrored)
-    )
-    video = VideoOptions(
-        extractor=extractor,
-        choice=PeopleOptions(**_given(interaction_area_m=interaction_area)),
-        **_given(start_s=start, end_s=end, people=people, topic=topic),
-    )
-    checks = None
-    if check:
-        checks = CheckOptions(
-            **_given(
-                max_multi_person_fraction=max_multi_person,
-                min_fully_visible_fraction=min_fully_visible,
-                entrance_min_m=entrance_min_m,
-                start_window_s=start_window,
-            )
-        )
-    return BatchOptions(
-        video=video, checks=checks, **_given(workers=workers, scheduler=scheduler, name=name)
-    )
+
+def _extract_options(args: Parsed, check: bool) -> BatchOptions:
+    """BatchOptions from `sayhi extract`'s options (the checks only with --check)."""
+    extractor = args.build(ExtractorOptions, models=args.build(ModelPaths))
+    video = args.build(VideoOptions, extractor=extractor, choice=args.build(PeopleOptions))
+    checks = args.build(CheckOptions) if check else None
+    return args.build(BatchOptions, video=video, checks=checks)
 
 
 @app.command("extract")
+@with_options(*_EXTRACT_OPTIONS)
 def extract_cmd(
+    args: Parsed,
     inputs: list[Path] = typer.Argument(
         ..., help="Video files, rosbags (.bag files, ROS 2 bag folders) and/or folders (recursive)."
     ),
-    out: Path = typer.Option(..., "--out", "-o", help="Dataset folder (created, or resumed)."),
-    topic: str | None = typer.Option(
-        None,
-        "--topic",
-        help="Rosbags: the camera topic (sensor_msgs/Image or CompressedImage); default: "
-        "the bag's only image topic.",
-    ),
-    workers: int | None = typer.Option(
-        None, "--workers", "-j", help="Videos extracted in parallel locally (default 1)."
-    ),
-    scheduler: str | None = typer.Option(
-        None, "--scheduler", help="Dask scheduler address (tcp://host:8786): one task per video."
-    ),
-    models: Path | None = typer.Option(None, "--models", help=_MODELS_HELP),
-    download: bool = typer.Option(
-        False, "--download", help="Fetch missing model files from MediaPipe (checksummed)."
-    ),
-    start: float | None = typer.Option(None, "--start", help="Trim: first second kept."),
-    end: float | None = typer.Option(None, "--end", help="Trim: last second kept."),
-    people: str | None = typer.Option(
-        None,
-        "--people",
-        help="'chosen' (default): one interaction per video, the person the paper means "
-        "(longest in the interaction area, then closest); 'all': one per tracked person, "
-        "ids <video>-p1, -p2, ...",
-    ),
-    max_people: int | None = typer.Option(
-        None, "--max-people", help="People tracked per frame at most (ExtractorOptions)."
-    ),
-    interaction_area: float | None = typer.Option(
-        None,
-        "--interaction-area",
-        help="Metres (distance proxy) within which a person is in the interaction area "
-        "(PeopleOptions).",
-    ),
-    mirrored: bool | None = typer.Option(
-        None, "--mirrored", help="Frames are mirrored (selfie view)."
-    ),
-    check: bool = typer.Option(
-        False,
-        "--check",
-        help="Apply the paper's pre-processing checks; reject failing videos (with "
-        "--people all, single_user is answered by the split).",
-    ),
-    max_multi_person: float | None = typer.Option(
-        None, help="--check single_user: max fraction of frames with 2+ tracked people."
-    ),
-    min_fully_visible: float | None = typer.Option(
-        None, help="--check fully_visible: min fraction of frames with nose, shoulders, hips seen."
-    ),
-    entrance_min_m: float | None = typer.Option(
-        None,
-        help="--check entrance_at_start: min distance (m) in the first --start-window seconds.",
-    ),
-    start_window: float | None = typer.Option(None, help="--check entrance_at_start: window (s)."),
-    name: str | None = typer.Option(None, help="Dataset name for a new dataset."),
 ) -> None:
     """Extract MediaPipe features from videos and rosbags into a sayhi dataset at 10 fps.
 
@@ -271,38 +208,31 @@ def extract_cmd(
     skipped when the command runs again; a bad video is reported and
     skipped, the batch goes on. A rosbag's frames are those of --topic, timed
     by the bag's time stamps from its first message (docs/ros.md). Frames are unlabelled (import labels with
-    `sayhi labels apply`); the table is the one `sayhi train` reads. Options
-    not given take the defaults of ExtractorOptions, VideoOptions,
-    PeopleOptions, CheckOptions and BatchOptions (docs/features.md).
+    `sayhi labels apply`); the table is the one `sayhi train` reads. The
+    options are the fields of ExtractorOptions, VideoOptions, PeopleOptions,
+    CheckOptions and BatchOptions, with their defaults (docs/features.md).
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from sayhi.errors import ConfigError
-    from sayhi.features import extract_batch
+    from sayhi.features import extract_batch, find_model
     from sayhi.features.video import find_videos
 
+    o = args.build(ExtractCommandOptions)
     videos = find_videos(inputs)
     if not videos:
         raise ConfigError(f"no video files found in {', '.join(map(str, inputs))}")
-    _check_topic(videos, topic)
-    options = _extract_options(
-        models=models, download=download, start=start, end=end, people=people, topic=topic,
-        max_people=max_people, mirrored=mirrored, interaction_area=interaction_area,
-        check=check, max_multi_person=max_multi_person, min_fully_visible=min_fully_visible,
-        entrance_min_m=entrance_min_m, start_window=start_window, workers=workers,
-        scheduler=scheduler, name=name,
-    )  # fmt: skip
+    _check_topic(videos, args.get(VideoOptions, "topic"))
+    options = _extract_options(args, o.check)
     # Resolve the model files once up front: a missing model is one clear
     # error, not the same failure for every video.
-    from sayhi.features import find_model
-
     for kind in ("pose", "face", "hand"):
         find_model(kind, options.video.extractor.models)
     with Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
         console=err_console,
     ) as progress:  # fmt: skip
-        report = extract_batch(videos, out, options, events=_Progress(progress, len(videos)))
+        report = extract_batch(videos, o.out, options, events=_Progress(progress, len(videos)))
     _print_summary(report)
     if report.counts["failed"]:
         raise SystemExit(1)

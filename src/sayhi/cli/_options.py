@@ -80,9 +80,11 @@ def _annotation(cls: type, f: dataclasses.Field, spec: dict):
         kind = f.type
         if isinstance(kind, str):
             kind = eval(kind, vars(sys.modules[cls.__module__]))  # noqa: S307  (the class's own)
-    if spec.get("many"):
-        args = [a for a in typing.get_args(kind) if a is not Ellipsis]
-        return list[args[0] if args else kind]
+    if spec.get("many"):  # tuple[T, ...], or None of it, or a single T: a list of T
+        args = [a for a in typing.get_args(kind) if a is not type(None)] or [kind]
+        if typing.get_origin(args[0]) is tuple:
+            args = [a for a in typing.get_args(args[0]) if a is not Ellipsis]
+        return list[args[0]]
     return kind
 
 
@@ -163,11 +165,4 @@ def with_options(*classes: type, env_prefix: str | None = None) -> Callable:
         return wrapper
 
     return decorate
-
-
-def flag_of(classes: tuple[type, ...], cls: type, name: str) -> str:
-    """The flag of ``cls.name`` (for messages: ``--view-host``)."""
-    return next(o.flags[0].split("/")[0] for o in option_fields(*classes)
-                if o.owner is cls and o.name == name)  # fmt: skip
-
 

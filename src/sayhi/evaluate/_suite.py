@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from sayhi._option import option
 from sayhi.evaluate._compare import compare
 from sayhi.evaluate._options import PolicyOptions
 from sayhi.evaluate._threads import single_threaded
@@ -49,17 +50,22 @@ class SuiteOptions:
     """
 
     suite: str = "v1"
-    variants: tuple[str, ...] | None = None
+    variants: tuple[str, ...] | None = option(
+        None, "--suite: only these variants (repeat the option).", flag="--only", many=True)
     kinds: tuple[str, ...] = KINDS
-    train_each: bool = False
+    train_each: bool = option(
+        False, "--suite: also train every kind on each variant's own training set (in-domain; "
+        "beside the default-trained models run on it: shift); the time it takes: "
+        "docs/policy.md.", flag="--train-each")
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     paper: TrainOptions = TrainOptions(epochs=12, frame_step=2)
     n_train: int | None = None
     n_per_test_seed: int | None = None
     n_test_seeds: int | None = None
     thresholds: tuple[float, ...] = THRESHOLDS
-    n_boot: int = 1000
-    quick: bool = False
+    n_boot: int = option(1000, "Bootstrap replicates of the 95 % intervals.")
+    quick: bool = option(
+        False, "--suite: tiny (few interactions, 1 test seed, small training).", flag="--quick")
 
 
 #: ``--quick``: tiny (a test and CI run it in well under a minute).

@@ -2,61 +2,68 @@
 
 The public face of the part; the I/O edges are :mod:`sayhi.features.video`
 (videos, stills, cameras) and :mod:`sayhi.features.model_files` (model files).
+
+The names below are imported on first use, so ``sayhi --help`` and the
+CLI's option defaults (read from the options dataclasses, :mod:`._options`)
+do not load pandas, OpenCV or MediaPipe.
 """
 
-from sayhi.features._batch import BatchEvents, BatchOptions, BatchReport, VideoReport, extract_batch
-from sayhi.features._checks import CHECKS, CheckOptions, CheckResult, run_checks
-from sayhi.features._extractor import (
-    ExtractorOptions,
-    FeatureExtractor,
-    FrameFeatures,
-    PersonFeatures,
-    as_rgb,
-    extract_image,
-    native_logs_silenced,
-)
-from sayhi.features._people import (
-    Box,
-    PeopleOptions,
-    PersonTracker,
-    TrackSummary,
-    choose_person,
-    summarise_tracks,
-)
-from sayhi.features._pipeline import (
-    Labeler,
-    VideoExtraction,
-    VideoOptions,
-    extract_video,
-    interaction_id_for,
-    parse_source,
-    source_of,
-)
-from sayhi.features._render import RenderResult, draw_overlay, render_video
-from sayhi.features._resample import FrameSampler, Tick, select_frames
-from sayhi.features._rosbag import bag_topics, choose_topic, image_to_rgb, is_bag
-from sayhi.features._row import PersonLandmarks, build_row
-from sayhi.features.model_files import (
-    MODEL_SPECS,
-    ModelLocation,
-    ModelPaths,
-    ModelSpec,
-    cache_dir,
-    download_model,
-    find_model,
-    list_models,
-)
+from __future__ import annotations
 
-__all__ = [
-    "BatchEvents", "BatchOptions", "BatchReport", "RenderResult", "VideoReport",
-    "draw_overlay", "extract_batch", "render_video",
-    "CHECKS", "CheckOptions", "CheckResult", "ExtractorOptions", "FeatureExtractor",
-    "Box", "FrameFeatures", "FrameSampler", "Labeler", "MODEL_SPECS", "PeopleOptions",
-    "PersonFeatures", "PersonLandmarks", "PersonTracker", "TrackSummary", "choose_person",
-    "summarise_tracks",
-    "ModelLocation", "ModelPaths", "ModelSpec", "Tick", "VideoExtraction", "VideoOptions",
-    "as_rgb", "build_row", "cache_dir", "download_model", "extract_image", "extract_video",
-    "find_model", "interaction_id_for", "list_models", "parse_source",
-    "run_checks", "select_frames", "source_of",
-    "bag_topics", "choose_topic", "image_to_rgb", "is_bag", "native_logs_silenced",
-]  # fmt: skip
+from sayhi._lazy import lazy_face
+
+_HOMES = {
+    "BatchEvents": "_batch",
+    "BatchReport": "_batch",
+    "VideoReport": "_batch",
+    "extract_batch": "_batch",
+    "CHECKS": "_checks",
+    "CheckOptions": "_checks",
+    "CheckResult": "_checks",
+    "run_checks": "_checks",
+    "ExtractorOptions": "_extractor",
+    "FeatureExtractor": "_extractor",
+    "FrameFeatures": "_extractor",
+    "PersonFeatures": "_extractor",
+    "as_rgb": "_extractor",
+    "extract_image": "_extractor",
+    "native_logs_silenced": "_extractor",
+    "BatchOptions": "_options",
+    "VideoOptions": "_options",
+    "Box": "_people",
+    "PeopleOptions": "_people",
+    "PersonTracker": "_people",
+    "TrackSummary": "_people",
+    "choose_person": "_people",
+    "summarise_tracks": "_people",
+    "Labeler": "_pipeline",
+    "VideoExtraction": "_pipeline",
+    "extract_video": "_pipeline",
+    "interaction_id_for": "_pipeline",
+    "parse_source": "_pipeline",
+    "source_of": "_pipeline",
+    "RenderResult": "_render",
+    "draw_overlay": "_render",
+    "render_video": "_render",
+    "FrameSampler": "_resample",
+    "Tick": "_resample",
+    "select_frames": "_resample",
+    "bag_topics": "_rosbag",
+    "choose_topic": "_rosbag",
+    "image_to_rgb": "_rosbag",
+    "is_bag": "_rosbag",
+    "PersonLandmarks": "_row",
+    "build_row": "_row",
+    "MODEL_SPECS": "model_files",
+    "ModelLocation": "model_files",
+    "ModelPaths": "model_files",
+    "ModelSpec": "model_files",
+    "cache_dir": "model_files",
+    "download_model": "model_files",
+    "find_model": "model_files",
+    "list_models": "model_files",
+}
+
+__all__ = sorted(_HOMES)
+
+__getattr__, __dir__ = lazy_face(__name__, _HOMES)

@@ -29,6 +29,7 @@ from pathlib import Path
 from sayhi.data import DatasetInfo, DatasetWriter, open_dataset
 from sayhi.errors import ConfigError, DatasetError, SayhiError
 from sayhi.features._checks import CheckOptions, CheckResult, run_checks_on
+from sayhi.features._options import BatchOptions
 from sayhi.features._pipeline import (
     Labeler,
     VideoExtraction,
@@ -46,35 +47,6 @@ _PROGRESS_EVERY = 5
 
 #: How long to wait for a Dask scheduler before giving up.
 _DASK_CONNECT_TIMEOUT = "10s"
-
-
-@dataclass(frozen=True)
-class BatchOptions:
-    """How a batch runs.
-
-    Parameters
-    ----------
-    video : VideoOptions
-    checks : CheckOptions, optional
-        The paper's pre-processing checks; a video failing one is reported
-        as rejected and not written. None: no checks.
-    workers : int
-        Local processes (1: in this process).
-    scheduler : str, optional
-        Address of a Dask scheduler; then ``workers`` is ignored.
-    name : str
-        Dataset name in ``info.json`` (for a new dataset).
-    """
-
-    video: VideoOptions = field(default_factory=VideoOptions)
-    checks: CheckOptions | None = None
-    workers: int = 1
-    scheduler: str | None = None
-    name: str = "extracted"
-
-    def __post_init__(self):
-        if not (isinstance(self.workers, int) and self.workers >= 1):
-            raise ConfigError(f"workers must be a positive integer, got {self.workers!r}")
 
 
 @dataclass(frozen=True)

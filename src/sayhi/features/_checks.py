@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sayhi._option import option
 from sayhi.errors import ConfigError
 from sayhi.schema import FPS, PARTS, POSE_LANDMARKS, POSE_SLICE, VISIBILITY_THRESHOLD, distance_m
 
@@ -46,14 +47,20 @@ class CheckOptions:
         Which checks run.
     """
 
-    max_multi_person_fraction: float = 0.05
+    max_multi_person_fraction: float = option(
+        0.05, "--check single_user: max fraction of frames with 2+ tracked people.",
+        flag="--max-multi-person")  # fmt: skip
     visible_landmarks: tuple[str, ...] = (
         "nose", "left_shoulder", "right_shoulder", "left_hip", "right_hip",
     )  # fmt: skip
-    min_fully_visible_fraction: float = 0.8
+    min_fully_visible_fraction: float = option(
+        0.8, "--check fully_visible: min fraction of frames with nose, shoulders, hips seen.",
+        flag="--min-fully-visible")  # fmt: skip
     visibility_threshold: float = VISIBILITY_THRESHOLD
-    start_window_s: float = 1.0
-    entrance_min_m: float = 2.0
+    start_window_s: float = option(1.0, "--check entrance_at_start: window (s).",
+                                   flag="--start-window")  # fmt: skip
+    entrance_min_m: float = option(
+        2.0, "--check entrance_at_start: min distance (m) in the first --start-window seconds.")
     enabled: tuple[str, ...] = CHECKS
 
     def __post_init__(self):

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from sayhi._option import option
 from sayhi.errors import ConfigError, VideoError
 from sayhi.features._detector import DetectorOptions, PersonDetector
 from sayhi.features._people import (
@@ -151,13 +152,13 @@ class ExtractorOptions:
     """
 
     models: ModelPaths = field(default_factory=ModelPaths)
-    max_people: int = 4
+    max_people: int = option(4, "People tracked per frame at most (ExtractorOptions).")
     people: str = "all"
     min_detection_confidence: float = 0.5
     min_presence_confidence: float = 0.5
     min_tracking_confidence: float = 0.5
     visibility_threshold: float = VISIBILITY_THRESHOLD
-    mirrored: bool = False
+    mirrored: bool = option(False, "Frames are mirrored (selfie view).", flag="--mirrored")
     face_crop_px: int = 256
     hand_crop_px: int = 224
     body_crop_px: int = 256

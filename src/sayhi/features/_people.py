@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sayhi._option import option
 from sayhi.errors import ConfigError
 
 __all__ = [
@@ -634,7 +635,9 @@ class PeopleOptions:
         with ``--people all`` they are not written.
     """
 
-    interaction_area_m: float = 1.5
+    interaction_area_m: float = option(
+        1.5, "Metres (distance proxy) within which a person is in the interaction area "
+        "(PeopleOptions).", flag="--interaction-area")  # fmt: skip
     min_frames: int = 10
 
     def __post_init__(self):

@@ -32,11 +32,12 @@ from sayhi.data import (
     source_of,
 )
 from sayhi.errors import AnnotationError, ConfigError, VideoError
-from sayhi.features._extractor import ExtractorOptions, FeatureExtractor, FrameFeatures
-from sayhi.features._people import PeopleOptions, choose_person, summarise_tracks
+from sayhi.features._extractor import FeatureExtractor, FrameFeatures
+from sayhi.features._options import VideoOptions
+from sayhi.features._people import choose_person, summarise_tracks
 from sayhi.features._resample import FrameSampler
 from sayhi.features._spool import RowSpool
-from sayhi.features.video import MIN_SIDE_PX, open_recording
+from sayhi.features.video import open_recording
 from sayhi.schema import FPS, LABELS, PARTS
 
 __all__ = [
@@ -49,58 +50,8 @@ __all__ = [
     "interaction_id_for",
 ]
 
-#: Which people of a video become interactions.
-VIDEO_PEOPLE = ("chosen", "all")
-
 #: ``labeler(video_path, source_times_s) -> one label (or None) per output frame``.
 Labeler = Callable[[Path, np.ndarray], Sequence[str | None]]
-
-
-@dataclass(frozen=True)
-class VideoOptions:
-    """How one video becomes an interaction.
-
-    Parameters
-    ----------
-    extractor : ExtractorOptions
-    start_s, end_s : float, optional
-        Trim: only source times in ``[start_s, end_s]`` are kept.
-    trim_to_labels : bool
-        Trim to the first..last labelled frame (needs a labeler).
-    min_side_px : int
-        Smaller videos are refused.
-    require_person : bool
-        A video in which nobody is ever detected is an error (not an all-zero table).
-    people : {"chosen", "all"}
-        ``"chosen"``: one interaction, the person the paper means
-        (:func:`sayhi.features.choose_person`: longest in the interaction
-        area, then closest), id ``<video>``. ``"all"``: one interaction per
-        tracked person seen in at least ``choice.min_frames`` frames, ids
-        ``<video>-p1``, ``-p2``, ... in order of first appearance.
-    choice : PeopleOptions
-        The interaction area and the least frames of a person.
-    topic : str, optional
-        For a rosbag: the camera topic (default: the bag's only image topic);
-        not used for videos.
-    """
-
-    extractor: ExtractorOptions = field(default_factory=ExtractorOptions)
-    start_s: float | None = None
-    end_s: float | None = None
-    trim_to_labels: bool = False
-    min_side_px: int = MIN_SIDE_PX
-    require_person: bool = True
-    people: str = "chosen"
-    choice: PeopleOptions = field(default_factory=PeopleOptions)
-    topic: str | None = None
-
-    def __post_init__(self):
-        if self.people not in VIDEO_PEOPLE:
-            raise ConfigError(f"people must be one of {list(VIDEO_PEOPLE)}, got {self.people!r}")
-        if self.start_s is not None and self.start_s < 0:
-            raise ConfigError(f"start must be ≥ 0 s, got {self.start_s}")
-        if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
-            raise ConfigError(f"end ({self.end_s} s) must come after start ({self.start_s} s)")
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sayhi._atomic import publish_mode
+from sayhi._option import option
 from sayhi.errors import ConfigError, NetworkError
 
 __all__ = [
@@ -99,12 +100,15 @@ class ModelPaths:
         Fetch a missing file from MediaPipe's address into the cache.
     """
 
-    folder: Path | None = None
+    folder: Path | None = option(
+        None, "Folder holding pose_landmarker_full.task, face_landmarker.task, "
+        "hand_landmarker.task.", flag="--models")  # fmt: skip
     pose: Path | None = None
     face: Path | None = None
     hand: Path | None = None
     cache: Path | None = None
-    download: bool = False
+    download: bool = option(
+        False, "Fetch missing model files from MediaPipe (checksummed).", flag="--download")
 
 
 @dataclass(frozen=True)
