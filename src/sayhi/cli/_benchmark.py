@@ -35,8 +35,10 @@ class BenchmarkOptions:
     folds: int = option(5, "Folds of --dataset.")
     out: Path | None = option(None, "Write the comparison as JSON here.", flag=("--out", "-o"))
     variant: str | None = option(
-        None, "Simulate the held-out datasets with this variant of the frozen suite "
-        "(`sayhi simulate --help`); --separation / --user-opens-share override its knobs.")
+        None,
+        "Simulate the held-out datasets with this variant of the frozen suite "
+        "(`sayhi simulate --help`); --separation / --user-opens-share override its knobs.",
+    )
     separation: float | None = option(None, "Simulator difficulty (0..1) of the datasets.")
     user_opens_share: float | None = option(None, "Share of visitors who open (0..1).")
     suite: str | None = option(
@@ -45,9 +47,11 @@ class BenchmarkOptions:
         "on the default variant's training set) on each variant, every kind with the same "
         "commit-rule tuning, and a trade-off curve each. Progress on stderr.")  # fmt: skip
     scheduler: str | None = option(
-        None, "--suite: Dask scheduler address; the variants run on its workers.")
+        None, "--suite: Dask scheduler address; the variants run on its workers."
+    )
     figure: Path | None = option(
-        None, "--suite: write the trade-off curves here (PNG; default: beside --out).")
+        None, "--suite: write the trade-off curves here (PNG; default: beside --out)."
+    )
 
 
 @app.command()

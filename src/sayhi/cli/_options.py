@@ -165,4 +165,3 @@ def with_options(*classes: type, env_prefix: str | None = None) -> Callable:
         return wrapper
 
     return decorate
-

@@ -122,7 +122,9 @@ class TrainCommandOptions:
     """The options of ``sayhi train`` that belong to neither kind's training options."""
 
     out: Path = option(Path("sayhi-model"), "Model folder to write.", flag=("--out", "-o"))
-    policy: str = option("paper", "paper (BlockRNN + action classifier) or window (sayhi's policy).")
+    policy: str = option(
+        "paper", "paper (BlockRNN + action classifier) or window (sayhi's policy)."
+    )
     grid: bool = option(False, "Grid search (paper's grid).", flag="--grid/--no-grid")
     folds: int | None = option(
         None, f"Grouped CV folds: of the grid search (default {_T.search.folds}, the paper's) or "

@@ -27,15 +27,19 @@ class RunCommandOptions:
         None, "server (buzzer, via the back-end) or always (a lab); default: server with "
         "--server, else always.")  # fmt: skip
     greeting: str | None = option(
-        None, "Always say this greeting (default: the type classifier's choice).")
+        None, "Always say this greeting (default: the type classifier's choice)."
+    )
     min_dwell: int | None = option(
-        None, f"Paper's pipeline only: frames a new action must win in a row (default "
-        f"{LIVE_SMOOTHING.min_dwell}). A window policy's own commit rule decides: ignored there.")
+        None,
+        f"Paper's pipeline only: frames a new action must win in a row (default "
+        f"{LIVE_SMOOTHING.min_dwell}). A window policy's own commit rule decides: ignored there.",
+    )
     hysteresis: float | None = option(
         None, f"Paper's pipeline only: score margin to switch action (default "
         f"{LIVE_SMOOTHING.hysteresis}). Ignored for a window policy.")  # fmt: skip
     view: bool = option(
-        False, "Serve the live view (a robot without --server; the back-end has its own).")
+        False, "Serve the live view (a robot without --server; the back-end has its own)."
+    )
 
 
 def _smoothing(o: RunCommandOptions):

@@ -41,9 +41,11 @@ class ServeOptions:
         "0700; an existing one keeps its mode, and if others can read or write it the files "
         "go into a private sayhi-private/ inside it (docs/server.md).")  # fmt: skip
     robot_key: str | None = option(
-        None, "Robot API key (default: generated, in keys.json).", repr=False)
+        None, "Robot API key (default: generated, in keys.json).", repr=False
+    )
     admin_key: str | None = option(
-        None, "Admin API key (default: generated, in keys.json).", repr=False)
+        None, "Admin API key (default: generated, in keys.json).", repr=False
+    )
     viewer_key: str | None = option(
         None, "Read-only key of the live view /view (default: generated, in keys.json).",
         repr=False)  # fmt: skip

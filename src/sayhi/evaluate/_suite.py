@@ -51,12 +51,16 @@ class SuiteOptions:
 
     suite: str = "v1"
     variants: tuple[str, ...] | None = option(
-        None, "--suite: only these variants (repeat the option).", flag="--only", many=True)
+        None, "--suite: only these variants (repeat the option).", flag="--only", many=True
+    )
     kinds: tuple[str, ...] = KINDS
     train_each: bool = option(
-        False, "--suite: also train every kind on each variant's own training set (in-domain; "
+        False,
+        "--suite: also train every kind on each variant's own training set (in-domain; "
         "beside the default-trained models run on it: shift); the time it takes: "
-        "docs/policy.md.", flag="--train-each")
+        "docs/policy.md.",
+        flag="--train-each",
+    )
     policy: PolicyOptions = field(default_factory=PolicyOptions)
     paper: TrainOptions = TrainOptions(epochs=12, frame_step=2)
     n_train: int | None = None
@@ -65,7 +69,8 @@ class SuiteOptions:
     thresholds: tuple[float, ...] = THRESHOLDS
     n_boot: int = option(1000, "Bootstrap replicates of the 95 % intervals.")
     quick: bool = option(
-        False, "--suite: tiny (few interactions, 1 test seed, small training).", flag="--quick")
+        False, "--suite: tiny (few interactions, 1 test seed, small training).", flag="--quick"
+    )
 
 
 #: ``--quick``: tiny (a test and CI run it in well under a minute).

@@ -60,7 +60,8 @@ class CheckOptions:
     start_window_s: float = option(1.0, "--check entrance_at_start: window (s).",
                                    flag="--start-window")  # fmt: skip
     entrance_min_m: float = option(
-        2.0, "--check entrance_at_start: min distance (m) in the first --start-window seconds.")
+        2.0, "--check entrance_at_start: min distance (m) in the first --start-window seconds."
+    )
     enabled: tuple[str, ...] = CHECKS
 
     def __post_init__(self):

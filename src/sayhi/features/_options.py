@@ -97,7 +97,8 @@ class BatchOptions:
     checks: CheckOptions | None = None
     workers: int = option(1, "Videos extracted in parallel locally.", flag=("--workers", "-j"))
     scheduler: str | None = option(
-        None, "Dask scheduler address (tcp://host:8786): one task per video.")
+        None, "Dask scheduler address (tcp://host:8786): one task per video."
+    )
     name: str = option("extracted", "Dataset name for a new dataset.")
 
     def __post_init__(self):

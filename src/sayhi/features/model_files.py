@@ -108,7 +108,8 @@ class ModelPaths:
     hand: Path | None = None
     cache: Path | None = None
     download: bool = option(
-        False, "Fetch missing model files from MediaPipe (checksummed).", flag="--download")
+        False, "Fetch missing model files from MediaPipe (checksummed).", flag="--download"
+    )
 
 
 @dataclass(frozen=True)

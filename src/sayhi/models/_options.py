@@ -66,9 +66,11 @@ class TrainOptions:
     batch_size: int = 32
     max_samples_per_ts: int | None = None
     forecast_loss: str = option(
-        "plain", "BlockRNN loss: plain (MSE, the paper's) or masked (undetected entries ignored).")
+        "plain", "BlockRNN loss: plain (MSE, the paper's) or masked (undetected entries ignored)."
+    )
     forecast_target: str = option(
-        "rows", "BlockRNN forecasts rows (the paper's) or deltas (change from the last frame).")
+        "rows", "BlockRNN forecasts rows (the paper's) or deltas (change from the last frame)."
+    )
     action: str = option("svc", "Action classifier: svc (paper's choice) or rf.")
     groups: str = option("all", "Feature groups, e.g. all, face, all+distance.")
     search: SearchOptions = SearchOptions()

@@ -78,39 +78,53 @@ class LaunchOptions:
 
     model: Path = option(help="Model folder (sayhi train).")
     camera: str | tuple[str, ...] | None = option(
-        None, lambda: f"Camera index (0), stream URL (OpenCV's), or {CAMERAS.usage()}. "
-        "Repeatable: the first decides (features, policy), the others are read on their own "
-        "threads for presence (and recording).", many=True, cli_type=str)
+        None,
+        lambda: (
+            f"Camera index (0), stream URL (OpenCV's), or {CAMERAS.usage()}. "
+            "Repeatable: the first decides (features, policy), the others are read on their own "
+            "threads for presence (and recording)."
+        ),
+        many=True,
+        cli_type=str,
+    )
     video: Path | tuple[Path, ...] | None = option(
-        None, "A video file. Repeatable, as --camera: the first decides.", many=True,
-        cli_type=Path)
+        None, "A video file. Repeatable, as --camera: the first decides.", many=True, cli_type=Path
+    )
     replay: Path | None = option(None, "A dataset: its feature rows past the extractor.")
     interactions: tuple[str, ...] = option(
-        (), "With --replay: only this interaction (repeatable).", flag="--interaction", many=True)
+        (), "With --replay: only this interaction (repeatable).", flag="--interaction", many=True
+    )
     split: str | None = option(None, "With --replay: only this split (test, train or all).")
     policy_smoothing: Smoothing | None = None
-    robot: str = option("console", lambda: f"{ROBOTS.usage()}; other packages add kinds "
-                        "(docs/ARCHITECTURE.md).")
+    robot: str = option(
+        "console", lambda: f"{ROBOTS.usage()}; other packages add kinds (docs/ARCHITECTURE.md)."
+    )
     server: str | None = option(None, "Back-end URL (sayhi serve), e.g. http://127.0.0.1:8000.")
-    robot_key: str | None = option(None, "The back-end's robot key.", envvar="SAYHI_ROBOT_KEY",
-                                   repr=False)
-    realtime: bool = option(False, "Files: play at their own rate, or as fast as possible.",
-                            flag="--realtime/--as-fast-as-possible")
+    robot_key: str | None = option(
+        None, "The back-end's robot key.", envvar="SAYHI_ROBOT_KEY", repr=False
+    )
+    realtime: bool = option(
+        False,
+        "Files: play at their own rate, or as fast as possible.",
+        flag="--realtime/--as-fast-as-possible",
+    )
     log: Path = option(Path("sayhi-run"), "Local log folder (one folder per session).")
     record_video: bool = option(
-        False, "A lab without --server: record each session (camera-K.mp4 per camera, audio.m4a "
-        "with --audio). With --server the back-end's switch for the station decides.")
+        False,
+        "A lab without --server: record each session (camera-K.mp4 per camera, audio.m4a "
+        "with --audio). With --server the back-end's switch for the station decides.",
+    )
     blur_faces: bool = option(False, "Blur faces in recorded video, every camera.")
     presence: str = option("auto", "auto (HOG, then MediaPipe pose), hog, mediapipe, yolo.")
     yolo_weights: Path | None = option(None, "With --presence yolo: a local .pt file.")
     audio: str | None = option(
-        None, "The station's microphone: an audio/video file (any container FFmpeg reads) or a "
+        None,
+        "The station's microphone: an audio/video file (any container FFmpeg reads) or a "
         "capture device (PortAudio: a number, a name, default). The visitor's voice (Silero "
-        "VAD, the robot's own speech masked out) makes the robot listen, never talk over them.")
-    retention_days: float = option(
-        30.0, "Delete local session folders older than this at start.")
-    threads: int = option(
-        1, "Threads of torch, OpenMP, BLAS and OpenCV (said at start).")
+        "VAD, the robot's own speech masked out) makes the robot listen, never talk over them.",
+    )
+    retention_days: float = option(30.0, "Delete local session folders older than this at start.")
+    threads: int = option(1, "Threads of torch, OpenMP, BLAS and OpenCV (said at start).")
     station: StationOptions = field(default_factory=StationOptions)
     run: RunOptions = field(default_factory=RunOptions)
 

@@ -98,20 +98,26 @@ class StationOptions:
     reminder_text: str = option(
         "Hallo! Wenn Sie mit mir sprechen möchten, drücken Sie bitte den Knopf: "
         "damit stimmen Sie unserer Datenschutzerklärung zu.",
-        "Said to a person without consent.", flag="--reminder")
-    reminder_interval_s: float = option(60.0, "Seconds between reminders.",
-                                        flag="--reminder-interval")
+        "Said to a person without consent.",
+        flag="--reminder",
+    )
+    reminder_interval_s: float = option(
+        60.0, "Seconds between reminders.", flag="--reminder-interval"
+    )
     consent_poll_s: float = 1.0
     confirm_frames: int = 3
-    lost_after_s: float = option(3.0, "Seconds without a person that end a session.",
-                                 flag="--lost-after")
+    lost_after_s: float = option(
+        3.0, "Seconds without a person that end a session.", flag="--lost-after"
+    )
     listen_timeout_s: float = option(
-        6.0, "Paper's pipeline: greet after listening this long in silence (a window policy's "
-        "commit rule holds its own deadline).", flag="--listen-timeout")
+        6.0,
+        "Paper's pipeline: greet after listening this long in silence (a window policy's "
+        "commit rule holds its own deadline).",
+        flag="--listen-timeout",
+    )
     answer_timeout_s: float = 10.0
     dialogue_idle_s: float = 30.0
-    session_timeout_s: float = option(300.0, "Longest session, seconds.",
-                                      flag="--session-timeout")
+    session_timeout_s: float = option(300.0, "Longest session, seconds.", flag="--session-timeout")
     goodbye_intents: tuple[str, ...] = ("farewell",)
     greeting_intents: tuple[str, ...] = ("greeting",)
     fallback_answer: dict = field(

@@ -34,8 +34,12 @@ class ViewOptions:
 
     host: str = option("127.0.0.1", "With --view: address to listen on.", flag="--view-host")
     port: int = option(8001, "With --view: port (0: a free one).", flag="--view-port")
-    viewer_key: str | None = option(None, "With --view: the page's key (default: generated).",
-                                    envvar="SAYHI_VIEWER_KEY", repr=False)
+    viewer_key: str | None = option(
+        None,
+        "With --view: the page's key (default: generated).",
+        envvar="SAYHI_VIEWER_KEY",
+        repr=False,
+    )
 
 
 class ViewSink:

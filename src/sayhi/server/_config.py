@@ -99,46 +99,69 @@ class ServerConfig:
     robot_key: str = field(repr=False)
     admin_key: str = field(repr=False)
     knowledge_base: Path | None = option(
-        None, "Knowledge-base YAML (default: shipped starter).", flag="--kb")
+        None, "Knowledge-base YAML (default: shipped starter).", flag="--kb"
+    )
     llm: OllamaOptions | None = OllamaOptions()
-    prompt: str = option(PAPER_PROMPT, "LLM system prompt.", envvar="SAYHI_LLM_PROMPT",
-                         show_default="the paper's")
+    prompt: str = option(
+        PAPER_PROMPT, "LLM system prompt.", envvar="SAYHI_LLM_PROMPT", show_default="the paper's"
+    )
     max_sentences: int = 2
     history_turns: int = option(10, "Earlier utterances the LLM sees.", min=0)
-    llm_max_concurrent: int = option(
-        16, "LLM calls at once; one more is 503 + Retry-After.", min=1)
+    llm_max_concurrent: int = option(16, "LLM calls at once; one more is 503 + Retry-After.", min=1)
     match_max_concurrent: int = 1
     match_max_pending: int = 64
     worker_threads: int = option(16, "Threads for database work.", min=1)
     experiment: bool = option(
-        False, "Assign greet-first / listen-first at random (block randomisation).")
-    experiment_seed: int = option(0, "Seed of the block randomisation (recorded).", flag="--seed",
-                                  envvar="SAYHI_EXPERIMENT_SEED", min=0)
+        False, "Assign greet-first / listen-first at random (block randomisation)."
+    )
+    experiment_seed: int = option(
+        0,
+        "Seed of the block randomisation (recorded).",
+        flag="--seed",
+        envvar="SAYHI_EXPERIMENT_SEED",
+        min=0,
+    )
     block_size: int = option(4, "Block length of the randomisation (even).", min=2)
     retention_days: float = option(30.0, "Purge removes sessions older than this.")
     purge_every_h: float = option(
-        24.0, "Hours between automatic purges, the first at start (0: off).",
-        flag="--purge-every", min=0)
+        24.0,
+        "Hours between automatic purges, the first at start (0: off).",
+        flag="--purge-every",
+        min=0,
+    )
     consent_ttl_s: float = option(
-        300.0, "Seconds a buzzer press stays valid (the person leaving ends it).",
-        flag="--consent-ttl")
-    max_body_bytes: int = option(64 * 1024, "Largest request body in KiB.",
-                                 flag="--max-body-kib", scale=1024, min=1)
+        300.0,
+        "Seconds a buzzer press stays valid (the person leaving ends it).",
+        flag="--consent-ttl",
+    )
+    max_body_bytes: int = option(
+        64 * 1024, "Largest request body in KiB.", flag="--max-body-kib", scale=1024, min=1
+    )
     max_json_depth: int = option(32, "Deepest JSON nesting of a request body.", min=2)
     body_timeout_s: float = option(
-        10.0, "Seconds a client has to send a request body (then 408).", flag="--body-timeout")
+        10.0, "Seconds a client has to send a request body (then 408).", flag="--body-timeout"
+    )
     header_timeout_s: float = option(
-        10.0, "Seconds a client has to send a request line and headers, from connecting or "
+        10.0,
+        "Seconds a client has to send a request line and headers, from connecting or "
         "from the previous response (then the connection is closed: slowloris).",
-        flag="--header-timeout")
+        flag="--header-timeout",
+    )
     viewer_key: str | None = field(default=None, repr=False)
     media_dir: Path | None = option(
-        None, "Folder of the stations' session recordings, one folder per session (default: "
+        None,
+        "Folder of the stations' session recordings, one folder per session (default: "
         "media/ beside the SQLite database, or in the default data folder with another "
-        "database).")
+        "database).",
+    )
     media_max_bytes: int = option(
-        500 * 1024 * 1024, "Largest recording the back-end accepts, in MiB (413 beyond; "
-        "uploads are streamed to disk).", flag="--media-max-mib", scale=1024 * 1024, min=1)
+        500 * 1024 * 1024,
+        "Largest recording the back-end accepts, in MiB (413 beyond; "
+        "uploads are streamed to disk).",
+        flag="--media-max-mib",
+        scale=1024 * 1024,
+        min=1,
+    )
 
     def __post_init__(self):
         keys = self.api_keys()

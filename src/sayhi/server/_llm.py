@@ -58,12 +58,16 @@ class OllamaOptions:
     url: str = option("http://127.0.0.1:11434", "Ollama server address.", flag="--llm-url")
     model: str = option("llama3", "Ollama model name.", flag="--llm-model")
     timeout_s: float = option(
-        8.0, "Overall deadline of an LLM call in seconds (then the fixed answer).",
-        flag="--llm-timeout", min=0.1)
+        8.0,
+        "Overall deadline of an LLM call in seconds (then the fixed answer).",
+        flag="--llm-timeout",
+        min=0.1,
+    )
     max_tokens: int = option(96, "Token cap of an LLM answer.", flag="--llm-max-tokens", min=1)
     max_chars: int = option(600, "Character cap of an LLM answer.", flag="--llm-max-chars", min=1)
-    stream: bool = option(True, "Stream the LLM answer (NDJSON).",
-                          flag="--llm-stream/--no-llm-stream")
+    stream: bool = option(
+        True, "Stream the LLM answer (NDJSON).", flag="--llm-stream/--no-llm-stream"
+    )
     temperature: float = 0.3
 
 
