@@ -11,7 +11,7 @@ from rich.table import Table
 
 from sayhi._option import option
 from sayhi.cli._app import app
-from sayhi.cli._options import Parsed, with_options
+from sayhi.cli._options import Parsed, help_of, with_options
 from sayhi.features import (
     BatchOptions,
     CheckOptions,
@@ -24,9 +24,8 @@ from sayhi.features import (
 console = Console()
 err_console = Console(stderr=True)
 
-_MODELS_HELP = (
-    "Folder holding pose_landmarker_full.task, face_landmarker.task, hand_landmarker.task."
-)
+#: ``sayhi models``' --models is ``sayhi extract``'s: ModelPaths.folder's help.
+_MODELS_HELP = help_of(ModelPaths, "folder")
 
 
 def _model_paths(models: Path | None, download: bool):

@@ -22,7 +22,7 @@ import typer
 
 from sayhi._option import CLI
 
-__all__ = ["OptionField", "Parsed", "option_fields", "with_options"]
+__all__ = ["OptionField", "Parsed", "help_of", "option_fields", "with_options"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,3 +165,8 @@ def with_options(*classes: type, env_prefix: str | None = None) -> Callable:
         return wrapper
 
     return decorate
+
+
+def help_of(cls: type, name: str) -> str:
+    """The help of option field ``cls.name`` (for another command's option of the same thing)."""
+    return next(o.help() for o in option_fields(cls) if o.name == name)
