@@ -5,11 +5,16 @@ from sayhi import schema
 from sayhi.errors import SchemaError
 
 
-def test_layout_counts_1714_features_with_the_papers_face_only_count():
-    assert schema.N_FEATURES == 1714
-    assert len(schema.POSE_COLUMNS) == 132
-    assert len(schema.FACE_COLUMNS) == 1404  # the paper's "only facial" (sum = 1404)
-    assert len(schema.HAND_COLUMNS) == 126
+def test_layout_is_its_parts_in_order_with_the_papers_face_only_count():
+    assert schema.N_FEATURES == sum(p.count for p in schema.LAYOUT)
+    assert schema.FEATURE_COLUMNS == tuple(c for p in schema.LAYOUT for c in p.columns)
+    assert len(schema.POSE_COLUMNS) == 33 * 4
+    assert len(schema.FACE_COLUMNS) == 468 * 3 == 1404  # the paper's "only facial"
+    assert len(schema.HAND_COLUMNS) == 2 * 21 * 3
+    # the MediaPipe parts are the layout before the audio part: 1714 columns
+    mediapipe = [p for p in schema.LAYOUT if p.name != "audio"]
+    assert sum(p.count for p in mediapipe) == 1714
+    assert schema.PART["audio"].count == len(schema.AUDIO_COLUMNS) and schema.PART["audio"].optional
     assert schema.BLENDSHAPES[0] == "_neutral" and schema.BLENDSHAPES[-1] == "noseSneerRight"
     assert schema.FEATURE_COLUMNS[:5] == (
         "pose_nose_x",
@@ -22,13 +27,17 @@ def test_layout_counts_1714_features_with_the_papers_face_only_count():
 
 def test_groups_select_their_columns_in_schema_order():
     face = schema.parse_groups("face")
-    assert face.n_columns == 1404 and face.columns[0] == "face_000_x"
+    assert face.n_columns == len(schema.FACE_COLUMNS) and face.columns[0] == "face_000_x"
     combo = schema.parse_groups("blendshapes+pose")
-    assert combo.n_columns == 52 + 132
+    assert combo.n_columns == len(schema.BLENDSHAPES) + len(schema.POSE_COLUMNS)
     assert combo.columns[0] == "pose_nose_x"  # schema order, not spec order
-    rows = np.arange(2 * 1714, dtype=np.float32).reshape(2, 1714)
+    n = schema.N_FEATURES
+    rows = np.arange(2 * n, dtype=np.float32).reshape(2, n)
     assert np.array_equal(schema.parse_groups("all").transform(rows), rows)
-    assert schema.parse_groups("all+distance").transform(rows).shape == (2, 1718)
+    with_distance = schema.parse_groups("all+distance").transform(rows)
+    assert with_distance.shape == (2, n + len(schema.DISTANCE_COLUMNS))
+    audio = schema.parse_groups("audio").transform(rows)
+    assert np.array_equal(audio, rows[:, schema.AUDIO_SLICE])
 
 
 def test_unknown_group_names_the_known_ones():
@@ -37,22 +46,22 @@ def test_unknown_group_names_the_known_ones():
 
 
 def test_visibility_rule_zeroes_low_visibility_coordinates_and_keeps_visibility():
-    row = np.ones((1, 1714), dtype=np.float32)
+    row = np.ones((1, schema.N_FEATURES), dtype=np.float32)
     row[0, 3] = 0.4  # nose visibility
     row[0, 7] = 0.5  # left_eye_inner visibility: at the threshold, kept
     schema.apply_visibility_rule(row)
     assert row[0, :4].tolist() == [0, 0, 0, pytest.approx(0.4)]
     assert row[0, 4:8].tolist() == [1, 1, 1, 0.5]
-    assert np.all(row[0, 132:] == 1)
+    assert np.all(row[0, schema.POSE_SLICE.stop :] == 1)
 
 
 def test_distance_proxy_falls_with_body_size_and_is_far_when_nobody_is_seen():
-    rows = np.zeros((3, 1714), dtype=np.float32)
+    rows = np.zeros((3, schema.N_FEATURES), dtype=np.float32)
     for r, width in ((0, 0.1), (1, 0.2)):
-        p = rows[r, :132].reshape(33, 4)
+        p = rows[r, schema.POSE_SLICE].reshape(33, 4)
         p[11, :2] = (0.5 - width / 2, 0.4)
         p[12, :2] = (0.5 + width / 2, 0.4)
-        rows[r, :132] = p.ravel()
+        rows[r, schema.POSE_SLICE] = p.ravel()
     d = schema.distance_features(rows, schema.DistanceOptions(hfov_deg=90.0))
     # fx = 0.5 at 90 degrees: d = 0.5 * 0.40 / width
     assert d[0, 0] == pytest.approx(2.0, rel=1e-5)
@@ -63,7 +72,7 @@ def test_distance_proxy_falls_with_body_size_and_is_far_when_nobody_is_seen():
 
 def test_distance_proxy_is_the_median_of_the_parts_present_row_by_row():
     rng = np.random.default_rng(0)
-    rows = np.zeros((400, 1714), dtype=np.float32)
+    rows = np.zeros((400, schema.N_FEATURES), dtype=np.float32)
     pose = rows[:, schema.POSE_SLICE].reshape(400, 33, 4)
     face = rows[:, schema.FACE_SLICE].reshape(400, 468, 3)
     spots = {11: (0.35, 0.4), 12: (0.65, 0.4), 23: (0.4, 0.8), 24: (0.6, 0.8)}

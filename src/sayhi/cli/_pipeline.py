@@ -36,7 +36,7 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
                  overwrite: bool, variant: str | None = None,
                  user_opens_share: float | None = None) -> Path:  # fmt: skip
     from sayhi.data import DatasetInfo, write_dataset
-    from sayhi.simulate import SUITE_VERSION, simulate, variant_options
+    from sayhi.simulate import SIMULATED_SCHEMA_ID, SUITE_VERSION, simulate, variant_options
     from sayhi.simulate import variant as get_variant
 
     v = get_variant(variant or "default")
@@ -45,6 +45,7 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
     info = DatasetInfo(
         name=f"simulated-{n}-seed{seed}" + (f"-{v.name}" if variant else ""),
         description="Simulated single-user museum interactions (sayhi.simulate); not real data.",
+        schema_id=SIMULATED_SCHEMA_ID,
         simulated=True,
         extra={
             "seed": seed,

@@ -4,7 +4,12 @@ A dataset is a folder::
 
     info.json                 format version, fps, schema id, labels, name
     manifest.csv              one row per interaction (see MANIFEST_COLUMNS)
-    interactions/<id>.parquet one table per interaction: META_COLUMNS + FEATURE_COLUMNS
+    interactions/<id>.parquet one table per interaction: the meta columns, then
+                              the columns of the dataset's feature parts
+
+The schema id names the parts (``sayhi.schema.KNOWN_SCHEMAS``): a dataset
+written before a part existed (the ``audio`` part) lacks its columns and flag
+and is read with the part absent (0.0, flag False).
 
 This module only describes and checks; reading and writing are in ``io``.
 """
@@ -18,7 +23,17 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from sayhi.schema import FEATURE_COLUMNS, FPS, LABELS, META_COLUMNS, SCHEMA_ID
+from sayhi.schema import (
+    FEATURE_COLUMNS,
+    FPS,
+    KNOWN_SCHEMAS,
+    LABELS,
+    LAYOUT,
+    SCHEMA_ID,
+    Part,
+    parts_of,
+    schema_id,
+)
 
 __all__ = [
     "FORMAT_VERSION",
@@ -31,6 +46,8 @@ __all__ = [
     "check_table",
     "check_columns",
     "check_rows",
+    "meta_columns",
+    "missing_parts_note",
     "check_manifest",
     "valid_interaction_id",
 ]
@@ -99,14 +116,20 @@ class DatasetInfo:
             known["labels"] = tuple(known["labels"])
         return cls(**known)
 
+    @property
+    def parts(self) -> tuple[Part, ...]:
+        """The feature parts its tables hold (SchemaError for an unknown schema id)."""
+        return parts_of(self.schema_id)
+
     def problems(self) -> list[str]:
         out = []
         if self.format_version != FORMAT_VERSION:
             out.append(
                 f"format_version is {self.format_version}, this sayhi reads {FORMAT_VERSION}"
             )
-        if self.schema_id != SCHEMA_ID:
-            out.append(f"schema_id is {self.schema_id!r}, this sayhi uses {SCHEMA_ID!r}")
+        if self.schema_id not in KNOWN_SCHEMAS:
+            out.append(f"schema_id is {self.schema_id!r}, not a feature schema this sayhi reads "
+                       f"(this sayhi writes {SCHEMA_ID!r})")  # fmt: skip
         if tuple(self.labels) != LABELS:
             out.append(f"labels are {list(self.labels)}, expected {list(LABELS)}")
         if not (isinstance(self.fps, int | float) and self.fps > 0):
@@ -136,12 +159,32 @@ def check_manifest(manifest: pd.DataFrame) -> list[str]:
     return out
 
 
-def check_columns(names, where: str) -> list[str]:
-    """Problems of a table's column names: missing or unexpected columns."""
+def meta_columns(parts=LAYOUT) -> dict[str, str]:
+    """The meta columns (and dtypes) of a table of ``parts``: the flags of those parts only."""
+    flags = {p.flag for p in parts}
+    return {c: t for c, t in META_COLUMNS.items()
+            if not c.endswith("_detected") or c.removesuffix("_detected") in flags}  # fmt: skip
+
+
+def missing_parts_note(where: str, parts) -> str | None:
+    """The one-line note for data of an older schema (None when no part is missing)."""
+    have = {p.name for p in parts}
+    missing = [p.name for p in LAYOUT if p.name not in have]
+    if not missing:
+        return None
+    return (f"note: {where} has feature schema {schema_id(parts)} without the part(s) "
+            f"{', '.join(missing)}; read with them absent (0.0, flag False)")  # fmt: skip
+
+
+def check_columns(names, where: str, parts=LAYOUT) -> list[str]:
+    """Problems of a table's column names against ``parts``: missing or unexpected columns."""
     cols = set(names)
     out = []
-    missing = [c for c in (*META_COLUMNS, *FEATURE_COLUMNS) if c not in cols]
-    extra = [c for c in names if c not in META_COLUMNS and c not in _FEATURE_SET]
+    meta = meta_columns(parts)
+    features = [c for p in parts for c in p.columns]
+    missing = [c for c in (*meta, *features) if c not in cols]
+    known = set(meta) | set(features)
+    extra = [c for c in names if c not in known]
     if missing:
         shown = ", ".join(missing[:5]) + (
             f" and {len(missing) - 5} more" if len(missing) > 5 else ""
@@ -179,14 +222,15 @@ def check_rows(frames, labels, where: str, *, require_labels: bool = True) -> li
     return out
 
 
-def check_table(table: pd.DataFrame, where: str, *, require_labels: bool = True) -> list[str]:
+def check_table(table: pd.DataFrame, where: str, *, require_labels: bool = True,
+                parts=LAYOUT) -> list[str]:  # fmt: skip
     """Problems of one interaction table, each naming ``where``.
 
     Checks: every meta and feature column present, no extra column, no NaN in
     labels or features, labels in the label set, frames strictly increasing,
     at least ``MIN_FRAMES`` rows, numeric features.
     """
-    out = check_columns(list(table.columns), where)
+    out = check_columns(list(table.columns), where, parts)
     out += check_rows(
         table["frame"] if "frame" in table else np.arange(len(table)),
         table["label"] if "label" in table else None,
@@ -205,5 +249,3 @@ def check_table(table: pd.DataFrame, where: str, *, require_labels: bool = True)
                 out.append(f"{where}: {n_nan} NaN feature value(s); missing parts must be 0.0")
     return out
 
-
-_FEATURE_SET = frozenset(FEATURE_COLUMNS)

@@ -8,13 +8,13 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from sayhi.schema import DETECTION_COLUMNS, FEATURE_COLUMNS, FPS, LABELS, PARTS
+from sayhi.schema import DETECTION_COLUMNS, FEATURE_COLUMNS, FPS, LABELS, LAYOUT, PARTS, SLICES
 
 __all__ = ["Interaction", "arrow_rows", "detected_from_features"]
 
 
 def detected_from_features(features: np.ndarray) -> np.ndarray:
-    """Detection flags (N, 4) per part of ``PARTS``: any of its columns non-zero.
+    """Detection flags (N, len(PARTS)) per flag of ``PARTS``: any of its columns non-zero.
 
     Used where a producer did not record detections; a detector that did (the
     MediaPipe extractor, the simulator) passes its own flags.
@@ -26,10 +26,12 @@ def detected_from_features(features: np.ndarray) -> np.ndarray:
     )
 
 
-def arrow_rows(start: int, features, labels, timestamps, detected) -> pa.Table:
+def arrow_rows(start: int, features, labels, timestamps, detected, parts=LAYOUT) -> pa.Table:
     """Rows ``start, start+1, ...`` of an interaction table, as on disk.
 
-    META_COLUMNS then FEATURE_COLUMNS, built column by column from the arrays
+    The meta columns, then the columns of ``parts`` (a dataset's parts: one
+    of an older schema is written without the newer parts' columns and
+    flags), built column by column from the full rows
     (1,700+ columns: much faster than through pandas). ``timestamps`` None:
     ``frame / FPS``. A whole table is ``start=0``; a streamed one is written
     in such pieces.
@@ -43,11 +45,14 @@ def arrow_rows(start: int, features, labels, timestamps, detected) -> pa.Table:
         "label": pa.array([None if v is None or v is pd.NA else str(v) for v in labels],
                           type=pa.string()),
     }  # fmt: skip
-    for j, c in enumerate(DETECTION_COLUMNS):
-        cols[c] = pa.array(np.asarray(detected[:, j], dtype=bool))
+    flags = {p.flag for p in parts}
+    for j, (flag, c) in enumerate(zip(PARTS, DETECTION_COLUMNS, strict=True)):
+        if flag in flags:
+            cols[c] = pa.array(np.asarray(detected[:, j], dtype=bool))
     feats = np.ascontiguousarray(np.asarray(features, dtype=np.float32).T)  # -> (C, N)
-    for j, c in enumerate(FEATURE_COLUMNS):
-        cols[c] = pa.array(feats[j])
+    for p in parts:
+        for j, c in zip(range(SLICES[p.name].start, SLICES[p.name].stop), p.columns, strict=True):
+            cols[c] = pa.array(feats[j])
     return pa.table(cols)
 
 
@@ -58,13 +63,13 @@ class Interaction:
     Attributes
     ----------
     interaction_id : str
-    features : ndarray of shape (N, 1714), float32
+    features : ndarray of shape (N, N_FEATURES), float32
     labels : ndarray of shape (N,), object: str (one of ``LABELS``), or None
         where a frame has no label (an extracted video not annotated yet)
     timestamps : ndarray of shape (N,), seconds from the first frame
     meta : dict
         The manifest row (split, gender, opener, source, utterance_s, ...).
-    detected : ndarray of shape (N, 4), bool, per part of ``PARTS``; when not
+    detected : ndarray of shape (N, len(PARTS)), bool, per flag of ``PARTS``; when not
         given, derived from the features (a part with any non-zero column)
     """
 

@@ -23,6 +23,7 @@ from sayhi._atomic import atomic_write_bytes, publish_mode, staged_folder
 from sayhi.data._format import (
     MANIFEST_COLUMNS,
     DatasetInfo,
+    missing_parts_note,
     check_columns,
     check_manifest,
     check_rows,
@@ -30,7 +31,15 @@ from sayhi.data._format import (
 )
 from sayhi.data._interaction import Interaction, arrow_rows
 from sayhi.errors import DatasetError
-from sayhi.schema import DETECTION_COLUMNS, FEATURE_COLUMNS, FeatureSelection
+from sayhi.schema import (
+    DETECTION_COLUMNS,
+    FEATURE_COLUMNS,
+    PARTS,
+    SLICES,
+    LAYOUT,
+    FeatureSelection,
+    part_columns,
+)
 
 __all__ = [
     "Dataset", "DatasetWriter", "TableWriter", "open_dataset", "write_dataset", "read_table",
@@ -72,6 +81,11 @@ class Dataset:
     def __len__(self) -> int:
         return len(self.manifest)
 
+    @property
+    def parts(self) -> tuple[str, ...]:
+        """The names of the feature parts its tables hold (the others read as absent)."""
+        return tuple(p.name for p in self.info.parts)
+
     def __repr__(self) -> str:
         return f"Dataset('{self.root}', {len(self)} interactions)"
 
@@ -97,12 +111,19 @@ class Dataset:
             table = pq.read_table(path)
         except (pa.ArrowException, OSError) as exc:
             raise DatasetError(f"'{path}' could not be read ({exc})") from exc
-        features = np.empty((table.num_rows, len(FEATURE_COLUMNS)), dtype=np.float32)
-        for j, col in enumerate(FEATURE_COLUMNS):
-            features[:, j] = table.column(col).to_numpy()
+        parts = self.info.parts
+        features = np.zeros((table.num_rows, len(FEATURE_COLUMNS)), dtype=np.float32)
+        for p in parts:  # a part the dataset lacks stays absent: 0.0
+            for j, col in zip(range(SLICES[p.name].start, SLICES[p.name].stop), p.columns,
+                              strict=True):  # fmt: skip
+                features[:, j] = table.column(col).to_numpy()
         # unlabelled frames (None) only pass validation with require_labels=False
         labels = np.asarray(table.column("label").to_pylist(), dtype=object)
-        detected = np.stack([table.column(c).to_numpy() for c in DETECTION_COLUMNS], axis=1)
+        detected = np.zeros((table.num_rows, len(PARTS)), dtype=bool)  # absent: False
+        flags = {p.flag for p in parts}
+        for j, (flag, c) in enumerate(zip(PARTS, DETECTION_COLUMNS, strict=True)):
+            if flag in flags:
+                detected[:, j] = table.column(c).to_numpy()
         return Interaction(
             interaction_id=interaction_id,
             features=features,
@@ -170,14 +191,23 @@ def _read_manifest(root: Path, problems: list[str]) -> pd.DataFrame | None:
     return None if found else manifest
 
 
+def _note(line: str) -> None:
+    import sys
+
+    print(line, file=sys.stderr)
+
+
 def open_dataset(
-    root: str | os.PathLike, *, check_tables: bool = True, require_labels: bool = True
+    root: str | os.PathLike, *, check_tables: bool = True, require_labels: bool = True,
+    notice=_note,
 ) -> Dataset:
     """Open and validate a dataset folder.
 
     Validation reads ``info.json``, the manifest, and for every interaction its
     parquet schema and label column; it collects every problem and raises one
-    error listing all of them.
+    error listing all of them. A dataset of an older schema (without a part
+    added since: ``audio``) is read with that part absent, said in one line
+    to ``notice`` (stderr by default).
 
     Raises
     ------
@@ -192,9 +222,10 @@ def open_dataset(
     problems: list[str] = []
     info = _read_info(root, problems)
     manifest = _read_manifest(root, problems)
-    if manifest is not None and check_tables:
+    parts = None if info is None or info.problems() else info.parts
+    if manifest is not None and check_tables and parts is not None:
         for row in manifest.itertuples(index=False):
-            problems.extend(_check_file(root, row, require_labels))
+            problems.extend(_check_file(root, row, require_labels, parts))
     if problems:
         n = len(problems)
         shown = "; ".join(problems[:12]) + (f"; and {n - 12} more" if n > 12 else "")
@@ -202,10 +233,13 @@ def open_dataset(
     assert info is not None and manifest is not None
     manifest = manifest.astype({k: v for k, v in MANIFEST_COLUMNS.items() if k != "utterance_s"})
     manifest["utterance_s"] = pd.to_numeric(manifest["utterance_s"], errors="coerce")
+    note = missing_parts_note(f"dataset '{root}'", info.parts)
+    if note and notice is not None:
+        notice(note)
     return Dataset(root, info, manifest)
 
 
-def _check_file(root: Path, row, require_labels: bool) -> list[str]:
+def _check_file(root: Path, row, require_labels: bool, parts) -> list[str]:
     path = root / INTERACTIONS_DIR / f"{row.interaction_id}.parquet"
     if not path.is_file():
         return [f"'{path}' is missing"]
@@ -216,7 +250,7 @@ def _check_file(root: Path, row, require_labels: bool) -> list[str]:
     except (pa.ArrowException, OSError) as exc:
         return [f"'{path}' is corrupt ({exc})"]
     where = f"'{path}'"
-    problems = check_columns(names, where)
+    problems = check_columns(names, where, parts)
     problems += check_rows(
         head.get("frame"), head.get("label"), where, require_labels=require_labels
     )
@@ -236,17 +270,22 @@ class TableWriter:
     dataset only when the ``with`` block ends without error.
     """
 
-    def __init__(self, tmp: Path, where: str, require_labels: bool):
+    def __init__(self, tmp: Path, where: str, require_labels: bool, parts=LAYOUT):
         self._tmp, self._where, self._require_labels = tmp, where, require_labels
+        self._parts = parts
         self._pq: pq.ParquetWriter | None = None
         self.n_rows = 0
 
     def write(self, features, labels, detected, timestamps=None) -> None:
-        """Append rows (features (n, 1714), labels (n,), detected (n, 4))."""
-        problems = _chunk_problems(features, labels, self._where, self._require_labels)
+        """Append rows (features (n, N_FEATURES), labels (n,), detected (n, len(PARTS))).
+
+        Only the dataset's parts are written; a value in a part it lacks is an error.
+        """
+        problems = _chunk_problems(features, labels, self._where, self._require_labels,
+                                   self._parts)  # fmt: skip
         if problems:
             raise DatasetError("; ".join(problems))
-        table = arrow_rows(self.n_rows, features, labels, timestamps, detected)
+        table = arrow_rows(self.n_rows, features, labels, timestamps, detected, self._parts)
         if self._pq is None:
             # 1,700+ float columns: statistics and dictionaries cost more than they save
             self._pq = pq.ParquetWriter(
@@ -261,15 +300,20 @@ class TableWriter:
             self._pq = None
 
 
-def _chunk_problems(features, labels, where: str, require_labels: bool) -> list[str]:
+def _chunk_problems(features, labels, where: str, require_labels: bool,
+                    parts=LAYOUT) -> list[str]:  # fmt: skip
     problems = check_rows(None, labels, where, require_labels=require_labels)
     features = np.asarray(features)
+    lacking = [p.name for p in LAYOUT if p not in parts]
     if features.ndim != 2 or features.shape[1] != len(FEATURE_COLUMNS):
         problems.append(f"{where}: features must be (N, {len(FEATURE_COLUMNS)}), got "
                         f"{features.shape}")  # fmt: skip
     elif not np.isfinite(features).all():
         problems.append(f"{where}: {int((~np.isfinite(features)).sum())} NaN or infinite "
                         "feature value(s); missing parts must be 0.0")  # fmt: skip
+    elif lacking and np.any(features[:, part_columns(lacking)] != 0):
+        problems.append(f"{where}: values in feature part(s) {', '.join(lacking)}, which this "
+                        "dataset's schema lacks (write to a dataset of the full schema)")  # fmt: skip
     if len(labels) != len(features):
         problems.append(f"{where}: {len(labels)} labels for {len(features)} frames")
     return problems
@@ -345,7 +389,8 @@ class DatasetWriter:
         features = np.asarray(interaction.features)
         where = f"'{self.root / INTERACTIONS_DIR / f'{interaction.interaction_id}.parquet'}'"
         problems = check_rows(np.arange(len(interaction)), None, where)
-        problems += _chunk_problems(features, interaction.labels, where, require_labels)
+        problems += _chunk_problems(features, interaction.labels, where, require_labels,
+                                    self.info.parts)  # fmt: skip
         if problems:
             raise DatasetError("; ".join(problems))
         with self.table(interaction.interaction_id, interaction.meta,
@@ -366,7 +411,7 @@ class DatasetWriter:
         fd, tmp = tempfile.mkstemp(dir=self.scratch, prefix=f".{path.name}.", suffix=".tmp")
         os.close(fd)
         tmp = Path(tmp)
-        writer = TableWriter(tmp, f"'{path}'", require_labels)
+        writer = TableWriter(tmp, f"'{path}'", require_labels, self.info.parts)
         try:
             yield writer
             writer._close()

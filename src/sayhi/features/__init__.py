@@ -35,7 +35,7 @@ from sayhi.features._pipeline import (
 from sayhi.features._render import RenderResult, draw_overlay, render_video
 from sayhi.features._resample import FrameSampler, Tick, select_frames
 from sayhi.features._rosbag import bag_topics, choose_topic, image_to_rgb, is_bag
-from sayhi.features._row import PersonLandmarks, build_row
+from sayhi.features._row import EXTRACTED_PARTS, EXTRACTED_SCHEMA_ID, PersonLandmarks, build_row
 from sayhi.features.model_files import (
     MODEL_SPECS,
     ModelLocation,
@@ -48,7 +48,7 @@ from sayhi.features.model_files import (
 )
 
 __all__ = [
-    "BatchEvents", "BatchOptions", "BatchReport", "RenderResult", "VideoReport",
+    "EXTRACTED_PARTS", "EXTRACTED_SCHEMA_ID", "BatchEvents", "BatchOptions", "BatchReport", "RenderResult", "VideoReport",
     "draw_overlay", "extract_batch", "render_video",
     "CHECKS", "CheckOptions", "CheckResult", "ExtractorOptions", "FeatureExtractor",
     "Box", "FrameFeatures", "FrameSampler", "Labeler", "MODEL_SPECS", "PeopleOptions",

@@ -37,6 +37,7 @@ from sayhi.features._pipeline import (
     interaction_id_for,
     parse_source,
 )
+from sayhi.features._row import EXTRACTED_SCHEMA_ID
 from sayhi.schema import PARTS
 
 __all__ = ["BatchOptions", "BatchReport", "VideoReport", "extract_batch", "assign_ids"]
@@ -246,7 +247,8 @@ def extract_batch(
     ids = assign_ids(paths)
     existing = _existing_sources(out)
     # a new --out only appears with its first interaction (DatasetWriter)
-    writer = DatasetWriter(out, DatasetInfo(name=options.name, description="sayhi extract"))
+    writer = DatasetWriter(out, DatasetInfo(name=options.name, description="sayhi extract",
+                                            schema_id=EXTRACTED_SCHEMA_ID))  # fmt: skip
     _remove_stale_temporaries(out)
     try:
         reports = _run_batch(paths, ids, out, existing, writer, options, labeler, events)

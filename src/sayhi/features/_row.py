@@ -30,9 +30,15 @@ from sayhi.schema import (
     RIGHT_HAND_SLICE,
     VISIBILITY_THRESHOLD,
     apply_visibility_rule,
+    schema_id,
 )
 
-__all__ = ["PersonLandmarks", "build_row"]
+__all__ = ["EXTRACTED_PARTS", "EXTRACTED_SCHEMA_ID", "PersonLandmarks", "build_row"]
+
+#: The parts a video's landmarks fill (``sayhi extract`` reads no audio: that part is absent).
+EXTRACTED_PARTS = ("pose", "face", "left_hand", "right_hand", "blendshapes")
+#: The schema id of datasets ``sayhi extract`` writes.
+EXTRACTED_SCHEMA_ID = schema_id(EXTRACTED_PARTS)
 
 _PART_INDEX = {part: i for i, part in enumerate(PARTS)}
 
@@ -70,8 +76,8 @@ def build_row(
 
     Returns
     -------
-    row : ndarray (1714,), float32
-    detected : ndarray (4,), bool, in ``PARTS`` order
+    row : ndarray (N_FEATURES,), float32
+    detected : ndarray (len(PARTS),), bool, in ``PARTS`` order
     """
     row = np.zeros(N_FEATURES, dtype=np.float32)
     detected = np.zeros(len(PARTS), dtype=bool)

@@ -7,8 +7,21 @@ from sayhi.schema._distance import (
     distance_m,
     focal_lengths,
 )
+from sayhi.schema._audio import AUDIO_WINDOWS_S, audio_features
 from sayhi.schema._groups import DERIVED_GROUPS, GROUPS, FeatureSelection, parse_groups
 from sayhi.schema._layout import (
+    AUDIO_COLUMNS,
+    AUDIO_SLICE,
+    KNOWN_SCHEMAS,
+    LAYOUT,
+    PART,
+    SLICES,
+    Part,
+    detection_flags,
+    part_columns,
+    parts_of,
+    parts_with_values,
+    schema_id,
     BLENDSHAPE_COLUMNS,
     BLENDSHAPE_SLICE,
     BLENDSHAPES,
@@ -39,6 +52,9 @@ from sayhi.schema._layout import (
 from sayhi.schema._rules import apply_visibility_rule
 
 __all__ = [
+    "AUDIO_COLUMNS", "AUDIO_SLICE", "AUDIO_WINDOWS_S", "KNOWN_SCHEMAS", "LAYOUT", "PART",
+    "Part", "SLICES", "audio_features", "detection_flags", "part_columns", "parts_of",
+    "parts_with_values", "schema_id",
     "BLENDSHAPES", "BLENDSHAPE_COLUMNS", "BLENDSHAPE_SLICE", "DERIVED_GROUPS",
     "DETECTION_COLUMNS", "DISTANCE_COLUMNS", "DistanceOptions", "FACE_COLUMNS",
     "FACE_SLICE", "FEATURE_COLUMNS", "FPS", "FeatureSelection", "GROUPS",

@@ -129,7 +129,7 @@ def distance_features(rows: np.ndarray, opts: DistanceOptions = DistanceOptions(
 
     Parameters
     ----------
-    rows : ndarray of shape (N, 1714)
+    rows : ndarray of shape (N, N_FEATURES)
 
     Returns
     -------

@@ -15,13 +15,7 @@ import numpy as np
 
 from sayhi.errors import SchemaError
 from sayhi.schema._distance import DISTANCE_COLUMNS, DistanceOptions, distance_features
-from sayhi.schema._layout import (
-    BLENDSHAPE_COLUMNS,
-    FACE_COLUMNS,
-    FEATURE_COLUMNS,
-    HAND_COLUMNS,
-    POSE_COLUMNS,
-)
+from sayhi.schema._layout import FEATURE_COLUMNS, HAND_COLUMNS, LAYOUT
 
 __all__ = ["GROUPS", "FeatureSelection", "parse_groups"]
 
@@ -30,10 +24,8 @@ _INDEX = {name: i for i, name in enumerate(FEATURE_COLUMNS)}
 #: Stored groups by name, each the tuple of its columns.
 GROUPS: dict[str, tuple[str, ...]] = {
     "all": FEATURE_COLUMNS,
-    "pose": POSE_COLUMNS,
-    "face": FACE_COLUMNS,
+    **{p.name: p.columns for p in LAYOUT},
     "hands": HAND_COLUMNS,
-    "blendshapes": BLENDSHAPE_COLUMNS,
 }
 DERIVED_GROUPS = ("distance",)
 
@@ -42,7 +34,7 @@ DERIVED_GROUPS = ("distance",)
 class FeatureSelection:
     """Which columns a model reads: stored columns and, optionally, distance.
 
-    ``transform`` maps full feature rows ``(N, 1714)`` to the model's input
+    ``transform`` maps full feature rows ``(N, N_FEATURES)`` to the model's input
     ``(N, n_columns)``; it is what training and live inference both call, so a
     model always sees the same columns in the same order.
     """
@@ -66,7 +58,7 @@ class FeatureSelection:
 
         Parameters
         ----------
-        rows : ndarray of shape (N, 1714) or (1714,)
+        rows : ndarray of shape (N, N_FEATURES) or (N_FEATURES,)
 
         Returns
         -------

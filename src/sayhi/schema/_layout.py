@@ -18,8 +18,12 @@ since the visibility rule is only reproducible with them.
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass
 
 import numpy as np
+
+from sayhi.errors import SchemaError
+from sayhi.schema._audio import AUDIO_COLUMNS
 
 __all__ = [
     "LABELS",
@@ -41,6 +45,18 @@ __all__ = [
     "SCHEMA_ID",
     "VISIBILITY_THRESHOLD",
     "FPS",
+    "AUDIO_COLUMNS",
+    "AUDIO_SLICE",
+    "KNOWN_SCHEMAS",
+    "LAYOUT",
+    "PART",
+    "Part",
+    "SLICES",
+    "detection_flags",
+    "part_columns",
+    "parts_of",
+    "parts_with_values",
+    "schema_id",
 ]
 
 #: Robot actions, in the order of the paper's confusion matrices
@@ -93,36 +109,81 @@ BLENDSHAPES: tuple[str, ...] = (
     "noseSneerRight",
 )  # fmt: skip
 
-POSE_COLUMNS: tuple[str, ...] = tuple(
-    f"pose_{name}_{c}" for name in POSE_LANDMARKS for c in ("x", "y", "z", "v")
+@dataclass(frozen=True)
+class Part:
+    """One block of stored feature columns, in the order of a feature row.
+
+    Parameters
+    ----------
+    name : str
+        The part's name (also a feature group: ``--features pose+audio``).
+    columns : tuple of str
+        Its columns, in row order; ``count`` is their number.
+    flag : str
+        The detection flag that says whether the part was measured in a
+        frame (column ``<flag>_detected``); several parts may share one
+        (the face mesh and its blendshapes come from one landmarker).
+    optional : bool
+        A part added after the first schema (``audio``): a dataset may lack
+        it and is then read with the part absent.
+
+    An absent part (not detected, or not in the dataset) has every column
+    0.0 and its flag False: one encoding of "absent" for every part (zero is
+    the paper's own convention for a body landmark below the visibility
+    threshold).
+    """
+
+    name: str
+    columns: tuple[str, ...]
+    flag: str
+    optional: bool = False
+
+    @property
+    def count(self) -> int:
+        return len(self.columns)
+
+
+def _xyz(prefix: str, names, coords: str = "xyz") -> tuple[str, ...]:
+    return tuple(f"{prefix}_{name}_{c}" for name in names for c in coords)
+
+
+#: The schema, as a list of parts: a feature row is their columns in this order.
+LAYOUT: tuple[Part, ...] = (
+    Part("pose", _xyz("pose", POSE_LANDMARKS, "xyzv"), "pose"),
+    Part("face", _xyz("face", [f"{i:03d}" for i in range(N_FACE_POINTS)]), "face"),
+    Part("left_hand", _xyz("left_hand", HAND_LANDMARKS), "left_hand"),
+    Part("right_hand", _xyz("right_hand", HAND_LANDMARKS), "right_hand"),
+    Part("blendshapes", tuple(f"bs_{name}" for name in BLENDSHAPES), "face"),
+    Part("audio", AUDIO_COLUMNS, "audio", optional=True),
 )
-FACE_COLUMNS: tuple[str, ...] = tuple(
-    f"face_{i:03d}_{c}" for i in range(N_FACE_POINTS) for c in ("x", "y", "z")
-)
-LEFT_HAND_COLUMNS: tuple[str, ...] = tuple(
-    f"left_hand_{name}_{c}" for name in HAND_LANDMARKS for c in ("x", "y", "z")
-)
-RIGHT_HAND_COLUMNS: tuple[str, ...] = tuple(
-    f"right_hand_{name}_{c}" for name in HAND_LANDMARKS for c in ("x", "y", "z")
-)
+PART = {p.name: p for p in LAYOUT}
+
+POSE_COLUMNS = PART["pose"].columns
+FACE_COLUMNS = PART["face"].columns
+LEFT_HAND_COLUMNS = PART["left_hand"].columns
+RIGHT_HAND_COLUMNS = PART["right_hand"].columns
 HAND_COLUMNS = LEFT_HAND_COLUMNS + RIGHT_HAND_COLUMNS
-BLENDSHAPE_COLUMNS: tuple[str, ...] = tuple(f"bs_{name}" for name in BLENDSHAPES)
+BLENDSHAPE_COLUMNS = PART["blendshapes"].columns
 
 #: Every feature column, in the order of a feature vector.
-FEATURE_COLUMNS: tuple[str, ...] = POSE_COLUMNS + FACE_COLUMNS + HAND_COLUMNS + BLENDSHAPE_COLUMNS
+FEATURE_COLUMNS: tuple[str, ...] = tuple(c for p in LAYOUT for c in p.columns)
 N_FEATURES = len(FEATURE_COLUMNS)
 
-#: The parts a detector reports separately; a part that was not detected has
-#: all its feature columns 0.0 (coordinates, visibilities, blendshapes) and
-#: its detection flag False. Zero is the paper's own convention for a body
-#: landmark below the visibility threshold, so "absent" has one encoding.
-PARTS: dict[str, tuple[str, ...]] = {
-    "pose": POSE_COLUMNS,
-    "face": FACE_COLUMNS + BLENDSHAPE_COLUMNS,
-    "left_hand": LEFT_HAND_COLUMNS,
-    "right_hand": RIGHT_HAND_COLUMNS,
-}
-DETECTION_COLUMNS: tuple[str, ...] = tuple(f"{part}_detected" for part in PARTS)
+#: Each part's columns in a full row.
+SLICES: dict[str, slice] = {}
+_at = 0
+for _p in LAYOUT:
+    SLICES[_p.name] = slice(_at, _at + _p.count)
+    _at += _p.count
+del _at, _p
+
+#: The detection flags and the columns each covers (a flag not detected: all
+#: its columns 0.0), in the order of a ``detected`` array.
+PARTS: dict[str, tuple[str, ...]] = {}
+for _p in LAYOUT:
+    PARTS[_p.flag] = PARTS.get(_p.flag, ()) + _p.columns
+del _p
+DETECTION_COLUMNS: tuple[str, ...] = tuple(f"{flag}_detected" for flag in PARTS)
 
 #: Non-feature columns of a per-interaction table, with their dtypes.
 META_COLUMNS: dict[str, str] = {
@@ -133,26 +194,80 @@ META_COLUMNS: dict[str, str] = {
 }
 
 
-def _schema_id() -> str:
-    digest = hashlib.sha256("\n".join(FEATURE_COLUMNS).encode()).hexdigest()[:12]
-    return f"mediapipe-{N_FEATURES}-{digest}"
+def schema_id(parts=LAYOUT) -> str:
+    """The id of a layout of ``parts`` (Part objects or names, in any order).
+
+    Derived from the parts' columns, so the layout before the ``audio`` part
+    keeps the id it had (``mediapipe-1714-...``).
+    """
+    names = {p if isinstance(p, str) else p.name for p in parts}
+    unknown = sorted(names - set(PART))
+    if unknown:
+        raise SchemaError(f"unknown feature part(s) {unknown}; known: {', '.join(PART)}")
+    columns = [c for p in LAYOUT if p.name in names for c in p.columns]
+    digest = hashlib.sha256("\n".join(columns).encode()).hexdigest()[:12]
+    return f"mediapipe-{len(columns)}-{digest}"
+
+
+def _known_layouts() -> dict[str, tuple[Part, ...]]:
+    """Every layout a dataset may have: all required parts, any of the optional ones."""
+    optional = [p for p in LAYOUT if p.optional]
+    out = {}
+    for mask in range(1 << len(optional)):
+        left_out = {p.name for k, p in enumerate(optional) if mask >> k & 1}
+        parts = tuple(p for p in LAYOUT if p.name not in left_out)
+        out[schema_id(parts)] = parts
+    return out
 
 
 #: Identifies this layout; stored in every dataset and model manifest.
-SCHEMA_ID = _schema_id()
+SCHEMA_ID = schema_id(LAYOUT)
+#: Schema id -> its parts, for every layout this sayhi reads.
+KNOWN_SCHEMAS: dict[str, tuple[Part, ...]] = _known_layouts()
+
+
+def parts_of(schema: str) -> tuple[Part, ...]:
+    """The parts of a schema id this sayhi reads; SchemaError naming the known ones otherwise."""
+    if schema not in KNOWN_SCHEMAS:
+        raise SchemaError(f"unknown feature schema {schema!r}; this sayhi reads "
+                          f"{', '.join(KNOWN_SCHEMAS)}")  # fmt: skip
+    return KNOWN_SCHEMAS[schema]
+
+
+def part_columns(names) -> np.ndarray:
+    """Indices (in a full row) of the columns of the parts named."""
+    return np.array([i for n in names for i in range(SLICES[n].start, SLICES[n].stop)], dtype=int)
+
+
+def parts_with_values(rows: np.ndarray) -> tuple[str, ...]:
+    """The parts with any non-zero value in full rows (N, N_FEATURES): those measured."""
+    rows = np.asarray(rows).reshape(-1, N_FEATURES)
+    return tuple(p.name for p in LAYOUT if np.any(rows[:, SLICES[p.name]] != 0))
+
+
+def detection_flags(n: int, **flags) -> np.ndarray:
+    """A ``detected`` array (n, len(PARTS)) from the flags given by name; the rest False."""
+    unknown = sorted(set(flags) - set(PARTS))
+    if unknown:
+        raise SchemaError(f"unknown detection flag(s) {unknown}; known: {', '.join(PARTS)}")
+    out = np.zeros((n, len(PARTS)), dtype=bool)
+    for j, flag in enumerate(PARTS):
+        if flag in flags:
+            out[:, j] = flags[flag]
+    return out
+
 
 # Sanity of the layout itself, checked once at import.
-assert N_FEATURES == 1714, N_FEATURES
 assert len(set(FEATURE_COLUMNS)) == N_FEATURES
 assert len(BLENDSHAPES) == 52 and len(POSE_LANDMARKS) == 33 and len(HAND_LANDMARKS) == 21
 
 # Index helpers used by pure code (simulator, distance proxy, visibility rule).
-POSE_SLICE = slice(0, len(POSE_COLUMNS))
-FACE_SLICE = slice(POSE_SLICE.stop, POSE_SLICE.stop + len(FACE_COLUMNS))
-LEFT_HAND_SLICE = slice(FACE_SLICE.stop, FACE_SLICE.stop + len(LEFT_HAND_COLUMNS))
-RIGHT_HAND_SLICE = slice(LEFT_HAND_SLICE.stop, LEFT_HAND_SLICE.stop + len(RIGHT_HAND_COLUMNS))
-BLENDSHAPE_SLICE = slice(RIGHT_HAND_SLICE.stop, RIGHT_HAND_SLICE.stop + len(BLENDSHAPE_COLUMNS))
-assert BLENDSHAPE_SLICE.stop == N_FEATURES
+POSE_SLICE = SLICES["pose"]
+FACE_SLICE = SLICES["face"]
+LEFT_HAND_SLICE = SLICES["left_hand"]
+RIGHT_HAND_SLICE = SLICES["right_hand"]
+BLENDSHAPE_SLICE = SLICES["blendshapes"]
+AUDIO_SLICE = SLICES["audio"]
 
 
 def pose_index(name: str) -> int:

@@ -20,7 +20,7 @@ import numpy as np
 
 from sayhi.errors import ConfigError
 from sayhi.simulate._body import face_templates
-from sayhi.simulate._render import Camera, render
+from sayhi.simulate._render import RENDERED_PARTS, SIMULATED_SCHEMA_ID, Camera, render
 from sayhi.simulate._scenario import Behaviour, Scenario, draw_visitor, play
 from sayhi.simulate._sources import SOURCES, sources_json
 from sayhi.simulate._variants import (
@@ -35,8 +35,8 @@ from sayhi.simulate._variants import (
 if TYPE_CHECKING:  # sayhi.data loads pandas; `sayhi --help` reads SimulationOptions
     from sayhi.data import Interaction
 
-__all__ = ["Behaviour", "Camera", "SimulationOptions", "simulate", "simulate_one", "Scenario",
-           "SOURCES", "SUITES", "SUITE_VERSION", "Variant", "sources_json", "suite_fingerprint",
+__all__ = ["RENDERED_PARTS", "SIMULATED_SCHEMA_ID", "Behaviour", "Camera", "SimulationOptions",
+           "simulate", "simulate_one", "Scenario", "SOURCES", "SUITES", "SUITE_VERSION", "Variant", "sources_json", "suite_fingerprint",
            "variant", "variant_options"]  # fmt: skip
 
 

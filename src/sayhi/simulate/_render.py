@@ -25,7 +25,9 @@ from sayhi.schema import (
     POSE_SLICE,
     RIGHT_HAND_SLICE,
     apply_visibility_rule,
+    detection_flags,
     focal_lengths,
+    schema_id,
 )
 from sayhi.simulate._body import (
     HEAD_CENTER_Y,
@@ -41,7 +43,12 @@ from sayhi.simulate._body import (
 )
 from sayhi.simulate._scenario import Scenario
 
-__all__ = ["Camera", "render"]
+#: The feature parts the simulator renders (no audio: that part is absent).
+RENDERED_PARTS = ("pose", "face", "left_hand", "right_hand", "blendshapes")
+#: The schema id of simulated datasets.
+SIMULATED_SCHEMA_ID = schema_id(RENDERED_PARTS)
+
+__all__ = ["Camera", "RENDERED_PARTS", "SIMULATED_SCHEMA_ID", "render"]
 
 _B = {name: i for i, name in enumerate(BLENDSHAPES)}
 
@@ -136,8 +143,8 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
 
     Returns
     -------
-    features : ndarray (N, 1714), float32
-    detected : ndarray (N, 4), bool (pose, face, left hand, right hand)
+    features : ndarray (N, N_FEATURES), float32 (the audio part absent: 0.0)
+    detected : ndarray (N, len(PARTS)), bool (pose, face, left hand, right hand; audio False)
     """
     v = sc.visitor
     n = len(sc.x)
@@ -273,7 +280,8 @@ def render(rng: np.random.Generator, sc: Scenario, cam: Camera = Camera()):
         out[:, sl] = np.stack([hx, hy, hz + rng.normal(0, 0.005, hz.shape)], -1).reshape(n, -1)
         hand_ok.append(ok)
 
-    detected = np.stack([pose_ok, face_ok, *hand_ok], axis=1)
+    detected = detection_flags(n, pose=pose_ok, face=face_ok, left_hand=hand_ok[0],
+                               right_hand=hand_ok[1])  # the audio flag False: not rendered
     out[~detected[:, 0], POSE_SLICE] = 0.0
     out[~detected[:, 1], FACE_SLICE] = 0.0
     out[~detected[:, 1], BLENDSHAPE_SLICE] = 0.0
