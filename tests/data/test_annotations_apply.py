@@ -23,6 +23,7 @@ from sayhi.data.annotations import (
     write_eaf,
 )
 from sayhi.errors import DatasetError
+from sayhi.schema import N_FEATURES
 
 DATA = Path(__file__).parent / "annotations"
 MAPPING = DATA / "mapping.yaml"
@@ -83,7 +84,7 @@ def test_apply_labels_matched_interactions_and_the_dataset_opens_labelled_and_tr
         "int-003": "unknown",
     }
     X, y, groups = ds.arrays(None)
-    assert X.shape == (160, 1714) and set(y) == {"wait", "listen", "speak"}
+    assert X.shape == (160, N_FEATURES) and set(y) == {"wait", "listen", "speak"}
     model = RandomForestClassifier(n_estimators=5, random_state=0).fit(X, y)
     assert set(model.predict(X[:40])) <= {"wait", "listen", "speak"}
 

@@ -6,6 +6,7 @@ import pytest
 
 from sayhi.data import DatasetInfo, assign_splits, class_distribution, open_dataset, write_dataset
 from sayhi.errors import DatasetError
+from sayhi.schema import N_FEATURES
 
 
 def test_written_dataset_reads_back_exactly(tmp_path, interactions):
@@ -17,7 +18,7 @@ def test_written_dataset_reads_back_exactly(tmp_path, interactions):
     assert list(back.labels) == list(interactions[3].labels)
     assert back.meta["opener"] == "robot" and back.meta["n_frames"] == 40
     X, y, groups = ds.arrays("train")
-    assert X.shape == (6 * 40, 1714) and set(groups) == {f"int-{k:03d}" for k in range(2, 8)}
+    assert X.shape == (6 * 40, N_FEATURES) and set(groups) == {f"int-{k:03d}" for k in range(2, 8)}
 
 
 def test_failed_write_leaves_nothing(tmp_path, interactions):

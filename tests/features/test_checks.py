@@ -5,7 +5,7 @@ import pytest
 
 from sayhi.errors import ConfigError
 from sayhi.features import CheckOptions, run_checks
-from sayhi.schema import FACE_SLICE, N_FEATURES, POSE_SLICE, distance_m
+from sayhi.schema import FACE_SLICE, N_FEATURES, PARTS, POSE_SLICE, distance_m
 
 
 def _frames(n=30, *, shoulder_width=0.1, vis=0.9):
@@ -17,7 +17,7 @@ def _frames(n=30, *, shoulder_width=0.1, vis=0.9):
     pose[23, :2], pose[24, :2] = (0.47, 0.7), (0.53, 0.7)
     rows[:, POSE_SLICE] = pose.reshape(-1)
     rows[:, FACE_SLICE] = 0.5
-    det = np.zeros((n, 4), dtype=bool)
+    det = np.zeros((n, len(PARTS)), dtype=bool)
     det[:, :2] = True
     return rows, det
 

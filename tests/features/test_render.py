@@ -3,7 +3,7 @@
 import numpy as np
 
 from sayhi.features import draw_overlay
-from sayhi.schema import FACE_SLICE, N_FEATURES, POSE_SLICE
+from sayhi.schema import FACE_SLICE, N_FEATURES, PARTS, POSE_SLICE
 
 
 def _row():
@@ -19,7 +19,7 @@ def _row():
 
 def test_nothing_detected_draws_nothing():
     frame = np.full((240, 320, 3), 40, np.uint8)
-    out = draw_overlay(frame, _row(), np.zeros(4, bool))
+    out = draw_overlay(frame, _row(), np.zeros(len(PARTS), bool))
     np.testing.assert_array_equal(out, frame)
 
 

@@ -17,7 +17,7 @@ import pytest
 from sayhi.data import DatasetInfo, DatasetWriter, Interaction, open_dataset
 from sayhi.errors import DatasetError
 from sayhi.features._batch import extract_batch
-from sayhi.schema import N_FEATURES
+from sayhi.schema import N_FEATURES, PARTS
 
 
 def _files(folder: Path) -> list[tuple[str, bytes]]:
@@ -28,7 +28,7 @@ def _files(folder: Path) -> list[tuple[str, bytes]]:
 def _rows(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     feats = rng.random((n, N_FEATURES), dtype=np.float32)
-    return feats, np.array(["wait"] * n, dtype=object), rng.random((n, 4)) > 0.5
+    return feats, np.array(["wait"] * n, dtype=object), rng.random((n, len(PARTS))) > 0.5
 
 
 @pytest.fixture
@@ -87,11 +87,11 @@ _KILLED_WRITER = """
 import os, signal, sys
 import numpy as np
 from sayhi.data import DatasetInfo, DatasetWriter
-from sayhi.schema import N_FEATURES
+from sayhi.schema import N_FEATURES, PARTS
 writer = DatasetWriter(sys.argv[1], DatasetInfo())
 with writer.table("x", {}, require_labels=False) as table:
     for _ in range(3):
-        table.write(np.zeros((50, N_FEATURES), np.float32), [None] * 50, np.zeros((50, 4), bool))
+        table.write(np.zeros((50, N_FEATURES), np.float32), [None] * 50, np.zeros((50, len(PARTS)), bool))
     if sys.argv[2] == "kill":
         os.kill(os.getpid(), signal.SIGKILL)
 """

@@ -12,11 +12,12 @@ from sayhi.models import (
     search_action_classifier,
 )
 from sayhi.models._fast_svc import CompiledSVC
+from sayhi.schema import N_FEATURES
 
 
 def _data(n=240, seed=0):
     rng = np.random.default_rng(seed)
-    X = rng.random((n, 1714), dtype=np.float32)
+    X = rng.random((n, N_FEATURES), dtype=np.float32)
     y = np.array(["listen", "speak", "wait"], dtype=object)[(X[:, 200] * 2.99).astype(int)]
     groups = np.repeat(np.arange(n // 10), 10)
     return X, y, groups

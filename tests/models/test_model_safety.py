@@ -579,7 +579,7 @@ def test_every_action_classifier_sayhi_trains_loads_under_the_list(tmp_path, kin
 @pytest.mark.parametrize("name", list(_policy_estimators()))
 def test_policy_estimators_load_under_the_list(name):
     X, y = _xy(200)
-    X = X[:, :300]  # the policy estimators need not read every column; binning 1714 is slow
+    X = X[:, :300]  # the policy estimators need not read every column; binning every column is slow
     model = _policy_estimators()[name]
     if name == "hgb-binary":
         y = (y == "wait").astype(int)

@@ -14,6 +14,7 @@ from sayhi.cli import main
 from sayhi.runtime import StationOptions, constant_greeter
 from sayhi.runtime._launch import LaunchOptions, build_loop
 from sayhi.runtime.sources import ReplaySource
+from sayhi.schema import PARTS
 
 STATION = "bonn-1"
 
@@ -301,7 +302,7 @@ class _Dropout:
             self.hooks.remove(hook)
             hook[1]()
         if self.start_t <= frame.t < self.end_t:
-            frame = dataclasses.replace(frame, detected=np.zeros(4, dtype=bool))
+            frame = dataclasses.replace(frame, detected=np.zeros(len(PARTS), dtype=bool))
         return frame
 
     def close(self):

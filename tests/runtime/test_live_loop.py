@@ -17,7 +17,7 @@ from sayhi.runtime import Clock, StationOptions, constant_greeter
 from sayhi.runtime._console import ConsoleRobot
 from sayhi.runtime._launch import LaunchOptions, build_loop
 from sayhi.runtime.sources import Frame, ReplaySource
-from sayhi.schema import N_FEATURES
+from sayhi.schema import N_FEATURES, PARTS
 
 
 class _SlowRobot:
@@ -159,7 +159,7 @@ class _NextFrameSource:
             return None
         self.timer.now += 1.0
         self.k += 1
-        return Frame(self.k / 10, None, np.zeros(N_FEATURES, np.float32), np.zeros(4, bool))
+        return Frame(self.k / 10, None, np.zeros(N_FEATURES, np.float32), np.zeros(len(PARTS), bool))
 
     def close(self):
         pass

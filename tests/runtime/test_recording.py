@@ -67,7 +67,7 @@ def test_a_session_without_an_opening_is_left_out_and_a_broken_one_is_named(tmp_
     )
     with (broken / "features.f32").open("ab") as f:
         f.write(b"\0\0")
-    with pytest.raises(DatasetError, match="not a multiple of 1714 float32 rows"):
+    with pytest.raises(DatasetError, match=f"not a multiple of {N_FEATURES} float32 rows"):
         session_interaction(broken)
 
 

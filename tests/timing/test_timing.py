@@ -3,7 +3,7 @@ import pytest
 
 from sayhi.errors import ConfigError, SchemaError
 from sayhi.models import ConstantVelocityForecaster, ZeroVelocityForecaster
-from sayhi.schema import LABELS
+from sayhi.schema import LABELS, N_FEATURES
 from sayhi.timing import Smoother, Smoothing, TimingClassifier, smooth
 
 
@@ -22,7 +22,7 @@ class MeanScorer:
 
 def _series(n=30, seed=0):
     rng = np.random.default_rng(seed)
-    return np.cumsum(rng.normal(0, 0.1, (n, 1714)), axis=0).astype(np.float32)
+    return np.cumsum(rng.normal(0, 0.1, (n, N_FEATURES)), axis=0).astype(np.float32)
 
 
 def test_first_ten_frames_are_classified_directly_then_the_forecast():
@@ -62,7 +62,7 @@ def test_smoother_waits_for_dwell_and_margin():
 
 def test_bad_frames_and_options_are_refused():
     tc = TimingClassifier(ZeroVelocityForecaster().fit([_series()]), MeanScorer())
-    with pytest.raises(SchemaError, match="must have 1714 features, got 12"):
+    with pytest.raises(SchemaError, match=f"must have {N_FEATURES} features, got 12"):
         tc.step(np.zeros(12))
     with pytest.raises(ConfigError, match="min_dwell must be at least 1"):
         Smoothing(min_dwell=0)

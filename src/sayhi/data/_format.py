@@ -29,6 +29,7 @@ from sayhi.schema import (
     KNOWN_SCHEMAS,
     LABELS,
     LAYOUT,
+    META_COLUMNS,
     SCHEMA_ID,
     Part,
     parts_of,
@@ -248,4 +249,3 @@ def check_table(table: pd.DataFrame, where: str, *, require_labels: bool = True,
             if n_nan:
                 out.append(f"{where}: {n_nan} NaN feature value(s); missing parts must be 0.0")
     return out
-

@@ -23,10 +23,10 @@ from sayhi._atomic import atomic_write_bytes, publish_mode, staged_folder
 from sayhi.data._format import (
     MANIFEST_COLUMNS,
     DatasetInfo,
-    missing_parts_note,
     check_columns,
     check_manifest,
     check_rows,
+    missing_parts_note,
     valid_interaction_id,
 )
 from sayhi.data._interaction import Interaction, arrow_rows
@@ -34,9 +34,10 @@ from sayhi.errors import DatasetError
 from sayhi.schema import (
     DETECTION_COLUMNS,
     FEATURE_COLUMNS,
+    KNOWN_SCHEMAS,
+    LAYOUT,
     PARTS,
     SLICES,
-    LAYOUT,
     FeatureSelection,
     part_columns,
 )
@@ -198,7 +199,10 @@ def _note(line: str) -> None:
 
 
 def open_dataset(
-    root: str | os.PathLike, *, check_tables: bool = True, require_labels: bool = True,
+    root: str | os.PathLike,
+    *,
+    check_tables: bool = True,
+    require_labels: bool = True,
     notice=_note,
 ) -> Dataset:
     """Open and validate a dataset folder.
@@ -222,8 +226,9 @@ def open_dataset(
     problems: list[str] = []
     info = _read_info(root, problems)
     manifest = _read_manifest(root, problems)
-    parts = None if info is None or info.problems() else info.parts
-    if manifest is not None and check_tables and parts is not None:
+    known = info is not None and info.schema_id in KNOWN_SCHEMAS
+    parts = info.parts if known else None  # unknown: the columns are not checked
+    if manifest is not None and check_tables:
         for row in manifest.itertuples(index=False):
             problems.extend(_check_file(root, row, require_labels, parts))
     if problems:
@@ -250,7 +255,7 @@ def _check_file(root: Path, row, require_labels: bool, parts) -> list[str]:
     except (pa.ArrowException, OSError) as exc:
         return [f"'{path}' is corrupt ({exc})"]
     where = f"'{path}'"
-    problems = check_columns(names, where, parts)
+    problems = check_columns(names, where, parts) if parts is not None else []
     problems += check_rows(
         head.get("frame"), head.get("label"), where, require_labels=require_labels
     )

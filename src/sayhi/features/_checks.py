@@ -156,8 +156,8 @@ def run_checks(
 
     Parameters
     ----------
-    features : ndarray (N, 1714)
-    detected : ndarray (N, 4), bool
+    features : ndarray (N, N_FEATURES)
+    detected : ndarray (N, len(PARTS)), bool
     n_people : ndarray (N,), int
         People seen in each frame by any detector (``VideoExtraction.n_seen``).
     options : CheckOptions

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sayhi.errors import ConfigError, VideoError
-from sayhi.schema import FPS, N_FEATURES
+from sayhi.schema import FPS, N_FEATURES, PARTS
 
 __all__ = [
     "PRESENCE_DETECTORS", "CameraSource", "Features", "Frame", "ReplaySource", "VideoSource",
@@ -274,7 +274,7 @@ class ReplaySource(_FileSource):
     def _frames(self):
         k = 0
         empty = np.zeros(N_FEATURES, dtype=np.float32)
-        nobody = np.zeros(4, dtype=bool)
+        nobody = np.zeros(len(PARTS), dtype=bool)
         for interaction_id, start, _ in self.spans:
             while k < round(start * FPS):
                 yield Frame(k / FPS, None, empty, nobody)

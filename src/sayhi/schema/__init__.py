@@ -1,5 +1,6 @@
 """The feature schema: the single source of truth for the column layout."""
 
+from sayhi.schema._audio import AUDIO_WINDOWS_S, audio_features
 from sayhi.schema._distance import (
     DISTANCE_COLUMNS,
     DistanceOptions,
@@ -7,21 +8,10 @@ from sayhi.schema._distance import (
     distance_m,
     focal_lengths,
 )
-from sayhi.schema._audio import AUDIO_WINDOWS_S, audio_features
 from sayhi.schema._groups import DERIVED_GROUPS, GROUPS, FeatureSelection, parse_groups
 from sayhi.schema._layout import (
     AUDIO_COLUMNS,
     AUDIO_SLICE,
-    KNOWN_SCHEMAS,
-    LAYOUT,
-    PART,
-    SLICES,
-    Part,
-    detection_flags,
-    part_columns,
-    parts_of,
-    parts_with_values,
-    schema_id,
     BLENDSHAPE_COLUMNS,
     BLENDSHAPE_SLICE,
     BLENDSHAPES,
@@ -32,12 +22,15 @@ from sayhi.schema._layout import (
     FPS,
     HAND_COLUMNS,
     HAND_LANDMARKS,
+    KNOWN_SCHEMAS,
     LABELS,
+    LAYOUT,
     LEFT_HAND_COLUMNS,
     LEFT_HAND_SLICE,
     META_COLUMNS,
     N_FACE_POINTS,
     N_FEATURES,
+    PART,
     PARTS,
     POSE_COLUMNS,
     POSE_LANDMARKS,
@@ -45,9 +38,16 @@ from sayhi.schema._layout import (
     RIGHT_HAND_COLUMNS,
     RIGHT_HAND_SLICE,
     SCHEMA_ID,
+    SLICES,
     VISIBILITY_THRESHOLD,
+    Part,
     blendshape_index,
+    detection_flags,
+    part_columns,
+    parts_of,
+    parts_with_values,
     pose_index,
+    schema_id,
 )
 from sayhi.schema._rules import apply_visibility_rule
 

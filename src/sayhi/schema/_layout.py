@@ -109,6 +109,7 @@ BLENDSHAPES: tuple[str, ...] = (
     "noseSneerRight",
 )  # fmt: skip
 
+
 @dataclass(frozen=True)
 class Part:
     """One block of stored feature columns, in the order of a feature row.
