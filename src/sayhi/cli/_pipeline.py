@@ -273,7 +273,7 @@ def evaluate(
         standard_rules,
     )
     from sayhi.evaluate import station_runs as run_station
-    from sayhi.timing import load_policy
+    from sayhi.timing import check_policy_parts, load_policy
 
     if protocol not in ("station", "paper"):
         raise ConfigError(f"--protocol must be station or paper, got {protocol!r}")
@@ -286,6 +286,7 @@ def evaluate(
     pol = load_policy(model, Smoothing(default.min_dwell if min_dwell is None else min_dwell,
                                        default.hysteresis if hysteresis is None else hysteresis))  # fmt: skip
     ds = open_dataset(dataset)
+    check_policy_parts(pol, ds.parts, str(model), f"dataset '{dataset}'")
     inters = list(ds.interactions(None if split == "all" else split))
     if not inters:
         raise DatasetError(f"dataset '{dataset}' has no interactions in split {split!r}")

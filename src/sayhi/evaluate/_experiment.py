@@ -234,7 +234,8 @@ def _run_experiment(ds: Dataset, preset: Preset, progress, seed: int) -> Experim
                 {"forecaster": times["train_blockrnn"], "action": times["train_svc_all"]},
             )
             record["preset"] = preset.name
-            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record)
+            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record,
+                                     parts=tuple(record["parts"]))  # fmt: skip
     fig["table_ii"] = table_ii
 
     # ---- timing classifier (Tables IV, V) and its variants ------------------------

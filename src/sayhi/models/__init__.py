@@ -33,6 +33,7 @@ _HOMES = {
     "load_skops": "_skops",
     "file_hashes": "_store",
     "listed_file": "_store",
+    "model_parts": "_store",
     "read_manifest": "_store",
     "staged_folder": "_store",
     "verify_files": "_store",

@@ -28,13 +28,19 @@ from sayhi.models._forecast_models import (
     ZeroVelocityForecaster,
 )
 from sayhi.models._options import TrainOptions
-from sayhi.models._store import listed_file, read_manifest, staged_folder, write_manifest
+from sayhi.models._store import (
+    listed_file,
+    model_parts,
+    read_manifest,
+    staged_folder,
+    write_manifest,
+)
 from sayhi.models.action import (
     load_action_classifier,
     save_action_classifier,
     search_action_classifier,
 )
-from sayhi.schema import LABELS
+from sayhi.schema import LABELS, PART, parts_with_values
 
 __all__ = ["ModelBundle", "TrainOptions", "TrainingData", "train_bundle", "train_forecaster",
            "train_action", "training_record", "save_bundle", "load_bundle", "make_forecaster"]  # fmt: skip
@@ -52,6 +58,7 @@ class ModelBundle:
     groups: str
     training: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
+    parts: tuple[str, ...] = tuple(PART)  # the feature parts it was trained with
 
 
 def make_forecaster(opts: TrainOptions):
@@ -73,7 +80,7 @@ class TrainingData:
     """A dataset's train split as the training stages need it (from ``Dataset.arrays``)."""
 
     dataset: object
-    series: list  # one (N_i, 1714) array per interaction, for the forecaster
+    series: list  # one (N_i, N_FEATURES) array per interaction, for the forecaster
     X: np.ndarray
     y: np.ndarray
     groups: np.ndarray  # interaction id of each frame
@@ -120,6 +127,7 @@ def training_record(data: TrainingData, opts: TrainOptions, result, seconds: dic
         "dataset_name": ds.info.name,
         "simulated": bool(ds.info.simulated),
         "n_interactions": len(data.series),
+        "parts": list(parts_with_values(data.X)),
         "n_frames": int(len(data.X)),
         "n_frames_action": int(len(data.X[:: opts.frame_step])),
         "class_counts": {
@@ -154,7 +162,8 @@ def train_bundle(
              f"{len(data.X[:: opts.frame_step])} frames ({opts.groups})")  # fmt: skip
     result, t_ac = train_action(data, opts)
     training = training_record(data, opts, result, {"forecaster": t_fc, "action": t_ac})
-    return ModelBundle(forecaster, result.model, opts.action, opts.groups, training)
+    return ModelBundle(forecaster, result.model, opts.action, opts.groups, training,
+                       parts=tuple(training["parts"]))  # fmt: skip
 
 
 def save_bundle(bundle: ModelBundle, folder: str | os.PathLike) -> Path:
@@ -164,7 +173,8 @@ def save_bundle(bundle: ModelBundle, folder: str | os.PathLike) -> Path:
         save_forecaster(bundle.forecaster, tmp / "forecaster")
         save_action_classifier(bundle.action, tmp / "action.skops")
         write_manifest(
-            tmp, KIND, action_kind=bundle.action_kind, groups=bundle.groups,
+            tmp, KIND, parts=bundle.parts, action_kind=bundle.action_kind,
+            groups=bundle.groups,
             training=bundle.training, metrics=bundle.metrics,
         )  # fmt: skip
     return folder
@@ -178,4 +188,5 @@ def load_bundle(folder: str | os.PathLike) -> ModelBundle:
     forecaster = load_forecaster(folder / "forecaster")
     action = load_action_classifier(listed_file(folder, manifest, "action.skops"))
     return ModelBundle(forecaster, action, manifest["action_kind"], manifest["groups"],
-                       manifest.get("training", {}), manifest.get("metrics", {}))  # fmt: skip
+                       manifest.get("training", {}), manifest.get("metrics", {}),
+                       model_parts(manifest))  # fmt: skip

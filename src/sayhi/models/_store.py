@@ -2,7 +2,8 @@
 
 A trained model is a folder::
 
-    manifest.json     kind, format version, schema id, labels, feature groups,
+    manifest.json     kind, format version, schema id, the feature parts it
+                      was trained with, labels, feature groups,
                       parameters, training-data summary, metrics, versions,
                       and "files": the sha256 and size of every other file
     <weights files>   safetensors (torch), skops (scikit-learn): neither runs
@@ -38,10 +39,11 @@ from pathlib import Path, PurePosixPath
 from sayhi._atomic import staged_folder
 from sayhi._versions import library_versions
 from sayhi.errors import ModelError
-from sayhi.schema import LABELS, SCHEMA_ID
+from sayhi.schema import KNOWN_SCHEMAS, LABELS, LAYOUT, SCHEMA_ID, schema_id
 
 __all__ = [
-    "MODEL_FORMAT_VERSION", "file_hashes", "listed_file", "read_manifest", "staged_folder",
+    "MODEL_FORMAT_VERSION", "file_hashes", "listed_file", "model_parts", "read_manifest",
+    "staged_folder",
     "verify_files", "versions", "write_manifest",
 ]  # fmt: skip
 
@@ -57,16 +59,24 @@ def versions() -> dict[str, str]:
     )
 
 
-def write_manifest(folder: str | os.PathLike, kind: str, **fields) -> dict:
+def write_manifest(folder: str | os.PathLike, kind: str, *, parts=None, **fields) -> dict:
     """Write ``manifest.json`` for a model of ``kind`` with extra ``fields``.
+
+    ``parts``: the feature parts the model was trained with (names; None: all
+    of the schema's). Applied to rows, the model sees the other parts absent,
+    as in training; data lacking one of its parts is refused
+    (:func:`sayhi.timing.check_policy_parts`).
 
     Call it last: it records the sha256 of every file already in ``folder``
     (``files``), and loading refuses any file not recorded.
     """
+    names = [p.name for p in LAYOUT] if parts is None else list(parts)
+    schema_id(names)  # SchemaError for an unknown part
     manifest = {
         "kind": kind,
         "format_version": MODEL_FORMAT_VERSION,
         "schema_id": SCHEMA_ID,
+        "parts": [p.name for p in LAYOUT if p.name in names],
         "labels": list(LABELS),
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "versions": versions(),
@@ -98,10 +108,11 @@ def read_manifest(folder: str | os.PathLike, kind: str | None) -> dict:
     if kind is not None and manifest.get("kind") != kind:
         raise ModelError(f"'{folder}' holds a {manifest.get('kind')!r} model, expected {kind!r}")
     if manifest.get("schema_id") != SCHEMA_ID:
-        raise ModelError(
-            f"'{folder}' was trained on feature schema {manifest.get('schema_id')!r}, this sayhi "
-            f"uses {SCHEMA_ID!r}; retrain it on a dataset of this schema"
-        )
+        raise ModelError(_schema_problem(folder, manifest.get("schema_id")))
+    try:
+        model_parts(manifest)
+    except ValueError as exc:
+        raise ModelError(f"'{folder}': {exc}") from exc
     if tuple(manifest.get("labels", ())) != LABELS:
         raise ModelError(f"'{folder}' predicts labels {manifest.get('labels')}, expected {LABELS}")
     if manifest.get("format_version") == 1:
@@ -116,6 +127,31 @@ def read_manifest(folder: str | os.PathLike, kind: str | None) -> dict:
         )
     verify_files(folder, manifest)
     return manifest
+
+
+def _schema_problem(folder: Path, schema) -> str:
+    if schema in KNOWN_SCHEMAS:  # a layout of before a part was added
+        older = {p.name for p in KNOWN_SCHEMAS[schema]}
+        new = ", ".join(p.name for p in LAYOUT if p.name not in older)
+        return (f"'{folder}' was trained on feature schema {schema!r}, from before the feature "
+                f"part(s) {new}; its rows are narrower than this sayhi's ({SCHEMA_ID!r}): "
+                "retrain it (`sayhi train`; its datasets still load)")  # fmt: skip
+    return (f"'{folder}' was trained on feature schema {schema!r}, this sayhi "
+            f"uses {SCHEMA_ID!r}; retrain it on a dataset of this schema")
+
+
+def model_parts(manifest: dict) -> tuple[str, ...]:
+    """The feature parts a model was trained with (its manifest's ``parts``; all if absent).
+
+    Raises ValueError (SchemaError) for a part this sayhi does not know.
+    """
+    names = manifest.get("parts")
+    if names is None:
+        return tuple(p.name for p in LAYOUT)
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"the manifest's parts must be a list of names, got {names!r}")
+    schema_id(names)
+    return tuple(p.name for p in LAYOUT if p.name in names)
 
 
 def _load_manifest(folder: Path) -> dict:

@@ -20,8 +20,9 @@ import numpy as np
 
 from sayhi.errors import ConfigError, ModelError
 from sayhi.models._context import ContextOptions, ContextState, base_rows, context_features
+from sayhi.models._store import model_parts
 from sayhi.models._trees import TreeEnsemble
-from sayhi.schema import LABELS
+from sayhi.schema import LABELS, PART, parts_with_values
 
 __all__ = ["WindowOptions", "WindowClassifier", "fit_window_classifier",
            "save_window_arrays", "load_window_arrays"]  # fmt: skip
@@ -99,10 +100,11 @@ class WindowOptions:
 class WindowClassifier:
     """PCA + context features + tree ensemble; scores in ``LABELS`` order."""
 
-    mean: np.ndarray  # (1714,) float32
-    components: np.ndarray  # (K, 1714) float32
+    mean: np.ndarray  # (N_FEATURES,) float32
+    components: np.ndarray  # (K, N_FEATURES) float32
     trees: TreeEnsemble
     options: WindowOptions
+    parts: tuple[str, ...] = tuple(PART)  # the feature parts of its training rows
     _components64: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -121,7 +123,7 @@ class WindowClassifier:
         return context_features(x, self.mean, self._components64, self.options.context)
 
     def scores(self, x: np.ndarray) -> np.ndarray:
-        """Class probabilities (N, 3) of one whole interaction's rows (N, 1714)."""
+        """Class probabilities (N, 3) of one whole interaction's rows (N, N_FEATURES)."""
         return self.trees.predict_proba(self.features(x))
 
 
@@ -158,6 +160,7 @@ def _fit(interactions: Sequence, options: WindowOptions) -> WindowClassifier:
     x_all = np.concatenate([i.features for i in interactions])
     pick = rng.choice(len(x_all), min(len(x_all), options.pca_frames), replace=False)
     mean, comps = _pca(x_all[np.sort(pick)].astype(np.float64), options.n_components, options.seed)
+    parts = parts_with_values(x_all)
     del x_all
     step = slice(None, None, options.frame_step)
     feats = np.concatenate([context_features(i.features, mean, comps, options.context)[step]
@@ -166,7 +169,7 @@ def _fit(interactions: Sequence, options: WindowOptions) -> WindowClassifier:
     gb = _boosting(options).fit(feats, y)
     if tuple(gb.classes_) != LABELS:
         raise ModelError(f"classes {tuple(gb.classes_)} differ from {LABELS}")
-    return WindowClassifier(mean, comps, TreeEnsemble.from_sklearn(gb), options)
+    return WindowClassifier(mean, comps, TreeEnsemble.from_sklearn(gb), options, parts)
 
 
 def _boosting(options: WindowOptions):
@@ -202,7 +205,7 @@ def save_window_arrays(model: WindowClassifier, folder: str | os.PathLike) -> di
     arrays |= {f"trees.{k}": v for k, v in model.trees.arrays().items()}
     save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(Path(folder, ARRAYS)))
     return {"window": options_to_json(model.options), "tree_depth": model.trees.depth,
-            "n_trees": int(len(model.trees.feature))}  # fmt: skip
+            "n_trees": int(len(model.trees.feature)), "parts": list(model.parts)}  # fmt: skip
 
 
 def load_window_arrays(folder: str | os.PathLike, manifest: dict) -> WindowClassifier:
@@ -229,7 +232,7 @@ def load_window_arrays(folder: str | os.PathLike, manifest: dict) -> WindowClass
         mean, comps = arrays["pca_mean"], arrays["pca_components"]
     except KeyError as exc:
         raise ModelError(f"'{path}' or its manifest lacks {exc}") from exc
-    model = WindowClassifier(mean, comps, trees, options)
+    model = WindowClassifier(mean, comps, trees, options, model_parts(manifest))
     if comps.shape != (options.n_components, len(mean)):
         raise ModelError(f"'{path}': PCA components {comps.shape} do not match the manifest")
     if trees.feature.max() >= model.state().n_features:

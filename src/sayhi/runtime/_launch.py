@@ -163,12 +163,27 @@ def _with_others(o: LaunchOptions, decision, clock: Clock, notice):
     return MultiSource(decision, others)
 
 
-def _policy(o: LaunchOptions, notice):
-    """The model folder's policy; the smoothing goes into the paper's pipeline (only)."""
-    from sayhi.timing import load_policy
+def _live_parts(o: LaunchOptions, source) -> tuple[str, ...]:
+    """The feature parts the live rows have: a replay's dataset's, else the extractor's
+    (and ``audio`` with ``--audio``)."""
+    from sayhi.features import EXTRACTED_PARTS
+
+    if o.replay is not None:
+        return source.ds.parts
+    return (*EXTRACTED_PARTS, *(("audio",) if o.audio is not None else ()))
+
+
+def _policy(o: LaunchOptions, notice, parts):
+    """The model folder's policy; the smoothing goes into the paper's pipeline (only).
+
+    A model trained with a feature part the live rows lack (``parts``) is refused."""
+    from sayhi.timing import check_policy_parts, load_policy
 
     smoothing = LIVE_SMOOTHING if o.policy_smoothing is None else o.policy_smoothing
     policy = load_policy(o.model, smoothing)
+    what = f"--replay '{o.replay}'" if o.replay is not None else (
+        "a run without --audio" if "audio" not in parts else "this run")  # fmt: skip
+    check_policy_parts(policy, parts, str(o.model), what)
     if o.policy_smoothing is not None and getattr(policy, "smoothing", None) != smoothing:
         notice(f"--min-dwell/--hysteresis ignored: {type(policy).__name__}'s own commit rule "
                "decides (they apply to the paper's pipeline)")  # fmt: skip
@@ -210,7 +225,7 @@ def build_loop(o: LaunchOptions, greeter: Greeter, *, notice=print, robot=None,
         check_source(o.audio)
     ignore_sigprof()
     limit_threads(o.threads)  # the variables for OpenMP / BLAS loaded with the models
-    policy = _policy(o, notice)
+    policy = _policy(o, notice, _live_parts(o, source))
     clock = Clock(media=not source.realtime)
     source = _with_others(o, source, clock, notice)
     if robot is None:

@@ -41,6 +41,7 @@ from sayhi.schema._layout import (
     SLICES,
     VISIBILITY_THRESHOLD,
     Part,
+    absent_columns,
     blendshape_index,
     detection_flags,
     part_columns,
@@ -48,13 +49,14 @@ from sayhi.schema._layout import (
     parts_with_values,
     pose_index,
     schema_id,
+    with_absent,
 )
 from sayhi.schema._rules import apply_visibility_rule
 
 __all__ = [
     "AUDIO_COLUMNS", "AUDIO_SLICE", "AUDIO_WINDOWS_S", "KNOWN_SCHEMAS", "LAYOUT", "PART",
     "Part", "SLICES", "audio_features", "detection_flags", "part_columns", "parts_of",
-    "parts_with_values", "schema_id",
+    "parts_with_values", "schema_id", "absent_columns", "with_absent",
     "BLENDSHAPES", "BLENDSHAPE_COLUMNS", "BLENDSHAPE_SLICE", "DERIVED_GROUPS",
     "DETECTION_COLUMNS", "DISTANCE_COLUMNS", "DistanceOptions", "FACE_COLUMNS",
     "FACE_SLICE", "FEATURE_COLUMNS", "FPS", "FeatureSelection", "GROUPS",

@@ -52,8 +52,10 @@ __all__ = [
     "PART",
     "Part",
     "SLICES",
+    "absent_columns",
     "detection_flags",
     "part_columns",
+    "with_absent",
     "parts_of",
     "parts_with_values",
     "schema_id",
@@ -238,6 +240,20 @@ def parts_of(schema: str) -> tuple[Part, ...]:
 def part_columns(names) -> np.ndarray:
     """Indices (in a full row) of the columns of the parts named."""
     return np.array([i for n in names for i in range(SLICES[n].start, SLICES[n].stop)], dtype=int)
+
+
+def absent_columns(parts) -> np.ndarray:
+    """Indices of the columns of every part *not* named in ``parts``."""
+    return part_columns([p.name for p in LAYOUT if p.name not in set(parts)])
+
+
+def with_absent(rows: np.ndarray, absent: np.ndarray) -> np.ndarray:
+    """``rows`` with the columns ``absent`` set to 0.0 (a copy; ``rows`` itself if none)."""
+    if not len(absent):
+        return rows
+    out = np.array(rows, dtype=np.float32)
+    out[..., absent] = 0.0
+    return out
 
 
 def parts_with_values(rows: np.ndarray) -> tuple[str, ...]:

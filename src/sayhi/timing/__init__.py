@@ -8,7 +8,13 @@ from sayhi.timing._conduct import (
     conducted_states,
     session_start_frame,
 )
-from sayhi.timing._policy import Policy, load_policy, policy_kinds, register_policy_loader
+from sayhi.timing._policy import (
+    Policy,
+    check_policy_parts,
+    load_policy,
+    policy_kinds,
+    register_policy_loader,
+)
 from sayhi.timing._smoothing import Smoother, Smoothing, smooth
 from sayhi.timing._window_policy import (
     CommitRule,
@@ -22,5 +28,5 @@ __all__ = [
     "CommitRule", "Conduct", "ConductOptions", "Decision", "LIVE_SMOOTHING", "Policy",
     "WindowPolicy", "commit_actions", "conducted_states", "load_window_policy",
     "save_window_policy", "session_start_frame", "Smoother", "Smoothing", "TimingClassifier",
-    "TimingRun", "load_policy", "policy_kinds", "register_policy_loader", "smooth",
+    "TimingRun", "check_policy_parts", "load_policy", "policy_kinds", "register_policy_loader", "smooth",
 ]  # fmt: skip

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sayhi.errors import ConfigError, SchemaError
-from sayhi.schema import LABELS, N_FEATURES
+from sayhi.schema import LABELS, N_FEATURES, PART, absent_columns, with_absent
 from sayhi.timing._smoothing import Smoother, Smoothing, smooth
 
 __all__ = ["Decision", "TimingClassifier", "TimingRun"]
@@ -77,24 +77,29 @@ class TimingClassifier:
         Has ``input_chunk_length`` (L), ``output_chunk_length`` (T) and
         ``predict(windows (B, L, C)) -> (B, T, C)``.
     scorer : callable
-        Full feature rows (N, 1714) -> class scores (N, 3), e.g.
+        Full feature rows (N, N_FEATURES) -> class scores (N, 3), e.g.
         :class:`sayhi.models.action.ActionScorer`.
     smoothing : Smoothing
     aggregate : {"mean", "last"}
         How the T forecast frames' scores make one decision.
+    parts : names, optional
+        The feature parts the model was trained with (default: all); the
+        other parts' columns of a row are read as absent (0.0), as in training.
     """
 
     #: it does not decide when to greet a visitor it listens to (the station's listen timeout)
     decides_greeting = False
 
     def __init__(self, forecaster, scorer, smoothing: Smoothing = Smoothing(),
-                 aggregate: str = "mean"):  # fmt: skip
+                 aggregate: str = "mean", parts=tuple(PART)):  # fmt: skip
         if aggregate not in ("mean", "last"):
             raise ConfigError(f"aggregate must be 'mean' or 'last', got {aggregate!r}")
         self.forecaster = forecaster
         self.scorer = scorer
         self.smoothing = smoothing
         self.aggregate = aggregate
+        self.parts = tuple(parts)
+        self._absent = absent_columns(self.parts)
         self.window = int(forecaster.input_chunk_length)
         self.horizon = int(forecaster.output_chunk_length)
         self.reset()
@@ -110,10 +115,11 @@ class TimingClassifier:
         return scores.mean(axis=1) if self.aggregate == "mean" else scores[:, -1]
 
     def step(self, features: np.ndarray) -> Decision:
-        """Take one frame's feature row (1714,) and return the decision for it."""
+        """Take one frame's feature row (N_FEATURES,) and return the decision for it."""
         row = np.asarray(features, dtype=np.float32).reshape(-1)
         if row.shape[0] != N_FEATURES:
             raise SchemaError(f"a frame must have {N_FEATURES} features, got {row.shape[0]}")
+        row = with_absent(row, self._absent)
         forecasted = self._frame >= self.window
         if forecasted:
             window = np.stack(self._history)[None]  # -> (1, L, C)
@@ -133,6 +139,7 @@ class TimingClassifier:
         x = np.asarray(features, dtype=np.float32)
         if x.ndim != 2 or x.shape[1] != N_FEATURES:
             raise SchemaError(f"features must be (N, {N_FEATURES}), got {x.shape}")
+        x = with_absent(x, self._absent)
         n, L, T = len(x), self.window, self.horizon
         scores = np.empty((n, len(LABELS)))
         direct = min(n, L)

@@ -25,7 +25,8 @@ from sayhi.errors import ModelError
 from sayhi.timing._classifier import Decision, TimingClassifier
 from sayhi.timing._smoothing import Smoothing
 
-__all__ = ["Policy", "load_policy", "policy_kinds", "register_policy_loader"]
+__all__ = ["Policy", "check_policy_parts", "load_policy", "policy_kinds",
+           "register_policy_loader"]  # fmt: skip
 
 
 @runtime_checkable
@@ -54,6 +55,25 @@ class Policy(Protocol):
 
     def step(self, features: np.ndarray) -> Decision:
         """Take one frame's feature row (N_FEATURES,) and return the action for it."""
+
+
+def check_policy_parts(policy, available, model: str, data: str) -> None:
+    """Refuse to apply ``policy`` (from folder ``model``) to ``data`` lacking one of its parts.
+
+    ``policy.parts``: the feature parts it was trained with (a policy without
+    the attribute: none checked); ``available``: the part names the data has.
+
+    Raises
+    ------
+    ModelError
+        Naming the first part missing, the model and the data.
+    """
+    have = set(available)
+    missing = [p for p in getattr(policy, "parts", ()) if p not in have]
+    if missing:
+        raise ModelError(f"the model '{model}' was trained with the feature part "
+                         f"{missing[0]!r}, which {data} lacks; use a model trained without "
+                         f"it, or data that has it")  # fmt: skip
 
 
 PolicyLoader = Callable[[Path, Smoothing | None], Policy]
@@ -111,7 +131,7 @@ def _load_timing_model(folder: Path, smoothing: Smoothing | None) -> Policy:
 
     bundle = load_bundle(folder)
     return TimingClassifier(bundle.forecaster, ActionScorer(bundle.action),
-                            smoothing or Smoothing())  # fmt: skip
+                            smoothing or Smoothing(), parts=bundle.parts)  # fmt: skip
 
 
 register_policy_loader("sayhi.timing-model", _load_timing_model)

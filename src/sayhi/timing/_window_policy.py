@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sayhi.errors import ConfigError, SchemaError
-from sayhi.schema import FPS, LABELS, N_FEATURES
+from sayhi.schema import FPS, LABELS, N_FEATURES, PART, absent_columns, with_absent
 from sayhi.timing._classifier import Decision, TimingRun
 
 __all__ = ["CommitRule", "WindowPolicy", "commit_actions"]
@@ -143,6 +143,8 @@ class WindowPolicy:
     def __init__(self, classifier, rule: CommitRule = CommitRule()):
         self.classifier = classifier
         self.rule = rule
+        self.parts = tuple(getattr(classifier, "parts", PART))  # the others read as absent
+        self._absent = absent_columns(self.parts)
         self.reset()
 
     def reset(self) -> None:
@@ -172,10 +174,11 @@ class WindowPolicy:
         return _LISTEN if near else _WAIT
 
     def step(self, features: np.ndarray) -> Decision:
-        """Take one frame's feature row (1714,) and return the action for it."""
+        """Take one frame's feature row (N_FEATURES,) and return the action for it."""
         row = np.asarray(features, dtype=np.float32).reshape(-1)
         if row.shape[0] != N_FEATURES:
             raise SchemaError(f"a frame must have {N_FEATURES} features, got {row.shape[0]}")
+        row = with_absent(row, self._absent)
         feats = self._state.update(self.classifier.base(row))
         scores = self.classifier.trees.predict_proba(feats[None])[0]
         action = self._decide(scores)
@@ -185,7 +188,7 @@ class WindowPolicy:
 
     def run(self, features: np.ndarray) -> TimingRun:
         """Actions and scores of a whole recorded interaction (the same as calling ``step``)."""
-        scores = self.classifier.scores(features)
+        scores = self.classifier.scores(with_absent(np.asarray(features), self._absent))
         return TimingRun(commit_actions(scores, self.rule), scores, np.zeros(len(scores), bool))
 
 
