@@ -22,6 +22,7 @@ from runtime_helpers import CARPHONE
 
 from sayhi.runtime._vad import CHUNK_S, Onsets, VadOptions, VoiceActivity, speech_onsets
 from sayhi.runtime.audio import CHUNK, file_chunks
+from sayhi.schema import AUDIO_SLICE
 
 _UTTERANCES = [("Hello, where is the cafe?", "en"), ("Excuse me, can you help me?", "en+f3"),
                ("Hallo, wo ist die Toilette?", "de"), ("Good morning robot.", "en+m2"),
@@ -125,6 +126,13 @@ def test_the_robots_own_speech_is_masked_out(vad):
     assert [kind for kind, _ in heard][:1] == ["start"]
 
 
+def _session_rows(log):
+    from sayhi.schema import N_FEATURES
+
+    (folder,) = [p for p in log.iterdir() if (p / "features.f32").is_file()]
+    return np.fromfile(folder / "features.f32", dtype=np.float32).reshape(-1, N_FEATURES)
+
+
 def _session_lines(log):
     (folder,) = [p for p in log.iterdir() if (p / "session.jsonl").is_file()]
     return [json.loads(x) for x in (folder / "session.jsonl").read_text().splitlines()]
@@ -155,6 +163,8 @@ def test_the_visitors_voice_makes_the_robot_listen_at_once(tiny_model, tmp_path)
         assert commits[0]["action"] == "listen" and commits[0]["why"] == "user_speaking"
     greetings = [x["data"]["t"] + start for x in lines if x["type"] == "greeting"]
     assert all(not (speech_on[0] <= g <= onset + 1.5) for g in greetings)  # not over them
+    audio = _session_rows(log)[:, AUDIO_SLICE]  # the rows' audio part: the voice in it
+    assert audio[:, 1].max() > 0.5 and audio[:, 0].min() < 0.5
 
 
 @pytest.mark.slow  # a sayhi run of its own, over 20 s
@@ -169,6 +179,7 @@ def test_without_audio_the_same_clip_has_no_voice(tiny_model, tmp_path):  # the 
                           text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert not [x for x in _session_lines(log) if x["type"] == "user_speech"]
+    assert not _session_rows(log)[:, AUDIO_SLICE].any()  # the audio part absent
 
 
 def test_a_missing_audio_file_is_refused_in_one_line(tiny_model, tmp_path):
@@ -205,3 +216,59 @@ def test_the_stations_voice_activity_commits_to_listen_and_its_end_keeps_the_lis
     assert len(d.robot("listen")) == n_listen  # the robot's own listen goes on, not restarted
     d.tick(events=[RobotEvent("user_silent", "SILENCE")])  # the control: the robot's timeout
     assert len(d.robot("listen")) == n_listen + 1
+
+
+class _ScriptedVad:
+    """A VAD whose speech probability is a function of the chunk's place in the stream."""
+
+    def __init__(self, prob_at):
+        self.prob_at, self.k = prob_at, 0
+
+    def __call__(self, chunk):
+        p = self.prob_at(self.k * CHUNK_S)
+        self.k += 1
+        return p
+
+
+def test_the_rows_audio_part_is_the_voice_probability_and_its_last_1_and_3_s():
+    import threading
+
+    from sayhi.runtime._vad import Microphone
+    from sayhi.schema import N_FEATURES, audio_features
+
+    def prob_at(t):  # a voice from 1.0 to 1.6 s, quiet room otherwise
+        return 0.9 if 1.0 <= t < 1.6 else 0.05
+
+    voice = VoiceActivity(_ScriptedVad(prob_at), in_step=True)
+    mic = Microphone.__new__(Microphone)  # its loop side only: no reader
+    mic.voice = voice
+    x = np.zeros(5 * RATE, np.float32)
+
+    def reader():
+        for k in range(0, len(x) - CHUNK + 1, CHUNK):
+            voice.feed(k / RATE, x[k : k + CHUNK])
+        voice.end_of_audio()
+
+    th = threading.Thread(target=reader, daemon=True)
+    voice.start()
+    th.start()
+    row = np.ones(N_FEATURES, np.float32)
+    at, rows = {}, {}
+    for f in range(45):
+        t = f / 10
+        voice.events(t)  # as the loop: the chunks up to t are done
+        at[t] = voice.audio_part(t)
+        rows[t] = mic.with_voice(row, t)
+    voice.close()
+    # the oracle: every chunk that ended by t, from the script itself
+    starts = np.arange(0, len(x) - CHUNK + 1, CHUNK) / RATE
+    probs = np.array([prob_at(s) for s in starts])
+    for t, part in at.items():
+        assert part == pytest.approx(audio_features(starts + CHUNK_S, probs, t), abs=1e-6)
+        assert rows[t][AUDIO_SLICE].tolist() == pytest.approx(part.tolist())
+    assert at[1.3][0] == pytest.approx(0.9) and at[2.0][0] == pytest.approx(0.05)
+    assert at[2.5][1] == pytest.approx(0.9)  # within the last second
+    assert at[3.0][1] == pytest.approx(0.05) and at[3.0][3] == pytest.approx(0.9)  # 3 s only
+    assert at[0.0].tolist() == [0.0] * 5  # no chunk done yet
+    assert row.all() and rows[2.5][: AUDIO_SLICE.start].all()  # a copy; the rest as it was
+    assert mic.with_voice(None, 2.5) is None

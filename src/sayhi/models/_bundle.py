@@ -40,7 +40,7 @@ from sayhi.models.action import (
     save_action_classifier,
     search_action_classifier,
 )
-from sayhi.schema import LABELS, PART, parts_with_values
+from sayhi.schema import BASE_PARTS, LABELS, parts_with_values
 
 __all__ = ["ModelBundle", "TrainOptions", "TrainingData", "train_bundle", "train_forecaster",
            "train_action", "training_record", "save_bundle", "load_bundle", "make_forecaster"]  # fmt: skip
@@ -58,7 +58,9 @@ class ModelBundle:
     groups: str
     training: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
-    parts: tuple[str, ...] = tuple(PART)  # the feature parts it was trained with
+    #: the feature parts it was trained with (a bundle made by hand: say so if it read
+    #: an optional part; the default leaves them out, so they are read as absent)
+    parts: tuple[str, ...] = BASE_PARTS
 
 
 def make_forecaster(opts: TrainOptions):

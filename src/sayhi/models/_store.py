@@ -39,7 +39,7 @@ from pathlib import Path, PurePosixPath
 from sayhi._atomic import staged_folder
 from sayhi._versions import library_versions
 from sayhi.errors import ModelError
-from sayhi.schema import KNOWN_SCHEMAS, LABELS, LAYOUT, SCHEMA_ID, schema_id
+from sayhi.schema import BASE_PARTS, KNOWN_SCHEMAS, LABELS, LAYOUT, SCHEMA_ID, schema_id
 
 __all__ = [
     "MODEL_FORMAT_VERSION", "file_hashes", "listed_file", "model_parts", "read_manifest",
@@ -62,15 +62,15 @@ def versions() -> dict[str, str]:
 def write_manifest(folder: str | os.PathLike, kind: str, *, parts=None, **fields) -> dict:
     """Write ``manifest.json`` for a model of ``kind`` with extra ``fields``.
 
-    ``parts``: the feature parts the model was trained with (names; None: all
-    of the schema's). Applied to rows, the model sees the other parts absent,
+    ``parts``: the feature parts the model was trained with (names; None: the
+    parts every dataset has, ``BASE_PARTS``). Applied to rows, the model sees the other parts absent,
     as in training; data lacking one of its parts is refused
     (:func:`sayhi.timing.check_policy_parts`).
 
     Call it last: it records the sha256 of every file already in ``folder``
     (``files``), and loading refuses any file not recorded.
     """
-    names = [p.name for p in LAYOUT] if parts is None else list(parts)
+    names = list(BASE_PARTS if parts is None else parts)
     schema_id(names)  # SchemaError for an unknown part
     manifest = {
         "kind": kind,

@@ -22,7 +22,7 @@ from sayhi.errors import ConfigError, ModelError
 from sayhi.models._context import ContextOptions, ContextState, base_rows, context_features
 from sayhi.models._store import model_parts
 from sayhi.models._trees import TreeEnsemble
-from sayhi.schema import LABELS, PART, parts_with_values
+from sayhi.schema import BASE_PARTS, LABELS, parts_with_values
 
 __all__ = ["WindowOptions", "WindowClassifier", "fit_window_classifier",
            "save_window_arrays", "load_window_arrays"]  # fmt: skip
@@ -104,7 +104,7 @@ class WindowClassifier:
     components: np.ndarray  # (K, N_FEATURES) float32
     trees: TreeEnsemble
     options: WindowOptions
-    parts: tuple[str, ...] = tuple(PART)  # the feature parts of its training rows
+    parts: tuple[str, ...] = BASE_PARTS  # the feature parts of its training rows
     _components64: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):

@@ -231,6 +231,7 @@ class LiveLoop:
         events = self._on_robot(self._worker.events)
         if self.microphone is not None:  # the visitor's voice: as the robot's user_speaking
             events = [*events, *self.microphone.events(now)]
+            features = self.microphone.with_voice(features, now)  # and the row's audio part
         replies = tuple(self.backend.replies())
         for reply in replies:  # the back-end's recording switch, asked at the session's start
             if reply.op == "start_session" and reply.ok:

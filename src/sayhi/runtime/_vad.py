@@ -14,6 +14,11 @@ for the room's echo); a masked chunk counts as silence. A file run as fast
 as possible is kept in step with the loop: the thread takes a chunk only
 once the loop's frame has reached its end, and the loop's frame waits for
 the chunks up to its time (the same file gives the same run).
+
+The probabilities also fill the schema's ``audio`` part of each frame's
+feature row (:meth:`Microphone.with_voice`; the newest chunk's, and the max
+and mean over the last 1 s and 3 s: :func:`sayhi.schema.audio_features`), so
+a policy trained on rows with audio reads the voice; masked chunks count 0.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sayhi.runtime.audio import CHUNK, RATE
+from sayhi.schema import AUDIO_SLICE, AUDIO_WINDOWS_S, audio_features
 
 __all__ = ["Microphone", "Onsets", "SileroVad", "VadOptions", "VoiceActivity", "speech_onsets"]
 
@@ -150,7 +156,7 @@ class VoiceActivity:
     Attributes
     ----------
     history : deque of (t, probability)
-        The last 2 s of chunks.
+        The chunks of the longest window of the audio part (3 s), by start time.
     n_onsets, n_masked : int
     """
 
@@ -166,7 +172,7 @@ class VoiceActivity:
         self._masks: list[list[float]] = []  # [start, end] of the robot's speech (end inf: now)
         self._ended = False
         self._stop = False
-        self.history: deque = deque(maxlen=int(2 / CHUNK_S))
+        self.history: deque = deque(maxlen=int(max(AUDIO_WINDOWS_S) / CHUNK_S) + 2)
         self.n_onsets = self.n_masked = self.n_dropped = 0
         self._thread = threading.Thread(target=self._run, name="vad", daemon=True)
 
@@ -207,6 +213,12 @@ class VoiceActivity:
                     self._cond.wait(left)
             out, self._events = self._events, []
         return out
+
+    def audio_part(self, t: float) -> np.ndarray:
+        """The feature row's ``audio`` columns at loop time ``t`` (from the chunks done)."""
+        with self._cond:
+            chunks = np.array(self.history, dtype=np.float64).reshape(-1, 2)
+        return audio_features(chunks[:, 0] + CHUNK_S, chunks[:, 1], t)
 
     def mask(self, t: float, robot_speaking: bool) -> None:
         """The robot is speaking (or not) at loop time ``t``."""
@@ -295,6 +307,18 @@ class Microphone:
 
         kinds = {"start": "user_speaking", "end": "user_silent"}
         return [RobotEvent(kinds[kind], VOICE_ACTIVITY) for kind, _ in self.voice.events(t)]
+
+    def with_voice(self, row: np.ndarray | None, t: float) -> np.ndarray | None:
+        """``row`` (a copy) with its ``audio`` part filled for loop time ``t`` (None: None).
+
+        Call after :meth:`events` for the same ``t``: in step, the chunks up to
+        ``t`` are done then.
+        """
+        if row is None:
+            return None
+        out = np.array(row, dtype=np.float32)
+        out[AUDIO_SLICE] = self.voice.audio_part(t)
+        return out
 
     def mask(self, t: float, robot_speaking: bool) -> None:
         self.voice.mask(t, robot_speaking)

@@ -12,6 +12,7 @@ from sayhi.schema._groups import DERIVED_GROUPS, GROUPS, FeatureSelection, parse
 from sayhi.schema._layout import (
     AUDIO_COLUMNS,
     AUDIO_SLICE,
+    BASE_PARTS,
     BLENDSHAPE_COLUMNS,
     BLENDSHAPE_SLICE,
     BLENDSHAPES,
@@ -54,7 +55,7 @@ from sayhi.schema._layout import (
 from sayhi.schema._rules import apply_visibility_rule
 
 __all__ = [
-    "AUDIO_COLUMNS", "AUDIO_SLICE", "AUDIO_WINDOWS_S", "KNOWN_SCHEMAS", "LAYOUT", "PART",
+    "AUDIO_COLUMNS", "AUDIO_SLICE", "BASE_PARTS", "AUDIO_WINDOWS_S", "KNOWN_SCHEMAS", "LAYOUT", "PART",
     "Part", "SLICES", "audio_features", "detection_flags", "part_columns", "parts_of",
     "parts_with_values", "schema_id", "absent_columns", "with_absent",
     "BLENDSHAPES", "BLENDSHAPE_COLUMNS", "BLENDSHAPE_SLICE", "DERIVED_GROUPS",

@@ -47,6 +47,7 @@ __all__ = [
     "FPS",
     "AUDIO_COLUMNS",
     "AUDIO_SLICE",
+    "BASE_PARTS",
     "KNOWN_SCHEMAS",
     "LAYOUT",
     "PART",
@@ -160,6 +161,8 @@ LAYOUT: tuple[Part, ...] = (
     Part("audio", AUDIO_COLUMNS, "audio", optional=True),
 )
 PART = {p.name: p for p in LAYOUT}
+#: The parts every dataset has (the others are optional: added since).
+BASE_PARTS: tuple[str, ...] = tuple(p.name for p in LAYOUT if not p.optional)
 
 POSE_COLUMNS = PART["pose"].columns
 FACE_COLUMNS = PART["face"].columns
