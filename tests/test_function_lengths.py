@@ -25,7 +25,6 @@ KNOWN = {
     "sayhi/data/annotations/io.py::apply_annotations": 86,
     "sayhi/evaluate/_experiment.py::_run_experiment": 152,  # run_experiment's body
     "sayhi/evaluate/report.py::experiment_tables": 89,
-    "sayhi/features/_extractor.py::FeatureExtractor._process": 90,  # the scan phases (21)
     "sayhi/models/_forecast_darts.py::fit_block_rnn": 111,
     "sayhi/server/_kb.py::parse_knowledge_base": 100,
     "sayhi/server/_view.py::view_router": 137,

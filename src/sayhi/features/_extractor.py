@@ -377,6 +377,19 @@ class _Slot:
                 task.close()
 
 
+class _Laps:
+    """Milliseconds per stage of one frame: ``lap(key)`` adds the time since the last lap."""
+
+    def __init__(self):
+        self.ms = dict.fromkeys(("pose", "scan", "body", "face", "hand", "people"), 0.0)
+        self._clock = time.perf_counter()
+
+    def __call__(self, key: str) -> None:
+        now = time.perf_counter()
+        self.ms[key] += (now - self._clock) * 1000.0
+        self._clock = now
+
+
 class FeatureExtractor:
     """People, their ids and one feature row each, from a stream of frames.
 
@@ -592,16 +605,29 @@ class FeatureExtractor:
 
     def _process(self, rgb: np.ndarray, t: float, ms: int, follow: int | None) -> FrameFeatures:
         o, video = self.options, self.mode == "video"
+        lap = _Laps()
+        people, poses, faces = self._find_people(rgb, ms, video, lap)
+        boxes = [p["box"] for p in people]
+        ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes])
+        chosen = self._row_person(people, ids, follow)
+        found_parts, given = self._landmark_people(rgb, ms, video, people, ids, chosen, lap)
+        out = self._person_rows(people, found_parts, given)
+        out.sort(key=lambda p: p.distance_m)
+        if chosen is None and out:
+            chosen = out[0].person_id
+        me = next((p for p in out if p.person_id == chosen), None)
+        row = me.features if me is not None else np.zeros(N_FEATURES, dtype=np.float32)
+        detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
+        confident = sum(score >= o.min_new_face_confidence for _, score in faces)
+        seen = max(len(out), len(poses), confident, len(self._walkers))
+        self._alone = self._alone + 1 if seen <= 1 else 0
+        return FrameFeatures(t, row, detected, len(out), lap.ms, tuple(out), chosen,
+                             given.n_ambiguous, seen, self._walkers)  # fmt: skip
+
+    def _find_people(self, rgb: np.ndarray, ms: int, video: bool, lap: _Laps):
+        """(the frame's people, largest first, the tracked bodies, the scanned faces)."""
+        o = self.options
         h, w = rgb.shape[:2]
-        timings = dict.fromkeys(("pose", "scan", "body", "face", "hand", "people"), 0.0)
-        clock = time.perf_counter()
-
-        def lap(key: str) -> None:
-            nonlocal clock
-            now = time.perf_counter()
-            timings[key] += (now - clock) * 1000.0
-            clock = now
-
         poses, extra = self._poses(rgb, ms, video)
         lap("pose")
         faces = []
@@ -623,10 +649,13 @@ class FeatureExtractor:
         _add_walkers(people, self._followed_walkers, same_iou=0.5)
         _add_walkers(people, fresh)
         people.sort(key=lambda p: -p["box"].area)
-        people = people[: o.max_people]
-        boxes = [p["box"] for p in people]
-        ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes])
-        chosen = self._row_person(people, ids, follow)
+        return people[: o.max_people], poses, faces
+
+    def _landmark_people(self, rgb, ms: int, video: bool, people: list, ids: list,
+                         chosen: int | None, lap: _Laps):  # fmt: skip
+        """Body, face and hands of the people to landmark: ``(found_parts, given hands)``."""
+        o = self.options
+        h, w = rgb.shape[:2]
         live = set(ids)
         found_parts, found_hands = [], []
         for k, (person, pid) in enumerate(zip(people, ids, strict=True)):
@@ -645,6 +674,11 @@ class FeatureExtractor:
             found_parts.append((k, pid, landmark, parts))
         given = self._assign_hands(found_hands, people, ids, w, h)
         lap("hand")
+        return found_parts, given
+
+    def _person_rows(self, people: list, found_parts: list, given) -> list[PersonFeatures]:
+        """Each person's row; remembers the faces and walkers to follow until the next scan."""
+        o = self.options
         out, faces_seen = [], []
         for k, pid, landmark, parts in found_parts:
             person = people[k]
@@ -665,17 +699,7 @@ class FeatureExtractor:
             people[k]["box"] for k, _, _, parts in found_parts
             if people[k].get("walker") and parts.pose is not None
         ]  # fmt: skip
-        out.sort(key=lambda p: p.distance_m)
-        if chosen is None and out:
-            chosen = out[0].person_id
-        me = next((p for p in out if p.person_id == chosen), None)
-        row = me.features if me is not None else np.zeros(N_FEATURES, dtype=np.float32)
-        detected = me.detected if me is not None else np.zeros(len(PARTS), dtype=bool)
-        confident = sum(score >= o.min_new_face_confidence for _, score in faces)
-        seen = max(len(out), len(poses), confident, len(self._walkers))
-        self._alone = self._alone + 1 if seen <= 1 else 0
-        return FrameFeatures(t, row, detected, len(out), timings, tuple(out), chosen,
-                             given.n_ambiguous, seen, self._walkers)  # fmt: skip
+        return out
 
     def _bodies_due(self) -> bool:
         """Whether the 2-body scan runs on this frame (VIDEO mode with ``num_poses`` > 1).
