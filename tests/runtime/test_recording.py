@@ -13,7 +13,15 @@ from sayhi.data import open_dataset
 from sayhi.errors import DatasetError
 from sayhi.runtime import Record
 from sayhi.runtime.recording import LabelRule, SessionLog, prune_sessions, session_interaction
-from sayhi.schema import N_FEATURES, POSE_SLICE
+from sayhi.schema import (
+    AUDIO_SLICE,
+    BASE_PARTS,
+    LAYOUT,
+    N_FEATURES,
+    POSE_SLICE,
+    SCHEMA_ID,
+    SLICES,
+)
 
 
 def _row(shoulder_px: float) -> np.ndarray:
@@ -69,6 +77,26 @@ def test_a_session_without_an_opening_is_left_out_and_a_broken_one_is_named(tmp_
         f.write(b"\0\0")
     with pytest.raises(DatasetError, match=f"not a multiple of {N_FEATURES} float32 rows"):
         session_interaction(broken)
+
+
+def test_a_session_recorded_before_the_audio_part_reads_with_it_absent(tmp_path):
+    widths = [0.05] * 8 + [0.2] * 12
+    events = [("greeting", {"opener": "robot", "t": 1.5, "text": "Hi"})]
+    new = session_interaction(_write_session(tmp_path / "new", "a", widths, events))
+    old = _write_session(tmp_path / "old", "a", widths, events)
+    meta = json.loads((old / "meta.json").read_text())
+    assert meta.pop("schema_id") == SCHEMA_ID  # what a session records now
+    (old / "meta.json").write_text(json.dumps(meta))  # as an older sayhi wrote it
+    rows = np.fromfile(old / "features.f32", np.float32).reshape(-1, N_FEATURES)
+    base = [p for p in LAYOUT if p.name in BASE_PARTS]
+    np.concatenate([rows[:, SLICES[p.name]] for p in base], axis=1).tofile(old / "features.f32")
+    assert (old / "features.f32").stat().st_size == 4 * len(rows) * sum(p.count for p in base)
+    back = session_interaction(old)
+    assert np.array_equal(back.features, new.features) and not back.features[:, AUDIO_SLICE].any()
+    assert list(back.labels) == list(new.labels)
+    (old / "meta.json").write_text(json.dumps({**meta, "schema_id": SCHEMA_ID}))  # the control
+    with pytest.raises(DatasetError, match=f"not a multiple of {N_FEATURES} float32 rows"):
+        session_interaction(old)
 
 
 def test_recorded_replays_become_a_dataset_that_sayhi_train_accepts(replayed, tmp_path, capsys):

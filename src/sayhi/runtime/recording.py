@@ -29,7 +29,17 @@ import numpy as np
 from sayhi._atomic import atomic_write_bytes
 from sayhi.errors import DatasetError
 from sayhi.runtime._machine import Record
-from sayhi.schema import FPS, N_FEATURES, DistanceOptions, distance_m
+from sayhi.schema import (
+    BASE_PARTS,
+    FPS,
+    N_FEATURES,
+    SCHEMA_ID,
+    SLICES,
+    DistanceOptions,
+    distance_m,
+    parts_of,
+    schema_id,
+)
 
 __all__ = ["LabelRule", "SessionLog", "blur_faces", "finish_orphans", "prune_sessions",
            "session_interaction", "sessions_to_dataset"]  # fmt: skip
@@ -88,7 +98,8 @@ class SessionLog:
         if s is None:
             folder = self.folder(session_id)
             folder.mkdir(parents=True, exist_ok=True)
-            meta = {**self.meta, "session_id": session_id, "started_at": _now()}
+            meta = {**self.meta, "session_id": session_id, "started_at": _now(),
+                    "schema_id": SCHEMA_ID}  # the layout of features.f32's rows
             atomic_write_bytes(folder / META_FILE, json.dumps(meta, indent=2).encode())
             s = {"log": (folder / LOG_FILE).open("a", encoding="utf-8"), "n": 0,
                  "features": (folder / FEATURES_FILE).open("ab"), "video": None}  # fmt: skip
@@ -251,6 +262,32 @@ def _first_utterance(lines: list[dict]) -> tuple[str, float] | None:
     return min(candidates, key=lambda c: c[1]) if candidates else None
 
 
+def _session_rows(folder: Path) -> np.ndarray:
+    """The session's feature rows (N, N_FEATURES); a session recorded before the schema's
+    parts (no ``schema_id`` in its meta.json: the base parts) with the newer parts absent."""
+    try:
+        recorded = json.loads((folder / META_FILE).read_text()).get("schema_id")
+    except (OSError, ValueError, AttributeError):
+        recorded = None
+    try:
+        parts = parts_of(recorded or schema_id(BASE_PARTS))
+    except ValueError as exc:
+        raise DatasetError(f"'{folder / META_FILE}': {exc}") from exc
+    width = sum(p.count for p in parts)
+    size = (folder / FEATURES_FILE).stat().st_size
+    if size % (4 * width):
+        raise DatasetError(f"'{folder / FEATURES_FILE}' holds {size} bytes, not a multiple of "
+                           f"{width} float32 rows (a truncated recording?)")  # fmt: skip
+    raw = np.fromfile(folder / FEATURES_FILE, dtype=np.float32).reshape(-1, width)
+    if width == N_FEATURES:
+        return raw
+    rows, at = np.zeros((len(raw), N_FEATURES), dtype=np.float32), 0
+    for p in parts:  # the parts it has, in layout order; the others stay absent
+        rows[:, SLICES[p.name]] = raw[:, at : at + p.count]
+        at += p.count
+    return rows
+
+
 def session_interaction(folder: str | os.PathLike, rule: LabelRule = LabelRule()):
     """One recorded session as a labelled :class:`~sayhi.data.Interaction`, or None.
 
@@ -270,12 +307,7 @@ def session_interaction(folder: str | os.PathLike, rule: LabelRule = LabelRule()
             f"'{folder}' is not a recorded session (no {LOG_FILE} / {FEATURES_FILE})"
         )
     lines = _read_log(folder)
-    size = (folder / FEATURES_FILE).stat().st_size
-    if size % (4 * N_FEATURES):
-        raise DatasetError(f"'{folder / FEATURES_FILE}' holds {size} bytes, not a multiple of "
-                           f"{N_FEATURES} float32 rows (a truncated recording?)")  # fmt: skip
-    raw = np.fromfile(folder / FEATURES_FILE, dtype=np.float32)
-    features = raw.reshape(-1, N_FEATURES)
+    features = _session_rows(folder)
     times = np.array([x["data"]["t"] for x in lines if x["type"] == "timing_decision"])
     n = min(len(times), len(features))
     first = _first_utterance(lines)
