@@ -222,8 +222,8 @@ class PersonFeatures:
     box : Box
         Where the person was found (pose landmarks and/or face detection),
         normalised image coordinates; face and hands are looked for around it.
-    features : ndarray (1714,), float32, in ``FEATURE_COLUMNS`` order
-    detected : ndarray (4,), bool, in ``PARTS`` order
+    features : ndarray (N_FEATURES,), float32, in ``FEATURE_COLUMNS`` order
+    detected : ndarray (len(PARTS),), bool, in ``PARTS`` order
     landmarked : bool
         Face and hands were looked for (False: a pose-only row, see
         ``ExtractorOptions.people``).
@@ -246,9 +246,9 @@ class FrameFeatures:
     Attributes
     ----------
     timestamp_s : float
-    features : ndarray (1714,), float32
+    features : ndarray (N_FEATURES,), float32
         The row of ``person_id`` (all zeros when nobody is there).
-    detected : ndarray (4,), bool, in ``PARTS`` order; never None
+    detected : ndarray (len(PARTS),), bool, in ``PARTS`` order; never None
     n_people : int
         People tracked in this frame (``len(people)``).
     timings_ms : dict

@@ -176,7 +176,7 @@ class VideoExtraction:
         return self.spool.chunks(self.person_ids[k], *self.span)
 
     def detected(self, k: int = 0) -> np.ndarray:
-        """Interaction ``k``'s detection flags (N, 4) (kept in memory: 4 bits a row)."""
+        """Interaction ``k``'s detection flags (N, len(PARTS)) (kept in memory: a bit each)."""
         return self.spool.detected_of(self.person_ids[k], *self.span)
 
     def write(self, writer: DatasetWriter, k: int = 0) -> None:

@@ -69,8 +69,8 @@ def draw_overlay(
     Parameters
     ----------
     rgb : ndarray (H, W, 3) uint8
-    row : ndarray (1714,), a schema row
-    detected : ndarray (4,) bool, in ``PARTS`` order
+    row : ndarray (N_FEATURES,), a schema row
+    detected : ndarray (len(PARTS),) bool, in ``PARTS`` order
     label, prediction : str, optional
 
     Returns

@@ -3,7 +3,7 @@
 Which person becomes the interaction is only known at the end of a video
 (:func:`sayhi.features.choose_person` needs every track), but keeping every
 row in memory costs ~7 KB per person and frame: half a gigabyte an hour. The
-spool writes each row (1714 float32) to a temporary file as it comes and
+spool writes each row (N_FEATURES float32) to a temporary file as it comes and
 keeps only a few bytes per row in memory (frame, person, detection flags,
 distance), so memory stays flat in video length; the chosen person's rows
 are read back in chunks and streamed to the dataset.

@@ -123,7 +123,7 @@ def _project(x: np.ndarray, mean: np.ndarray, components: np.ndarray) -> np.ndar
 
 def base_rows(x: np.ndarray, mean: np.ndarray, components: np.ndarray,
               distance: DistanceOptions = DistanceOptions()) -> np.ndarray:  # fmt: skip
-    """Base rows (N, K + 16 + 6) of feature rows (N, 1714); PCA ``components`` (K, 1714).
+    """Base rows (N, K + 16 + 6) of feature rows (N, N_FEATURES); PCA ``components`` (K, N_FEATURES).
 
     ``components`` may be given as float64 already (saves converting them per call).
     """
@@ -239,7 +239,7 @@ class ContextState:
 
 def context_features(x: np.ndarray, mean: np.ndarray, components: np.ndarray,
                      options: ContextOptions = ContextOptions()) -> np.ndarray:  # fmt: skip
-    """Feature vectors (N, F) of one interaction's rows (N, 1714), as the live loop sees them."""
+    """Feature vectors (N, F) of one interaction's rows (N, N_FEATURES), as the live loop sees them."""
     base = base_rows(x, mean, components)
     state = ContextState(len(components), options)
     return np.stack([state.update(b) for b in base])

@@ -61,7 +61,7 @@ PAPER_GRIDS = {
 class FeatureSelector(TransformerMixin, BaseEstimator):
     """Select a feature group (``"all"``, ``"face"``, ``"face+blendshapes"``, ...).
 
-    Input rows are full schema rows (N, 1714); output is the group's columns.
+    Input rows are full schema rows (N, N_FEATURES); output is the group's columns.
     """
 
     def __init__(self, groups: str = "all"):
@@ -136,7 +136,7 @@ class ActionScorer:
         self.kind = "svc" if isinstance(clf, SVC) else "rf"
 
     def __call__(self, rows: np.ndarray) -> np.ndarray:
-        """Scores (N, 3) in ``LABELS`` order for full feature rows (N, 1714)."""
+        """Scores (N, 3) in ``LABELS`` order for full feature rows (N, N_FEATURES)."""
         X = self._selection.transform(rows) if self._selection else self.select.transform(rows)
         if self.compiled is None and self.kind == "rf":
             return self.model[-1].predict_proba(X)

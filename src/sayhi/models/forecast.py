@@ -17,7 +17,7 @@ Example
 -------
 >>> f = BlockRNNForecaster(n_epochs=20).fit(train_series)      # doctest: +SKIP
 >>> f.predict(last_10_frames).shape                            # doctest: +SKIP
-(5, 1714)
+(5, N_FEATURES)
 """
 
 from sayhi.models._forecast_io import load_forecaster, save_forecaster

@@ -1,4 +1,10 @@
-"""The feature layout: every column of a frame, in order.
+"""The feature layout: every column of a frame, in order, as a list of parts.
+
+A row is the columns of the parts of :data:`LAYOUT` in order; the count,
+slices, detection flags, groups and the schema id are computed from the
+parts. A part added later is ``optional``: datasets written before it lack
+it and are read with it absent (0.0, flag False). The first five parts are
+MediaPipe's; ``audio`` (:mod:`sayhi.schema._audio`) is the station's voice.
 
 MediaPipe gives per frame 33 pose landmarks with (x, y, z, visibility), a face
 mesh of 478 points of which the first 468 are the paper's mesh (the last 10
@@ -6,7 +12,7 @@ are the irises), 21 landmarks per hand and 52 face blendshapes. That makes
 
     33 * 4 + 468 * 3 + 2 * 21 * 3 + 52 = 132 + 1404 + 126 + 52 = 1714
 
-feature columns. The paper reports 1,682 features (and 1,404 for "only
+MediaPipe feature columns. The paper reports 1,682 features (and 1,404 for "only
 facial", which is exactly the 468 * 3 mesh coordinates). The difference of 32
 is most simply explained as the 33 pose visibilities not being counted (the
 paper says visibility was used "primarily as an indication of presence" and
