@@ -107,3 +107,18 @@ def test_an_unknown_schema_id_is_refused_with_the_known_ones(tmp_path, interacti
     with pytest.raises(DatasetError, match="schema_id is 'mediapipe-1720-0123456789ab', not a "
                                            "feature schema this sayhi reads"):  # fmt: skip
         open_dataset(root)
+
+
+def test_adding_to_an_older_dataset_keeps_its_layout(tmp_path, interactions):
+    from sayhi.data import DatasetWriter
+
+    inters = _without_audio(interactions)
+    root = write_dataset(tmp_path / "old", inters[:4], DatasetInfo(schema_id=OLDER))
+    writer = DatasetWriter(root, DatasetInfo())  # e.g. `sayhi extract` resuming into it
+    assert writer.info.schema_id == OLDER
+    writer.add(inters[4])
+    with pytest.raises(DatasetError, match="values in feature part.s. audio"):
+        writer.add(interactions[5])  # the control: a row with audio values
+    ds = open_dataset(root, notice=None)
+    assert ds.info.schema_id == OLDER and len(ds) == 5
+    assert np.array_equal(ds.interaction("int-004").features, inters[4].features)

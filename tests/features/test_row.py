@@ -25,6 +25,12 @@ def _hand(x):
     return np.column_stack([np.full(21, x), np.linspace(0.2, 0.4, 21), np.zeros(21)])
 
 
+def _flags(det) -> set:
+    """The detection flags set (the extractor never sets ``audio``: it reads no sound)."""
+    assert det.shape == (len(PARTS),)
+    return {flag for flag, on in zip(PARTS, det.tolist(), strict=True) if on}
+
+
 def test_nothing_found_gives_zero_row_and_no_flags():
     row, det = build_row(PersonLandmarks())
     assert row.shape == (N_FEATURES,) and row.dtype == np.float32
@@ -37,7 +43,7 @@ def test_face_keeps_the_first_468_points_and_blendshapes():
     row, det = build_row(PersonLandmarks(face=face, blendshapes=bs))
     np.testing.assert_array_equal(row[FACE_SLICE], face[:468].reshape(-1))
     np.testing.assert_array_equal(row[BLENDSHAPE_SLICE], bs)
-    assert det.tolist() == [False, True, False, False]
+    assert _flags(det) == {"face"}
     assert not row[POSE_SLICE].any() and not row[LEFT_HAND_SLICE].any()
 
 
@@ -56,10 +62,10 @@ def test_hands_go_to_the_slot_of_the_wrist_they_were_found_at():
     row, det = build_row(PersonLandmarks(left_hand=left, right_hand=right))
     np.testing.assert_array_equal(row[LEFT_HAND_SLICE], left.reshape(-1).astype(np.float32))
     np.testing.assert_array_equal(row[RIGHT_HAND_SLICE], right.reshape(-1).astype(np.float32))
-    assert det.tolist() == [False, False, True, True]
+    assert _flags(det) == {"left_hand", "right_hand"}
 
 
 def test_one_hand_leaves_the_other_slot_zero():
     row, det = build_row(PersonLandmarks(right_hand=_hand(0.5)))
-    assert det.tolist() == [False, False, False, True]
+    assert _flags(det) == {"right_hand"}
     assert not row[LEFT_HAND_SLICE].any()

@@ -321,14 +321,12 @@ def _check_topic(recordings: list[Path], topic: str | None) -> None:
 
 
 def _print_summary(report) -> None:
-    from sayhi.schema import PARTS
-
     table = Table(title=f"extraction into {report.out}")
     heads = {"pose": "pose", "face": "face", "left_hand": "L hand", "right_hand": "R hand"}
     for col in ("interaction", "status", "frames", *heads.values(), "seconds", "note"):
         table.add_column(col, overflow="fold")
     for v in report.videos:
-        rates = [f"{v.detection_rates[p]:.0%}" if v.detection_rates else "" for p in PARTS]
+        rates = [f"{v.detection_rates[p]:.0%}" if v.detection_rates else "" for p in heads]
         note = v.message if v.status == "done" else "see below" if v.message else ""
         table.add_row(
             v.interaction_id, v.status, str(v.n_frames or ""), *rates,
@@ -339,7 +337,8 @@ def _print_summary(report) -> None:
         if v.status in ("failed", "rejected"):
             console.print(f"[red]{v.status}[/red] {v.interaction_id}: {v.message}", highlight=False)
     counts = ", ".join(f"{n} {s}" for s, n in report.counts.items() if n)
-    rates = ", ".join(f"{heads[p]} {r:.0%}" for p, r in report.detection_rates.items())
+    rates = ", ".join(f"{heads[p]} {r:.0%}" for p, r in report.detection_rates.items()
+                      if p in heads)  # the parts a video has (no audio)
     console.print(
         f"{counts}; {report.n_frames} frames at 10 fps extracted; detected: {rates}; "
         f"{report.elapsed_s:.1f} s"

@@ -7,6 +7,7 @@ so an interrupted or failed write leaves the previous state, never half a file.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import shutil
@@ -348,7 +349,10 @@ class DatasetWriter:
         info_path = self.root / INFO_FILE
         if info_path.exists():
             existing = DatasetInfo.from_json(json.loads(info_path.read_text()))
-            if existing.schema_id != info.schema_id:
+            if existing.schema_id != info.schema_id and existing.schema_id in KNOWN_SCHEMAS:
+                # the folder's layout goes on (a value in a part it lacks is refused)
+                self.info = dataclasses.replace(info, schema_id=existing.schema_id)
+            elif existing.schema_id != info.schema_id:
                 raise DatasetError(
                     f"'{self.root}' holds a dataset of schema {existing.schema_id!r}, "
                     f"not {info.schema_id!r}; write to a new folder"

@@ -19,6 +19,7 @@ from sayhi.schema import (
     FACE_SLICE,
     FEATURE_COLUMNS,
     FPS,
+    LAYOUT,
     LEFT_HAND_SLICE,
     POSE_SLICE,
     RIGHT_HAND_SLICE,
@@ -153,11 +154,13 @@ def render_video(
     VideoError
         If the video cannot be read or the output written.
     """
-    missing = [c for c in ("timestamp_s", *DETECTION_COLUMNS) if c not in table.columns]
+    base = dict.fromkeys(f"{p.flag}_detected" for p in LAYOUT if not p.optional)
+    missing = [c for c in ("timestamp_s", *base) if c not in table.columns]
     if missing or not all(c in table.columns for c in FEATURE_COLUMNS[:4]):
         raise DatasetError(f"the table to render lacks schema columns {missing or 'features'}")
+    # a table of an older schema lacks the optional parts: absent (0.0, flag False)
     rows = table.reindex(columns=list(FEATURE_COLUMNS), fill_value=0.0).to_numpy(np.float32)
-    detected = table[list(DETECTION_COLUMNS)].to_numpy(bool)
+    detected = table.reindex(columns=list(DETECTION_COLUMNS), fill_value=False).to_numpy(bool)
     times = table["timestamp_s"].to_numpy(float) + offset_s
     labels = (
         table["label"].astype(object).where(table["label"].notna(), None).to_numpy()
