@@ -263,7 +263,6 @@ def evaluate(
     does per frame in ``sayhi run``; ``--protocol paper`` scores the
     policy's decisions as the paper does.
     """
-    from sayhi.data import open_dataset
     from sayhi.errors import ConfigError, DatasetError
     from sayhi.evaluate import (
         compare,
@@ -273,7 +272,7 @@ def evaluate(
         standard_rules,
     )
     from sayhi.evaluate import station_runs as run_station
-    from sayhi.timing import check_policy_parts, load_policy
+    from sayhi.timing import load_policy
 
     if protocol not in ("station", "paper"):
         raise ConfigError(f"--protocol must be station or paper, got {protocol!r}")
@@ -285,8 +284,7 @@ def evaluate(
     default = LIVE_SMOOTHING if station else _S
     pol = load_policy(model, Smoothing(default.min_dwell if min_dwell is None else min_dwell,
                                        default.hysteresis if hysteresis is None else hysteresis))  # fmt: skip
-    ds = open_dataset(dataset)
-    check_policy_parts(pol, ds.parts, str(model), f"dataset '{dataset}'")
+    ds = _dataset_for(pol, model, dataset)
     inters = list(ds.interactions(None if split == "all" else split))
     if not inters:
         raise DatasetError(f"dataset '{dataset}' has no interactions in split {split!r}")
@@ -309,6 +307,16 @@ def evaluate(
                                             "comparison": cmp, "per_interaction": per},
                                            indent=1).encode())  # fmt: skip
         console.print(f"results written to [bold]{out}[/bold]")
+
+
+def _dataset_for(policy, model: Path, dataset: Path):
+    """The dataset, opened; refused when it lacks a feature part the model was trained with."""
+    from sayhi.data import open_dataset
+    from sayhi.timing import check_policy_parts
+
+    ds = open_dataset(dataset)
+    check_policy_parts(policy, ds.parts, str(model), f"dataset '{dataset}'")
+    return ds
 
 
 def _print_evaluation(ev: dict, cmp: dict, simulated: bool, protocol: str) -> None:
