@@ -16,7 +16,6 @@ LIMIT = 80
 #: Each may get shorter (lower its number), none longer; one that drops to
 #: the limit or below is removed from here.
 KNOWN = {
-    "sayhi/features/_extractor.py::FeatureExtractor._process": 90,  # the scan phases (21)
 }
 
 

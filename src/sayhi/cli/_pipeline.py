@@ -39,7 +39,7 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
                  overwrite: bool, variant: str | None = None,
                  user_opens_share: float | None = None) -> Path:  # fmt: skip
     from sayhi.data import DatasetInfo, write_dataset
-    from sayhi.simulate import SUITE_VERSION, simulate, variant_options
+    from sayhi.simulate import SIMULATED_SCHEMA_ID, SUITE_VERSION, simulate, variant_options
     from sayhi.simulate import variant as get_variant
 
     v = get_variant(variant or "default")
@@ -48,6 +48,7 @@ def _simulate_to(out: Path, n: int, seed: int, separation: float | None, n_test:
     info = DatasetInfo(
         name=f"simulated-{n}-seed{seed}" + (f"-{v.name}" if variant else ""),
         description="Simulated single-user museum interactions (sayhi.simulate); not real data.",
+        schema_id=SIMULATED_SCHEMA_ID,
         simulated=True,
         extra={
             "seed": seed,
@@ -253,7 +254,6 @@ def evaluate(
     does per frame in ``sayhi run``; ``--protocol paper`` scores the
     policy's decisions as the paper does.
     """
-    from sayhi.data import open_dataset
     from sayhi.errors import ConfigError, DatasetError
     from sayhi.evaluate import (
         compare,
@@ -267,7 +267,7 @@ def evaluate(
     if split not in ("test", "train", "all"):
         raise ConfigError(f"--split must be test, train or all, got {split!r}")
     pol, station = _policy_as(model, protocol, min_dwell, hysteresis, listen_timeout, lost_after)
-    ds = open_dataset(dataset)
+    ds = _dataset_for(pol, model, dataset)
     inters = list(ds.interactions(None if split == "all" else split))
     if not inters:
         raise DatasetError(f"dataset '{dataset}' has no interactions in split {split!r}")
@@ -309,6 +309,16 @@ def _write_results(out: Path, results: dict) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out, json.dumps(results, indent=1).encode())
     console.print(f"results written to [bold]{out}[/bold]")
+
+
+def _dataset_for(policy, model: Path, dataset: Path):
+    """The dataset, opened; refused when it lacks a feature part the model was trained with."""
+    from sayhi.data import open_dataset
+    from sayhi.timing import check_policy_parts
+
+    ds = open_dataset(dataset)
+    check_policy_parts(policy, ds.parts, str(model), f"dataset '{dataset}'")
+    return ds
 
 
 def _print_evaluation(ev: dict, cmp: dict, simulated: bool, protocol: str) -> None:

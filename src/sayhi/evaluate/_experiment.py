@@ -261,7 +261,8 @@ def _action_classifiers(res: ExperimentResult, data: TrainingData, opts: TrainOp
                 {"forecaster": times["train_blockrnn"], "action": times["train_svc_all"]},
             )
             record["preset"] = preset.name
-            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record)
+            res.bundle = ModelBundle(blockrnn, result.model, kind, groups, record,
+                                     parts=tuple(record["parts"]))  # fmt: skip
     fig["table_ii"] = table_ii
     return scorers[("svc", "all")]
 

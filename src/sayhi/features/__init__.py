@@ -52,6 +52,8 @@ _HOMES = {
     "choose_topic": "_rosbag",
     "image_to_rgb": "_rosbag",
     "is_bag": "_rosbag",
+    "EXTRACTED_PARTS": "_row",
+    "EXTRACTED_SCHEMA_ID": "_row",
     "PersonLandmarks": "_row",
     "build_row": "_row",
     "MODEL_SPECS": "model_files",

@@ -1,5 +1,6 @@
 """The feature schema: the single source of truth for the column layout."""
 
+from sayhi.schema._audio import AUDIO_WINDOWS_S, audio_features
 from sayhi.schema._distance import (
     DISTANCE_COLUMNS,
     DistanceOptions,
@@ -9,6 +10,9 @@ from sayhi.schema._distance import (
 )
 from sayhi.schema._groups import DERIVED_GROUPS, GROUPS, FeatureSelection, parse_groups
 from sayhi.schema._layout import (
+    AUDIO_COLUMNS,
+    AUDIO_SLICE,
+    BASE_PARTS,
     BLENDSHAPE_COLUMNS,
     BLENDSHAPE_SLICE,
     BLENDSHAPES,
@@ -19,12 +23,15 @@ from sayhi.schema._layout import (
     FPS,
     HAND_COLUMNS,
     HAND_LANDMARKS,
+    KNOWN_SCHEMAS,
     LABELS,
+    LAYOUT,
     LEFT_HAND_COLUMNS,
     LEFT_HAND_SLICE,
     META_COLUMNS,
     N_FACE_POINTS,
     N_FEATURES,
+    PART,
     PARTS,
     POSE_COLUMNS,
     POSE_LANDMARKS,
@@ -32,13 +39,25 @@ from sayhi.schema._layout import (
     RIGHT_HAND_COLUMNS,
     RIGHT_HAND_SLICE,
     SCHEMA_ID,
+    SLICES,
     VISIBILITY_THRESHOLD,
+    Part,
+    absent_columns,
     blendshape_index,
+    detection_flags,
+    part_columns,
+    parts_of,
+    parts_with_values,
     pose_index,
+    schema_id,
+    with_absent,
 )
 from sayhi.schema._rules import apply_visibility_rule
 
 __all__ = [
+    "AUDIO_COLUMNS", "AUDIO_SLICE", "BASE_PARTS", "AUDIO_WINDOWS_S", "KNOWN_SCHEMAS", "LAYOUT", "PART",
+    "Part", "SLICES", "audio_features", "detection_flags", "part_columns", "parts_of",
+    "parts_with_values", "schema_id", "absent_columns", "with_absent",
     "BLENDSHAPES", "BLENDSHAPE_COLUMNS", "BLENDSHAPE_SLICE", "DERIVED_GROUPS",
     "DETECTION_COLUMNS", "DISTANCE_COLUMNS", "DistanceOptions", "FACE_COLUMNS",
     "FACE_SLICE", "FEATURE_COLUMNS", "FPS", "FeatureSelection", "GROUPS",
