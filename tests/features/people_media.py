@@ -50,7 +50,11 @@ def person_cutout(rgb: np.ndarray) -> np.ndarray:
     )
     with vision.PoseLandmarker.create_from_options(opts) as landmarker:
         found = landmarker.detect(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb))
-    mask = np.asarray(found.segmentation_masks[0].numpy_view(), dtype=np.float32)
+        # numpy_view() is a view of MediaPipe's buffer, not a copy, and keeps no
+        # reference to it: copied here, while the result is alive. Reading it after
+        # `found` is freed read freed memory (a different mask, so different frames,
+        # from run to run; sometimes a segmentation fault).
+        mask = np.array(found.segmentation_masks[0].numpy_view(), dtype=np.float32, copy=True)
     return mask.reshape(rgb.shape[0], rgb.shape[1], 1)
 
 
