@@ -58,10 +58,10 @@ def person_cutout(rgb: np.ndarray) -> np.ndarray:
     return mask.reshape(rgb.shape[0], rgb.shape[1], 1)
 
 
-#: Where the crossing clip's people and hands are (pixels of its 640x480 frames, at
-#: offset ``dx`` 0; the astronaut's x moves with ``dx``). Read off the frames drawn
-#: once with the expected owners. From -30: at -40, as a first frame, the pose
-#: model does not find Messi at all, so no arm competes with hers for his hand.
+#: The astronaut's offsets ``dx`` in the crossing clip, one a frame (where its
+#: people and hands are: ``crossing_owners.json``). It once began at -30 because
+#: at -40 the pose model "did not find Messi": that was the freed cutout mask
+#: (issue 21); with the mask copied he is found there too.
 CROSSING_SHIFTS = tuple(range(-30, 41, 10))
 
 
@@ -88,6 +88,31 @@ def crossing_frames(astronaut: Path, shifts=CROSSING_SHIFTS) -> list[np.ndarray]
         back[80:320, 300 + dx : 540 + dx] = her
         frames.append((mask * front + (1 - mask) * back).astype(np.uint8))
     return frames
+
+
+def crossing_rows(astronaut: Path) -> dict[str, np.ndarray]:
+    """Everything the extractor gives on the crossing clip (VIDEO mode), as arrays.
+
+    The frames are built twice and must be the same bytes (the cutout mask
+    once was freed memory and differed from build to build).
+    """
+    from sayhi.features import FeatureExtractor
+
+    frames = crossing_frames(astronaut)
+    again = crossing_frames(astronaut)
+    if not all(np.array_equal(a, b) for a, b in zip(frames, again, strict=True)):
+        raise AssertionError("crossing_frames gave different frames on a second build")
+    with FeatureExtractor() as ex:
+        out = [ex.process(rgb, k / 10) for k, rgb in enumerate(frames)]
+    people = [(k, p) for k, ff in enumerate(out) for p in ff.people]
+    return {
+        "frame": np.array([k for k, _ in people]),
+        "person_id": np.array([p.person_id for _, p in people]),
+        "features": np.stack([p.features for _, p in people]),
+        "detected": np.stack([p.detected for _, p in people]),
+        "n_ambiguous_hands": np.array([ff.n_ambiguous_hands for ff in out]),
+        "n_seen": np.array([ff.n_seen for ff in out]),
+    }
 
 
 def hidden_frames(clip: Path, astronaut: Path, n: int = 34, hidden=range(8, 28)) -> list:

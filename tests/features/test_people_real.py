@@ -168,9 +168,9 @@ def _need_messi():
 def test_a_hand_two_arms_claim_goes_to_nobody_and_is_counted(astronaut):
     """Her pose folds an arm onto his sleeve: his hand is not hers (it was her right hand).
 
-    The pose model finds Messi here in some runs only (MediaPipe's results vary
-    a little from process to process); a still where it misses him has no
-    competition to test, so three stills 2 px apart are tried.
+    Three stills 2 px apart; both people are found in each (the same on every
+    run: the run-to-run variation once seen here was the test's own cutout
+    mask read from freed memory, see ``test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes``).
     """
     from people_media import crossing_frames
 
@@ -189,7 +189,7 @@ def test_a_hand_two_arms_claim_goes_to_nobody_and_is_counted(astronaut):
                     wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
                     assert np.linalg.norm(wrist - crossing) > 40, (p.person_id, wrist)
         left_out += f.n_ambiguous_hands
-    assert both >= 1 and left_out >= 1  # found, and counted as left out
+    assert both == 3 and left_out >= 1  # found, and counted as left out
 
 
 def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut):
@@ -226,9 +226,9 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
                     placed += 1
                 if len(wrists) == 2:  # one hand is never stored as both
                     assert np.linalg.norm(wrists["left"] - wrists["right"]) > 40, k
-    # both people in at least one frame: how many varies from run to run (MediaPipe's
-    # detections on this crossing are not the same each time: 1 of 11 runs found 1 frame)
-    assert found >= 1
+    # the ownership above is asserted on every frame; both bodies compete in 6 of the
+    # 8 frames, the same on every run (measured in 9 runs, 3 processes, issue 21)
+    assert found >= 6
     assert placed >= 1  # his far (right) hand at least
 
 
@@ -290,3 +290,72 @@ def test_a_person_hidden_for_two_seconds_keeps_their_id(clip, astronaut):
     assert after == before  # she comes back as herself, not as a newcomer
     right = {p.person_id for ff in frames for p in ff.people if p.box.center[0] >= 0.5}
     assert len(right) == 1 and not right & before
+
+
+def _owns_its_memory(a: np.ndarray) -> bool:
+    """Whether an array's memory is numpy's own (not a view of a foreign buffer)."""
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return bool(a.flags.owndata)
+
+
+def test_the_cutout_mask_is_a_copy_that_outlives_mediapipes_result():
+    """``numpy_view()`` keeps no reference to MediaPipe's buffer: a mask left a view was freed memory."""
+    import cv2
+    from people_media import OPENCV_SAMPLES, person_cutout
+
+    from sayhi.features.video import read_image
+
+    _need_messi()
+    assert not _owns_its_memory(np.frombuffer(bytearray(16), dtype=np.float32))  # control
+    photo = cv2.resize(read_image(OPENCV_SAMPLES / "messi5.jpg"), (640, 400))
+    mask = person_cutout(photo)
+    assert _owns_its_memory(mask)
+    assert 0.05 < float((mask > 0.5).mean()) < 0.6  # a person, not an empty or full mask
+    np.testing.assert_array_equal(person_cutout(photo), mask)
+
+
+_FRESH = """
+import sys
+from pathlib import Path
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from people_media import crossing_rows
+np.savez(sys.argv[3], **crossing_rows(Path(sys.argv[2])))
+"""
+
+
+def test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes(astronaut, tmp_path):
+    """Extraction is a function of its input: the same rows, bit for bit, on every run.
+
+    Exact equality, not a tolerance: the raw PoseLandmarker and the whole
+    extractor gave bit-identical results in 9 runs over 3 processes, under
+    a load of 10-17 with and without two CPU burners, and on 1 CPU as on 2
+    (issue 21, docs/features.md).
+    """
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import sayhi
+
+    _need_messi()
+    src = str(Path(sayhi.__file__).parents[1])  # this checkout's sayhi
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    outs = [tmp_path / f"run{k}.npz" for k in (1, 2)]
+    runs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _FRESH, str(Path(__file__).parent), str(astronaut), str(out)],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        for out in outs
+    ]
+    for run in runs:
+        _, err = run.communicate(timeout=600)
+        assert run.returncode == 0, err[-2000:]
+    first, second = (np.load(out) for out in outs)
+    assert set(first.files) == set(second.files)
+    assert len(first["frame"]) >= 8 and first["detected"].any()  # people were found
+    for name in first.files:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
