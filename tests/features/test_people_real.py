@@ -170,7 +170,8 @@ def test_a_hand_two_arms_claim_goes_to_nobody_and_is_counted(astronaut):
 
     Three stills 2 px apart; both people are found in each (the same on every
     run: the run-to-run variation once seen here was the test's own cutout
-    mask read from freed memory, see ``test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes``).
+    mask read from freed memory, see
+    ``test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes``, slow).
     """
     from people_media import crossing_frames
 
@@ -325,6 +326,7 @@ np.savez(sys.argv[3], **crossing_rows(Path(sys.argv[2])))
 """
 
 
+@pytest.mark.slow  # two fresh processes load MediaPipe and extract (minutes on a loaded machine)
 def test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes(astronaut, tmp_path):
     """Extraction is a function of its input: the same rows, bit for bit, on every run.
 
@@ -352,7 +354,7 @@ def test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes(astronaut,
         for out in outs
     ]
     for run in runs:
-        _, err = run.communicate(timeout=600)
+        _, err = run.communicate()  # a hang is pytest-timeout's
         assert run.returncode == 0, err[-2000:]
     first, second = (np.load(out) for out in outs)
     assert set(first.files) == set(second.files)
