@@ -95,8 +95,8 @@ def test_sixty_seconds_of_museum_noise_give_no_onset(vad):
     assert spans and abs(spans[0][0] - (30.0 + true_onset(speech))) <= 0.15
 
 
-def _feed_in_step(voice: VoiceActivity, x: np.ndarray, masked_until: float | None = None):
-    """The reader's and the loop's sides by hand: chunks fed, the loop's frames at 10 fps."""
+def _start_reader(voice: VoiceActivity, x: np.ndarray) -> None:
+    """Start ``voice`` and feed it ``x`` in 32-ms chunks from a thread, as the audio reader does."""
     import threading
 
     def reader():
@@ -104,9 +104,13 @@ def _feed_in_step(voice: VoiceActivity, x: np.ndarray, masked_until: float | Non
             voice.feed(k / RATE, x[k : k + CHUNK])
         voice.end_of_audio()
 
-    th = threading.Thread(target=reader, daemon=True)
     voice.start()
-    th.start()
+    threading.Thread(target=reader, daemon=True).start()
+
+
+def _feed_in_step(voice: VoiceActivity, x: np.ndarray, masked_until: float | None = None):
+    """The reader's and the loop's sides by hand: chunks fed, the loop's frames at 10 fps."""
+    _start_reader(voice, x)
     events = []
     for f in range(int(len(x) / RATE * 10)):
         t = f / 10
@@ -231,7 +235,6 @@ class _ScriptedVad:
 
 
 def test_the_rows_audio_part_is_the_voice_probability_and_its_last_1_and_3_s():
-    import threading
 
     from sayhi.runtime._vad import Microphone
     from sayhi.schema import N_FEATURES, audio_features
@@ -243,15 +246,7 @@ def test_the_rows_audio_part_is_the_voice_probability_and_its_last_1_and_3_s():
     mic = Microphone.__new__(Microphone)  # its loop side only: no reader
     mic.voice = voice
     x = np.zeros(5 * RATE, np.float32)
-
-    def reader():
-        for k in range(0, len(x) - CHUNK + 1, CHUNK):
-            voice.feed(k / RATE, x[k : k + CHUNK])
-        voice.end_of_audio()
-
-    th = threading.Thread(target=reader, daemon=True)
-    voice.start()
-    th.start()
+    _start_reader(voice, x)
     row = np.ones(N_FEATURES, np.float32)
     at, rows = {}, {}
     for f in range(45):
