@@ -202,18 +202,20 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
     _need_messi()
     spec = _crossing_spec()
     scale = np.array([640, 480])
-    placed, found = 0, 0
+    placed, found, left_out, ids = 0, 0, 0, {}
     with FeatureExtractor() as ex:
         for k, (rgb, dx) in enumerate(
             zip(crossing_frames(astronaut), CROSSING_SHIFTS, strict=True)
         ):
             ff = ex.process(rgb, k / 10)
             found += ff.n_people == 2  # both bodies compete for the hands
+            left_out += ff.n_ambiguous_hands
             for p in ff.people:
                 nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * scale
                 owner = min(
                     spec["faces"], key=lambda n: np.linalg.norm(_at(spec["faces"][n], dx) - nose)
                 )
+                ids.setdefault(owner, set()).add(p.person_id)
                 wrists = {}
                 for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
                                      ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
@@ -227,10 +229,16 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
                     placed += 1
                 if len(wrists) == 2:  # one hand is never stored as both
                     assert np.linalg.norm(wrists["left"] - wrists["right"]) > 40, k
-    # the ownership above is asserted on every frame; both bodies compete in 6 of the
-    # 8 frames, the same on every run (measured in 9 runs, 3 processes, issue 21)
-    assert found >= 6
-    assert placed >= 1  # his far (right) hand at least
+    # the ownership above is asserted on every frame. Measured (issue 21): both people
+    # in all 8 frames, each under one id throughout (his id once changed mid-clip: a
+    # body followed on a crop and his face were two candidates); his far (right) hand
+    # placed in 6 frames; his hand on her chest found in 2 and left out, counted (her
+    # pose reaches it as well as his does), and in 2 more frames his right hand is
+    # left out because his pose's wrist lags behind it
+    assert found >= 7
+    assert ids.keys() == {"messi", "astronaut"} and all(len(v) == 1 for v in ids.values()), ids
+    assert placed >= 5
+    assert left_out >= 1
 
 
 def test_check_refuses_a_street_crowd_the_pose_model_barely_sees(tmp_path):

@@ -266,7 +266,8 @@ class FrameFeatures:
         nobody is there.
     n_ambiguous_hands : int
         Hands found but given to nobody: two people's arms claimed them
-        about equally (:func:`~sayhi.features._people.assign_hands`).
+        about equally, or no arm continues them
+        (:func:`~sayhi.features._people.assign_hands`).
     n_seen : int
         People seen by any detector of the run: the most of the people
         tracked, the bodies the pose model found, the confident faces of the
@@ -371,6 +372,8 @@ class _Slot:
         self.face, self.hands = face, {"left": left, "right": right}
         self.body = None  # a PoseLandmarker for a person found by face, made when needed
         self.person_id: int | None = None
+        # by side, the crop centred on the hand found in the last frame (VIDEO mode)
+        self.hand_at: dict[str, Crop] = {}
 
     def close(self) -> None:
         for task in (self.face, *self.hands.values(), self.body):
@@ -430,13 +433,16 @@ class FeatureExtractor:
         self._alone = 0  # frames in a row with at most one person seen
         self._last_bodies = -(10**9)  # frame of the last 2-body scan
         self._tracked_box: Box | None = None  # the tracked body's box in the last frame
+        self._tracked_pose: np.ndarray | None = None  # and its pose in this one
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
         # poses of the last frame by person id: an absent body still competes for hands
         self._last_poses: dict[int, np.ndarray] = {}
         self._walkers: tuple = ()  # the person detector's last boxes
-        self._followed_walkers: list[Box] = []  # their bodies' boxes in the last frame
+        # the bodies the tracking landmarker does not follow, found in the last frame
+        # (by the 2-body scan, on a crop): (box, head box), looked for again in this one
+        self._followed: list[tuple[Box, Box]] = []
         self._detector = PersonDetector(options.detector) if options.people_stride else None
         try:
             with native_logs_silenced():
@@ -534,7 +540,7 @@ class FeatureExtractor:
             with native_logs_silenced():
                 free = self._make_slot()
             self._slots.append(free)
-        free.person_id = person_id
+        free.person_id, free.hand_at = person_id, {}
         return free
 
     # -- context manager -------------------------------------------------------------
@@ -642,12 +648,10 @@ class FeatureExtractor:
             fresh = [box for box, _ in self._walkers]
         self._n_frames += 1
         lap("people")
-        people = _people_from(
-            poses + extra, faces, w, h, o.visibility_threshold, o.min_new_face_confidence
-        )
+        people = _people_from(poses + extra, self._followed, faces, w, h,
+                              o.visibility_threshold, o.min_new_face_confidence)  # fmt: skip
         for person in people:  # followed by their own body landmarker until the next scan
-            person["walker"] = any(person["pose"] is e for e in extra)
-        _add_walkers(people, self._followed_walkers, same_iou=0.5)
+            person["walker"] = person.get("walker") or any(person["pose"] is e for e in extra)
         _add_walkers(people, fresh)
         people.sort(key=lambda p: -p["box"].area)
         return people[: o.max_people], poses, faces
@@ -686,8 +690,8 @@ class FeatureExtractor:
             parts = replace(parts, left_hand=given.hands.get((k, "left")),
                             right_hand=given.hands.get((k, "right")))  # fmt: skip
             row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
-            if landmark and not detected.any():
-                continue  # a face detection that neither a body nor a face mesh confirms
+            if not detected.any() and (landmark or person.get("walker")):
+                continue  # a face or a box that neither a body nor a face mesh confirms
             dist = float(distance_m(row[None, :])[0])
             out.append(PersonFeatures(pid, person["box"], row, detected, landmark, dist))
             if detected[1]:  # followed until the next scan
@@ -695,10 +699,11 @@ class FeatureExtractor:
             elif person["face_box"] is not None:
                 faces_seen.append((person["face_box"], 1.0))
         self._last_faces = faces_seen
-        # walkers whose body was found are followed by it until the next detection
-        self._followed_walkers = [
-            people[k]["box"] for k, _, _, parts in found_parts
-            if people[k].get("walker") and parts.pose is not None
+        # every body not from the tracking landmarker is looked for again where it was
+        tracked = self._tracked_pose
+        self._followed = [
+            (people[k]["box"], people[k]["head"]) for k, _, _, parts in found_parts
+            if parts.pose is not None and parts.pose is not tracked
         ]  # fmt: skip
         return out
 
@@ -738,6 +743,7 @@ class FeatureExtractor:
         else:
             poses = [scanned.pop(mine)]
         self._tracked_box = pose_box(poses[0], thr) if poses else None
+        self._tracked_pose = poses[0] if poses else None
         known = [b for b in (pose_box(p, thr) for p in poses) if b is not None]
         extra = []
         for pose in scanned:
@@ -813,29 +819,31 @@ class FeatureExtractor:
         )  # fmt: skip
 
     def _find_body(self, slot: _Slot, rgb: np.ndarray, person: dict, people: list, ms: int):
-        """A pose for a person found by face alone, on the crop where their body is.
+        """A pose for a person found without one, on the crop where their body is.
 
-        The slot's own PoseLandmarker (VIDEO mode: it tracks the body from frame
-        to frame). Returns False when the body found is already another
-        person's (a second face box on one person), True otherwise.
+        Where: around the box of the body followed from the last frame, else
+        below the face, else the person detector's box. The body must be
+        theirs: its nose inside their face box (or their last head box), else
+        its centre inside the detector's box. The other people's heads are
+        greyed out in the crop: the pose detector keys on faces, and a crop
+        around someone reaching across another person holds that person
+        too. The slot's own PoseLandmarker (VIDEO mode: it tracks the body
+        from frame to frame). Returns False when the body found is already
+        another person's (a second face box on one person), True otherwise.
         """
         o, video = self.options, self.mode == "video"
         h, w = rgb.shape[:2]
         if slot.body is None:
             with native_logs_silenced():
                 slot.body = self._make("pose", video=video)
-        face = person["face_box"]
-        if face is not None:  # the body must be that face's: its nose inside the face box
-            crop = body_crop_from_face(face, w, h, o.body_crop_px)
-            anchor, margin = face, 0.1 * max(face.width, face.height)
-        else:  # a walker: its body's centre inside the detector's box
-            crop = _square_around(person["box"], w, h, o.body_crop_px)
-            anchor, margin = person["box"], 0.0
-        found = self._detect(slot.body, self._crop(rgb, crop), ms, video=video)
+        crop, anchor, by_nose = _body_search(person, w, h, o.body_crop_px)
+        image = _grey_heads(self._crop(rgb, crop), crop, _heads_of_others(person, people), w, h)
+        found = self._detect(slot.body, image, ms, video=video)
         for lm in found.pose_landmarks:
             pose = _points(lm, with_visibility=True)
             pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
-            probe = pose[:1] if face is not None else np.array([Box.around(pose).center])
+            probe = pose[:1] if by_nose else np.array([Box.around(pose).center])
+            margin = 0.1 * max(anchor.width, anchor.height) if by_nose else 0.0
             if not anchor.contains(probe, margin=margin).all():
                 continue
             body = pose_box(pose, o.visibility_threshold)
@@ -844,6 +852,7 @@ class FeatureExtractor:
             others = [p for p in people if p is not person and p["pose"] is not None]
             if any(body.iou(p["box"]) > 0.5 or _same_body(pose, p["pose"]) for p in others):
                 return False
+            face = person["face_box"]
             person["pose"], person["box"] = pose, body.union(face) if face is not None else body
             return True
         return True
@@ -871,7 +880,13 @@ class FeatureExtractor:
     def _hands_in_crops(self, k: int, slot: _Slot, rgb, pose, ms: int, video: bool) -> list:
         """(person index, side, hand points) of every hand found in the crops at k's wrists.
 
-        Whose hand each is, is decided later, over everyone
+        In VIDEO mode a hand found in the last frame is looked for on the same
+        crop (re-centred only when it nears the edge), as long as it is still
+        near the wrist: the HandLandmarker tracks it in the crop's
+        coordinates, and a crop that moves with the pose's wrist (which lags
+        or jumps when arms cross) loses it and pays for the palm detector
+        again. Whose hand each is,
+        is decided later, over everyone
         (:func:`~sayhi.features._people.assign_hands`).
         """
         if pose is None:
@@ -881,13 +896,41 @@ class FeatureExtractor:
         found_hands = []
         for side in ("left", "right"):
             hc = hand_crop(pose, side, w, h, o.visibility_threshold, o.hand_crop_px)
+            if hc is not None and video:
+                hc = _follow_hand(slot.hand_at.get(side), hc)
+            slot.hand_at.pop(side, None)
             if hc is None:
                 continue
             found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
-            found_hands += [
-                (k, side, hc.to_frame(_points(lm), w, h)) for lm in found.hand_landmarks
-            ]
+            hands = [hc.to_frame(_points(lm), w, h) for lm in found.hand_landmarks]
+            if hands:
+                slot.hand_at[side] = _kept_around(hc, hands[0][:, :2].mean(axis=0) * (w, h))
+            found_hands += [(k, side, points) for points in hands]
         return found_hands
+
+
+def _kept_around(crop: Crop, hand: np.ndarray) -> Crop:
+    """The crop to look for a hand next, found at ``hand`` (pixels) in ``crop``.
+
+    The same crop while the hand is in its middle half (the HandLandmarker
+    tracks it there as in a still camera), else one centred on the hand.
+    """
+    if max(abs(hand[0] - crop.cx), abs(hand[1] - crop.cy)) <= 0.25 * crop.side:
+        return crop
+    return Crop(float(hand[0]), float(hand[1]), crop.side, crop.size)
+
+
+def _follow_hand(last: Crop | None, at_wrist: Crop) -> Crop:
+    """The crop to look for a hand in: where it was found last (``last``), if still near.
+
+    Near: its centre within one crop side of the wrist's crop. Its side stays
+    unless the wrist's crop has grown or shrunk by a third (the person came
+    nearer or went away).
+    """
+    if last is None or np.hypot(last.cx - at_wrist.cx, last.cy - at_wrist.cy) > at_wrist.side:
+        return at_wrist
+    side = last.side if 0.75 <= at_wrist.side / last.side <= 1.33 else at_wrist.side
+    return Crop(last.cx, last.cy, side, at_wrist.size)
 
 
 def _continuing(poses: list, last: Box | None, thr: float) -> int | None:
@@ -918,12 +961,18 @@ def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[tuple
 
 
 def _people_from(
-    poses: list, faces: list[tuple[Box, float]], w: int, h: int, thr: float, min_new: float
-) -> list[dict]:
-    """People from poses and (face box, score): a face at a pose's head is that pose's person.
+    poses: list, followed: list[tuple[Box, Box]], faces: list[tuple[Box, float]],
+    w: int, h: int, thr: float, min_new: float,
+) -> list[dict]:  # fmt: skip
+    """People from poses, followed bodies and (face box, score).
 
-    A face at no pose's head is a person of its own if its score is at least
-    ``min_new`` (faces followed from the last frame have score 1).
+    A followed body (``(box, head)`` of a body found in the last frame that no
+    pose of this frame continues: overlaps by IoU above 0.5 or has its head
+    where the followed head was) is a person whose body is
+    looked for again on a crop of that box. A face at a pose's or a followed
+    body's head is that person's; a face at nobody's head is a person of its
+    own if its score is at least ``min_new`` (faces followed from the last
+    frame have score 1).
     """
     people = []
     for pose in poses:
@@ -933,6 +982,11 @@ def _people_from(
         head = face_crop(pose, w, h, thr, 1)
         people.append({"pose": pose, "face_box": None, "box": box,
                        "head": head.box(w, h) if head is not None else box})  # fmt: skip
+    for box, head in followed:
+        centre = np.array([head.center])
+        if all(p["box"].iou(box) <= 0.5 and not p["head"].contains(centre).all() for p in people):
+            people.append({"pose": None, "face_box": None, "box": box, "head": head,
+                           "walker": True, "follow": box})  # fmt: skip
     for face, score in faces:
         centre = np.array([face.center])
         owner = next((p for p in people if p["head"].contains(centre).all()), None)
@@ -946,22 +1000,66 @@ def _people_from(
     return people
 
 
-def _add_walkers(people: list[dict], walkers: list[Box], same_iou: float | None = None) -> None:
-    """Boxes that are nobody's yet become people whose bodies are looked for.
+def _add_walkers(people: list[dict], walkers: list[Box]) -> None:
+    """A person detector's boxes that are nobody's yet become people whose bodies are looked for.
 
-    A person detector's box is somebody's when it overlaps them (IoU > 0.2)
-    or its centre is inside their box; a followed body's box (``same_iou``
-    given) only when it overlaps them by more than that (people crossing
-    stand inside each other's boxes).
+    A box is somebody's when it overlaps them (IoU > 0.2) or its centre is
+    inside their box.
     """
     for box in walkers:
         centre = np.array([box.center])
-        if same_iou is not None:
-            if any(p["box"].iou(box) > same_iou for p in people):
-                continue
-        elif any(p["box"].iou(box) > 0.2 or p["box"].contains(centre).all() for p in people):
+        if any(p["box"].iou(box) > 0.2 or p["box"].contains(centre).all() for p in people):
             continue
         people.append({"pose": None, "face_box": None, "box": box, "head": box, "walker": True})
+
+
+def _body_search(person: dict, w: int, h: int, size: int) -> tuple[Crop, Box, bool]:
+    """Where to look for a person's body: (crop, anchor box, whether the nose must be in it)."""
+    face, follow = person["face_box"], person.get("follow")
+    if follow is not None:  # where their body was in the last frame, and below their face
+        # (a crop around the last box alone shrinks with a body seen only in part,
+        # frame after frame, down to the head)
+        below = body_crop_from_face(face or _shrunk(person["head"], 1 / 2.2), w, h, size)
+        region = follow.union(below.box(w, h))
+        return _square_around(region, w, h, size), face or person["head"], True
+    if face is not None:
+        return body_crop_from_face(face, w, h, size), face, True
+    return _square_around(person["box"], w, h, size), person["box"], False
+
+
+def _heads_of_others(person: dict, people: list) -> list[Box]:
+    """The heads of the other people with a body or a face, except any over this one's head."""
+    mine = person["face_box"] or person["head"]
+    heads = []
+    for p in people:
+        if p is person or (p["pose"] is None and p["face_box"] is None):
+            continue
+        head = p["face_box"] or _shrunk(p["head"], 0.6)
+        if not _overlaps(head, mine):
+            heads.append(head)
+    return heads
+
+
+def _shrunk(box: Box, factor: float) -> Box:
+    """The box scaled by ``factor`` about its centre."""
+    (cx, cy), hw, hh = box.center, box.width * factor / 2, box.height * factor / 2
+    return Box(cx - hw, cy - hh, cx + hw, cy + hh)
+
+
+def _overlaps(a: Box, b: Box) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def _grey_heads(image: np.ndarray, crop: Crop, heads: list[Box], w: int, h: int) -> np.ndarray:
+    """The crop with the given heads (frame-normalised boxes) painted mid-grey."""
+    if not heads:
+        return image
+    s = crop.size / crop.side
+    for head in heads:
+        x0, x1 = ((np.array([head.x0, head.x1]) * w - crop.x0) * s).round().astype(int)
+        y0, y1 = ((np.array([head.y0, head.y1]) * h - crop.y0) * s).round().astype(int)
+        image[max(y0, 0) : max(y1, 0), max(x0, 0) : max(x1, 0)] = 128
+    return image
 
 
 def _same_body(a: np.ndarray, b: np.ndarray) -> bool:

@@ -195,13 +195,19 @@ def face_crop(pose: np.ndarray, width: int, height: int, thr: float, size: int) 
         return None
     px = pose[:, :2] * (width, height)
     cx, cy = px[head].mean(axis=0)
-    widths = [float(np.ptp(px[head, 0]))]
+    return Crop(float(cx), float(cy), 2.2 * _face_width(pose, width, height, thr), size)
+
+
+def _face_width(pose: np.ndarray, width: int, height: int, thr: float) -> float:
+    """A pose's face width in pixels: its head points' spread, ears, 0.37 shoulder widths."""
+    head = _visible(pose, HEAD_POINTS, thr)
+    px = pose[:, :2] * (width, height)
+    widths = [float(np.ptp(px[head, 0]))] if len(head) else []
     if all(i in head for i in (L_EAR, R_EAR)):
         widths.append(float(np.linalg.norm(px[L_EAR] - px[R_EAR])))
     if min(pose[L_SHOULDER, 3], pose[R_SHOULDER, 3]) >= thr:
         widths.append(0.37 * float(np.linalg.norm(px[L_SHOULDER] - px[R_SHOULDER])))
-    face_w = max(max(widths), 8.0)
-    return Crop(float(cx), float(cy), 2.2 * face_w, size)
+    return max(max(widths, default=0.0), 8.0)
 
 
 def face_crop_from_box(face: Box, width: int, height: int, size: int) -> Crop:
@@ -224,6 +230,12 @@ def body_crop_from_face(face: Box, width: int, height: int, size: int) -> Crop:
     return Crop(cx, cy, side, size)
 
 
+#: A hand crop is at least this many face widths (a hand is about 1.3 face widths
+#: long): a forearm pointing at the camera, or a pose whose wrist lags behind the
+#: hand, gives a crop too small to hold the hand.
+HAND_CROP_FACES = 3.0
+
+
 def hand_crop(
     pose: np.ndarray, side: str, width: int, height: int, thr: float, size: int
 ) -> Crop | None:
@@ -244,6 +256,7 @@ def hand_crop(
         sizes.append(3.0 * float(np.linalg.norm(px[fingers].mean(axis=0) - px[wrist])))
     if pose[elbow, 3] >= thr * 0.5:
         sizes.append(1.2 * float(np.linalg.norm(px[elbow] - px[wrist])))
+    sizes.append(HAND_CROP_FACES * _face_width(pose, width, height, thr))
     return Crop(float(centre[0]), float(centre[1]), max(sizes), size)
 
 
@@ -280,6 +293,11 @@ class HandOptions:
         claim no hand, but it makes a hand it reaches as well as another
         arm does ambiguous (a pose that put its wrist on someone else's
         sleeve is not believed).
+    reach_margin : float
+        The ambiguity margin against such a reaching arm: wider, because the
+        other person's pose can put its wrist on the sleeve of the arm that
+        reaches (a real crossing, issue 21), and then the poses say the
+        opposite of the truth equally well.
     """
 
     max_wrist_forearms: float = 0.6
@@ -288,6 +306,7 @@ class HandOptions:
     ambiguity_margin: float = 0.15
     same_hand_frac: float = 0.3
     max_reach: float = 2.0
+    reach_margin: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -356,8 +375,17 @@ def _arm_cost(hand: HandDetection, pose: np.ndarray, person: int, side: str, wid
         if cos < o.min_alignment:
             return None
         bend = 0.5 * (1.0 - cos)
-    crop = 0.0 if (person, side) in hand.crops else o.other_crop_cost
+    crop = 0.0 if _in_own_crop(hand, pose, side, width, height, thr) else o.other_crop_cost
     return gap + bend + crop
+
+
+def _in_own_crop(hand: HandDetection, pose: np.ndarray, side: str, width: int, height: int,
+                 thr: float) -> bool:  # fmt: skip
+    """Whether a hand's wrist lies in the square the arm's own hand is looked for in."""
+    crop = hand_crop(pose, side, width, height, thr, 1)
+    if crop is None:
+        return False
+    return bool(crop.box(width, height).contains(hand.points[HAND_WRIST : HAND_WRIST + 1]).all())
 
 
 def _reach_cost(hand: HandDetection, pose: np.ndarray, side: str, width: int, height: int,
@@ -388,6 +416,8 @@ def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: fl
             if cost is not None:
                 arms.append((cost, True, person, side))
                 continue
+            if len(_visible(pose, [ARM[side][0]], thr)):
+                continue  # its wrist is in view elsewhere: its hand is there
             reach = _reach_cost(hand, pose, side, width, height, thr, o)
             if reach is not None:
                 arms.append((reach, False, person, side))
@@ -406,12 +436,15 @@ def assign_hands(
 
     Every visible wrist of every person competes for every hand: its cost is
     the wrist gap in forearm lengths, the bend from the forearm's direction
-    to the hand's and whether the arm's own crop found it; an arm whose
-    wrist is not in view competes by its reach from the elbow, and can only
-    make a hand ambiguous. A hand that two people's arms claim about equally
-    (within ``ambiguity_margin``), or that an arm without a wrist in view
-    claims best, goes to nobody and is counted; the rest are matched
-    greedily, cheapest first, one hand an arm.
+    to the hand's and whether it lies in the arm's own hand crop; an arm
+    whose wrist is not in view competes by its reach from the elbow, and
+    can only make a hand ambiguous (within the wider ``reach_margin``). A
+    hand that two people's arms claim about equally (within
+    ``ambiguity_margin``), or that an arm without a wrist in view claims
+    best, goes to nobody; the rest are matched greedily, cheapest first, one
+    hand an arm. Every hand found and given to nobody (ambiguous, no arm
+    continues it, or its arms all had a hand) is counted in
+    ``n_ambiguous``.
 
     Parameters
     ----------
@@ -434,11 +467,13 @@ def assign_hands(
     n_ambiguous = 0
     for k, hand in enumerate(hands):
         arms = _arms_for(hand, poses, width, height, thr, options)
-        if not arms:
+        if not arms:  # nobody's arm continues it (a pose that lost its wrist): left out
+            n_ambiguous += 1
             continue
         best = arms[0]
         rival = next((a for a in arms if a[2] != best[2]), None)
-        if not best[1] or (rival is not None and rival[0] - best[0] < options.ambiguity_margin):
+        margin = options.ambiguity_margin if rival is None or rival[1] else options.reach_margin
+        if not best[1] or (rival is not None and rival[0] - best[0] < margin):
             n_ambiguous += 1
             continue
         costs.extend((c, k, person, side) for c, ok, person, side in arms
@@ -450,6 +485,7 @@ def assign_hands(
             continue
         taken.add(k)
         out[(person, side)] = hands[k].points
+    n_ambiguous += len({k for _, k, _, _ in costs} - taken)  # its arms all had a hand
     return HandAssignment(out, n_ambiguous)
 
 
@@ -521,6 +557,13 @@ class _Track:
         return float(x + dx), float(y + dy)
 
 
+def _within(a: Box, b: Box) -> float:
+    """The share of the smaller box inside the other (1: one holds the other)."""
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return max(0.0, w) * max(0.0, h) / max(min(a.area, b.area), 1e-12)
+
+
 class PersonTracker:
     """Stable ids for people from frame to frame, by box overlap, then appearance.
 
@@ -530,8 +573,9 @@ class PersonTracker:
         Frames a person may go unseen and keep the id by position alone.
     min_iou : float
         Least overlap for a box to continue a track; below it, a box whose
-        centre is within half the track's box size of the track's centre
-        still continues it.
+        centre is within half the track's box size of the track's centre,
+        or that holds the track's box or lies in it (a body seen whole after
+        only its head, or the other way round), still continues it.
     max_hidden : int
         Frames a person may be hidden (behind someone, out of view) and be
         found again by appearance: a box that continues no track takes the
@@ -595,7 +639,7 @@ class PersonTracker:
                 if score < self.min_iou:
                     (tx, ty), (bx, by) = track.box.center, box.center
                     reach = 0.5 * max(track.box.width, track.box.height, 1e-6)
-                    if np.hypot(tx - bx, ty - by) > reach:
+                    if np.hypot(tx - bx, ty - by) > reach and _within(track.box, box) < 0.7:
                         continue
                     score = 1e-3  # a weak match, after every real overlap
                 pairs.append((score, t_i, b_i))
