@@ -434,6 +434,7 @@ class FeatureExtractor:
         self._last_bodies = -(10**9)  # frame of the last 2-body scan
         self._tracked_box: Box | None = None  # the tracked body's box in the last frame
         self._tracked_pose: np.ndarray | None = None  # and its pose in this one
+        self._frame_size: tuple[int, int] = (0, 0)  # (height, width) of this frame
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
@@ -634,7 +635,7 @@ class FeatureExtractor:
     def _find_people(self, rgb: np.ndarray, ms: int, video: bool, lap: _Laps):
         """(the frame's people, largest first, the tracked bodies, the scanned faces)."""
         o = self.options
-        h, w = rgb.shape[:2]
+        h, w = self._frame_size = rgb.shape[:2]
         poses, extra = self._poses(rgb, ms, video)
         lap("pose")
         faces = []
@@ -700,10 +701,11 @@ class FeatureExtractor:
                 faces_seen.append((person["face_box"], 1.0))
         self._last_faces = faces_seen
         # every body not from the tracking landmarker is looked for again where it was
-        tracked = self._tracked_pose
+        h, w = self._frame_size
         self._followed = [
-            (people[k]["box"], people[k]["head"]) for k, _, _, parts in found_parts
-            if parts.pose is not None and parts.pose is not tracked
+            (people[k]["box"], _head_box(parts.pose, w, h, o.visibility_threshold))
+            for k, _, _, parts in found_parts
+            if parts.pose is not None and parts.pose is not self._tracked_pose
         ]  # fmt: skip
         return out
 
@@ -880,12 +882,11 @@ class FeatureExtractor:
     def _hands_in_crops(self, k: int, slot: _Slot, rgb, pose, ms: int, video: bool) -> list:
         """(person index, side, hand points) of every hand found in the crops at k's wrists.
 
-        In VIDEO mode a hand found in the last frame is looked for on the same
-        crop (re-centred only when it nears the edge), as long as it is still
-        near the wrist: the HandLandmarker tracks it in the crop's
-        coordinates, and a crop that moves with the pose's wrist (which lags
-        or jumps when arms cross) loses it and pays for the palm detector
-        again. Whose hand each is,
+        In VIDEO mode a hand found in the last frame is looked for on a crop
+        that moves with the hand, by small steps, as long as it is still near
+        the wrist: the HandLandmarker tracks it in the crop's coordinates,
+        and a crop that moves with the pose's wrist (which lags or jumps when
+        arms cross) loses it and pays for the palm detector again. Whose hand each is,
         is decided later, over everyone
         (:func:`~sayhi.features._people.assign_hands`).
         """
@@ -912,12 +913,12 @@ class FeatureExtractor:
 def _kept_around(crop: Crop, hand: np.ndarray) -> Crop:
     """The crop to look for a hand next, found at ``hand`` (pixels) in ``crop``.
 
-    The same crop while the hand is in its middle half (the HandLandmarker
-    tracks it there as in a still camera), else one centred on the hand.
+    Moved towards the hand by at most a tenth of its side: the HandLandmarker
+    tracks the hand in the crop's coordinates, and follows it over a small
+    shift, not over a jump.
     """
-    if max(abs(hand[0] - crop.cx), abs(hand[1] - crop.cy)) <= 0.25 * crop.side:
-        return crop
-    return Crop(float(hand[0]), float(hand[1]), crop.side, crop.size)
+    step = np.clip(hand - (crop.cx, crop.cy), -0.1 * crop.side, 0.1 * crop.side)
+    return Crop(float(crop.cx + step[0]), float(crop.cy + step[1]), crop.side, crop.size)
 
 
 def _follow_hand(last: Crop | None, at_wrist: Crop) -> Crop:
@@ -966,7 +967,7 @@ def _people_from(
 ) -> list[dict]:  # fmt: skip
     """People from poses, followed bodies and (face box, score).
 
-    A followed body (``(box, head)`` of a body found in the last frame that no
+    A followed body (``(box, head box or None)`` of a body found in the last frame that no
     pose of this frame continues: overlaps by IoU above 0.5 or has its head
     where the followed head was) is a person whose body is
     looked for again on a crop of that box. A face at a pose's or a followed
@@ -979,14 +980,13 @@ def _people_from(
         box = pose_box(pose, thr)
         if box is None:
             continue
-        head = face_crop(pose, w, h, thr, 1)
         people.append({"pose": pose, "face_box": None, "box": box,
-                       "head": head.box(w, h) if head is not None else box})  # fmt: skip
+                       "head": _head_box(pose, w, h, thr) or box})  # fmt: skip
     for box, head in followed:
-        centre = np.array([head.center])
+        centre = np.array([(head or box).center])
         if all(p["box"].iou(box) <= 0.5 and not p["head"].contains(centre).all() for p in people):
-            people.append({"pose": None, "face_box": None, "box": box, "head": head,
-                           "walker": True, "follow": box})  # fmt: skip
+            people.append({"pose": None, "face_box": None, "box": box, "head": head or box,
+                           "walker": True, "follow": box, "follow_head": head})  # fmt: skip
     for face, score in faces:
         centre = np.array([face.center])
         owner = next((p for p in people if p["head"].contains(centre).all()), None)
@@ -1015,13 +1015,13 @@ def _add_walkers(people: list[dict], walkers: list[Box]) -> None:
 
 def _body_search(person: dict, w: int, h: int, size: int) -> tuple[Crop, Box, bool]:
     """Where to look for a person's body: (crop, anchor box, whether the nose must be in it)."""
-    face, follow = person["face_box"], person.get("follow")
-    if follow is not None:  # where their body was in the last frame, and below their face
-        # (a crop around the last box alone shrinks with a body seen only in part,
-        # frame after frame, down to the head)
-        below = body_crop_from_face(face or _shrunk(person["head"], 1 / 2.2), w, h, size)
+    face, follow, head = person["face_box"], person.get("follow"), person.get("follow_head")
+    if follow is not None and (face or head) is not None:
+        # where their body was in the last frame, and below their face (a crop around
+        # the last box alone shrinks with a body seen in part, frame after frame)
+        below = body_crop_from_face(face or _shrunk(head, 1 / 2.2), w, h, size)
         region = follow.union(below.box(w, h))
-        return _square_around(region, w, h, size), face or person["head"], True
+        return _square_around(region, w, h, size), face or head, True
     if face is not None:
         return body_crop_from_face(face, w, h, size), face, True
     return _square_around(person["box"], w, h, size), person["box"], False
@@ -1086,6 +1086,12 @@ def _rough_distance(person: dict, thr: float) -> float:
         return o.max_m  # a walker: far (the person detector finds people too small for pose)
     width = max(person["face_box"].width, 1e-6)
     return float(np.clip(o.fx * o.face_width_m / width, o.min_m, o.max_m))  # as distance_m
+
+
+def _head_box(pose: np.ndarray, w: int, h: int, thr: float) -> Box | None:
+    """The square of a pose's head (as its face is looked for in), None if not in view."""
+    head = face_crop(pose, w, h, thr, 1)
+    return head.box(w, h) if head is not None else None
 
 
 def _body_box(face: Box) -> Box:
