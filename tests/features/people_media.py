@@ -133,3 +133,37 @@ def hidden_frames(clip: Path, astronaut: Path, n: int = 34, hidden=range(8, 28))
         frames[k] = frames[k].copy()
         frames[k][:, :320] = wall
     return frames
+
+
+#: Messi's offsets in :func:`behind_frames`: in from the left, 2 s standing in front
+#: of the astronaut, out to the right (pixels, one a frame at 10 fps).
+BEHIND_SHIFTS = (*range(-300, 200, 25), *(200,) * 20, *range(225, 700, 25))
+
+
+def behind_frames(astronaut: Path, shifts=BEHIND_SHIFTS) -> list[np.ndarray]:
+    """The astronaut hidden for about 2.8 s behind Messi, who stops in front of her.
+
+    A stretch of empty wall from OpenCV's ``basketball1.png`` (opencv-doc) as
+    the background, scikit-image's astronaut photo (200x200 at (400, 120)) on
+    it, and Messi cut out of ``messi5.jpg`` (as in :func:`crossing_frames`)
+    moved across in front of her by ``shifts``: she is hidden from about frame
+    18 to 45 (measured: no row of hers there), then in view again.
+    """
+    import cv2
+
+    from sayhi.features.video import read_image
+
+    photo = cv2.resize(read_image(OPENCV_SAMPLES / "messi5.jpg"), (640, 400))
+    mask = np.pad(person_cutout(photo), ((40, 40), (0, 0), (0, 0)))
+    front = np.pad(photo, ((40, 40), (0, 0), (0, 0)))
+    wall = cv2.resize(read_image(OPENCV_SAMPLES / "basketball1.png")[0:320, 200:520], (640, 480))
+    wall[120:320, 400:600] = cv2.resize(read_image(astronaut), (200, 200))
+    frames = []
+    for dx in shifts:
+        m, f = np.roll(mask, dx, axis=1), np.roll(front, dx, axis=1)
+        if dx > 0:
+            m[:, :dx] = 0  # nothing wraps round
+        else:
+            m[:, dx:] = 0
+        frames.append((m * f + (1 - m) * wall).astype(np.uint8))
+    return frames

@@ -162,9 +162,31 @@ def test_a_hidden_person_is_found_again_by_appearance_a_stranger_is_not():
     assert PersonTracker(max_missed=2).update([a], [red]) == [1]  # max_hidden 0: position only
 
 
+def test_someone_else_where_a_person_was_a_frame_ago_is_not_them():
+    """Unseen for a frame, a track is continued by position only by a box that looks alike.
+
+    (A composited clip, issue 21: the astronaut came back from behind Messi where
+    he had last been seen, and took his id.)
+    """
+    red, blue = np.zeros(40, np.float32), np.zeros(40, np.float32)
+    red[[5, 36]], blue[[30, 38]] = 0.5, 0.5
+    box = Box(0.1, 0.2, 0.3, 0.9)
+    tracker = PersonTracker(max_missed=10, max_hidden=30)
+    assert tracker.update([box], [red]) == [1]
+    assert tracker.update([], []) == []
+    assert tracker.update([box], [blue]) == [2]
+    same = PersonTracker(max_missed=10, max_hidden=30)
+    assert same.update([box], [red]) == [1] and same.update([], []) == []
+    assert same.update([box], [red]) == [1]
+    blind = PersonTracker(max_missed=10)  # no re-identification: position alone, as before
+    assert blind.update([box], [red]) == [1] and blind.update([], []) == []
+    assert blind.update([box], [blue]) == [1]
+
+
 def test_appearance_is_the_colour_and_brightness_histograms_of_the_box():
     """The signature counts bins directly; it must equal NumPy's histograms of the
-    same pixels (bin edges aside: a value on an edge may fall on either side)."""
+    same pixels (bin edges aside: a value on an edge may fall on either side): those
+    of the box's middle (half its width, 15-65 % of its height down)."""
     from sayhi.features._people import appearance
 
     rng = np.random.default_rng(0)
@@ -173,7 +195,8 @@ def test_appearance_is_the_colour_and_brightness_histograms_of_the_box():
         rgb = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
         if k % 3 == 0:
             rgb[40:] = rng.integers(0, 256, 3)  # large flat areas: values near bin edges
-        patch = rgb[24:114, 16:144][::2, ::2].reshape(-1, 3).astype(np.float32)
+        # the box spans x 16-144, y 24-114 of 160x120; its middle x 48-112, y 37-82
+        patch = rgb[37:82, 48:112].reshape(-1, 3).astype(np.float32)
         total = patch.sum(axis=1) + 1e-6
         chroma, _, _ = np.histogram2d(patch[:, 0] / total, patch[:, 1] / total, bins=6,
                                       range=[[0, 1], [0, 1]])  # fmt: skip

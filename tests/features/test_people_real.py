@@ -308,6 +308,30 @@ def _owns_its_memory(a: np.ndarray) -> bool:
     return bool(a.flags.owndata)
 
 
+def test_a_person_hidden_behind_another_for_two_seconds_keeps_their_id(astronaut):
+    """She is hidden behind Messi, who stands in front of her, then is in view again.
+
+    Before, she came back under the id of the man who had hidden her (seen last
+    where she reappeared, and their whole boxes, mostly the same wall, alike).
+    """
+    from people_media import behind_frames
+
+    from sayhi.features import FeatureExtractor
+
+    _need_messi()
+    hers = []  # per frame, the ids of rows whose box centre is on her photo
+    with FeatureExtractor() as ex:
+        for k, rgb in enumerate(behind_frames(astronaut)):
+            ff = ex.process(rgb, k / 10)
+            hers.append({p.person_id for p in ff.people
+                         if abs(p.box.center[0] * 640 - 512) < 40
+                         and abs(p.box.center[1] * 480 - 300) < 60})  # fmt: skip
+    before, after = set().union(*hers[:15]), set().union(*hers[48:])
+    hidden = [k for k in range(15, 48) if not hers[k]]
+    assert len(before) == 1 and len(hidden) >= 20, (hers, hidden)  # 2 s unseen
+    assert after == before, hers
+
+
 def test_the_cutout_mask_is_a_copy_that_outlives_mediapipes_result():
     """``numpy_view()`` keeps no reference to MediaPipe's buffer: a mask left a view was freed memory."""
     import cv2

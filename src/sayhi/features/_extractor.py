@@ -695,7 +695,7 @@ class FeatureExtractor:
                 continue  # a face or a box that neither a body nor a face mesh confirms
             dist = float(distance_m(row[None, :])[0])
             out.append(PersonFeatures(pid, person["box"], row, detected, landmark, dist))
-            if detected[1]:  # followed until the next scan
+            if parts.face is not None:  # followed until the next scan
                 faces_seen.append((Box.around(parts.face[:, :2]), 1.0))
             elif person["face_box"] is not None:
                 faces_seen.append((person["face_box"], 1.0))

@@ -505,13 +505,17 @@ def appearance(rgb: np.ndarray, box: Box) -> np.ndarray:
     """A cheap appearance signature of a person's box: colour and brightness histograms.
 
     Chromaticity (r, g of r+g+b) in 6x6 bins and brightness in 4, each
-    summing to 0.5, from at most about 2,000 pixels of the box: the same
+    summing to 0.5, from at most about 2,000 pixels of the middle of the box
+    (the middle half across, 15-65 % down: mostly the torso, while the whole
+    box is mostly background, alike for everyone in front of one wall): the same
     clothes under a little more or less light give about the same
     signature. Compare two with :func:`similarity`.
     """
     h, w = rgb.shape[:2]
-    x0, x1 = int(max(0, box.x0) * w), int(min(1, box.x1) * w)
-    y0, y1 = int(max(0, box.y0) * h), int(min(1, box.y1) * h)
+    bw, bh = box.width, box.height  # the torso: the middle half across, 15-65 % down
+    inner = Box(box.x0 + 0.25 * bw, box.y0 + 0.15 * bh, box.x1 - 0.25 * bw, box.y0 + 0.65 * bh)
+    x0, x1 = int(max(0, inner.x0) * w), int(min(1, inner.x1) * w)
+    y0, y1 = int(max(0, inner.y0) * h), int(min(1, inner.y1) * h)
     patch = rgb[y0:y1, x0:x1]
     if patch.size == 0:
         return np.zeros(40, dtype=np.float32)
@@ -570,7 +574,9 @@ class PersonTracker:
     Parameters
     ----------
     max_missed : int
-        Frames a person may go unseen and keep the id by position alone.
+        Frames a person may go unseen and keep the id by position (with
+        signatures and ``max_hidden``, only if they also look alike: someone
+        else standing where a person was seen last is not them).
     min_iou : float
         Least overlap for a box to continue a track; below it, a box whose
         centre is within half the track's box size of the track's centre,
@@ -591,7 +597,7 @@ class PersonTracker:
         max_missed: int = 10,
         min_iou: float = 0.2,
         max_hidden: int = 0,
-        min_similarity: float = 0.75,
+        min_similarity: float = 0.7,
     ):
         self.max_missed = max_missed
         self.min_iou = min_iou
@@ -635,6 +641,8 @@ class PersonTracker:
             if track.missed > self.max_missed:
                 continue
             for b_i, box in enumerate(boxes):
+                if track.missed and not self._looks_alike(track, sigs[b_i]):
+                    continue  # unseen since: someone else where they were
                 score = track.box.iou(box)
                 if score < self.min_iou:
                     (tx, ty), (bx, by) = track.box.center, box.center
@@ -644,6 +652,12 @@ class PersonTracker:
                     score = 1e-3  # a weak match, after every real overlap
                 pairs.append((score, t_i, b_i))
         return pairs
+
+    def _looks_alike(self, track: _Track, sig: np.ndarray | None) -> bool:
+        """Whether a box may continue a track by appearance (True without signatures)."""
+        if sig is None or track.signature is None or not self.max_hidden:
+            return True
+        return similarity(track.signature, sig) >= self.min_similarity
 
     def _by_appearance(self, boxes: list[Box], sigs: list) -> list[tuple[float, int, int]]:
         """(similarity, track, box) pairs of unseen tracks and boxes that look alike."""
