@@ -162,6 +162,20 @@ def test_a_hidden_person_is_found_again_by_appearance_a_stranger_is_not():
     assert PersonTracker(max_missed=2).update([a], [red]) == [1]  # max_hidden 0: position only
 
 
+def test_heads_keep_ids_when_an_arm_makes_the_boxes_overlap_the_wrong_way():
+    """His arm across her: his box grows over hers, and hers (her pose on his arm) over his."""
+    tracker = PersonTracker()
+    him, her = Box(0.15, 0.3, 0.45, 0.9), Box(0.5, 0.25, 0.7, 0.8)
+    his_head, her_head = Box(0.26, 0.3, 0.34, 0.42), Box(0.56, 0.25, 0.64, 0.37)
+    assert tracker.update([him, her], heads=[his_head, her_head]) == [1, 2]
+    # her box now spans his arm (most of his old box), his is narrowed to his torso
+    her_wide, him_narrow = Box(0.15, 0.25, 0.7, 0.9), Box(0.3, 0.3, 0.4, 0.9)
+    assert tracker.update([her_wide, him_narrow], heads=[her_head, his_head]) == [2, 1]
+    boxes_only = PersonTracker()
+    boxes_only.update([him, her])
+    assert boxes_only.update([her_wide, him_narrow]) == [1, 2]  # by the boxes: swapped
+
+
 def test_someone_else_where_a_person_was_a_frame_ago_is_not_them():
     """Unseen for a frame, a track is continued by position only by a box that looks alike.
 

@@ -241,6 +241,35 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
     assert left_out >= 1
 
 
+def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(astronaut, tmp_path):
+    """She moves 2 px a frame behind his arm for 3.6 s (an MP4): no id passes to the other.
+
+    Before, at the frames where her pose lay along his arm her box spanned his
+    and the ids swapped for two frames: his row (with his hand) under her id
+    (on the encoded clip; the frames before encoding did not show it).
+    """
+    from people_media import crossing_frames
+
+    from conftest import write_video
+    from sayhi.features import FeatureExtractor
+    from sayhi.features.video import VideoReader
+
+    _need_messi()
+    spec = _crossing_spec()
+    shifts = tuple(range(-30, 41, 2))
+    path = write_video(tmp_path / "crossing.mp4", crossing_frames(astronaut, shifts), 10.0)
+    owners: dict[int, set] = {}
+    with VideoReader(path) as video, FeatureExtractor() as ex:
+        for (t, _, rgb), dx in zip(video, shifts, strict=True):
+            for p in ex.process(rgb, t).people:
+                nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
+                gaps = {n: np.linalg.norm(_at(f, dx) - nose) for n, f in spec["faces"].items()}
+                owner = min(gaps, key=gaps.get)
+                if p.detected[0] and gaps[owner] < 30:  # a pose with its nose on a face
+                    owners.setdefault(p.person_id, set()).add(owner)
+    assert sorted(map(len, owners.values())) == [1, 1], owners
+
+
 def test_check_refuses_a_street_crowd_the_pose_model_barely_sees(tmp_path):
     """OpenCV's vtest.avi (opencv-doc): walkers 80-150 px tall in a 768x576 street."""
     from people_media import OPENCV_SAMPLES

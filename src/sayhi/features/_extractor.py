@@ -616,7 +616,9 @@ class FeatureExtractor:
         lap = _Laps()
         people, poses, faces = self._find_people(rgb, ms, video, lap)
         boxes = [p["box"] for p in people]
-        ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes])
+        thr = self.options.visibility_threshold
+        heads = [_tracking_head(p, *self._frame_size, thr) for p in people]
+        ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes], heads)
         chosen = self._row_person(people, ids, follow)
         found_parts, given = self._landmark_people(rgb, ms, video, people, ids, chosen, lap)
         out = self._person_rows(people, found_parts, given)
@@ -1086,6 +1088,17 @@ def _rough_distance(person: dict, thr: float) -> float:
         return o.max_m  # a walker: far (the person detector finds people too small for pose)
     width = max(person["face_box"].width, 1e-6)
     return float(np.clip(o.fx * o.face_width_m / width, o.min_m, o.max_m))  # as distance_m
+
+
+def _tracking_head(person: dict, h: int, w: int, thr: float) -> Box | None:
+    """A person's head for the tracker: of their pose, followed body or face; None for a walker."""
+    if person["pose"] is not None:
+        return _head_box(person["pose"], w, h, thr)
+    if person.get("follow_head") is not None:
+        return person["follow_head"]
+    if person["face_box"] is not None:
+        return face_crop_from_box(person["face_box"], w, h, 1).box(w, h)
+    return None
 
 
 def _head_box(pose: np.ndarray, w: int, h: int, thr: float) -> Box | None:

@@ -542,9 +542,11 @@ class _Track:
     missed: int = 0
     signature: np.ndarray | None = None
     velocity: tuple[float, float] = (0.0, 0.0)  # centre motion per frame (normalised)
+    head: Box | None = None
 
-    def follow(self, box: Box, signature: np.ndarray | None) -> None:
+    def follow(self, box: Box, signature: np.ndarray | None, head: Box | None = None) -> None:
         """The track continues with ``box`` (after ``missed`` frames unseen)."""
+        self.head = head if head is not None else self.head
         (tx, ty), (bx, by) = self.box.center, box.center
         steps = self.missed + 1
         vx, vy = (bx - tx) / steps, (by - ty) / steps
@@ -604,15 +606,21 @@ class PersonTracker:
         self.max_hidden = max_hidden
         self.min_similarity = min_similarity
         self._tracks: list[_Track] = []
+        self._heads: list[Box | None] = []  # this frame's, while update runs
         self._next = 1
 
-    def update(self, boxes: list[Box], signatures: list[np.ndarray] | None = None) -> list[int]:
+    def update(self, boxes: list[Box], signatures: list[np.ndarray] | None = None,
+               heads: list[Box | None] | None = None) -> list[int]:  # fmt: skip
         """The id of each box of this frame (new people get new ids).
 
         ``signatures`` (one :func:`appearance` per box) let hidden people be
-        found again; without them only position counts.
+        found again; without them only position counts. ``heads`` (a box a
+        person, None where no head is known) add the overlap of the heads to
+        that of the boxes: when two people cross, an arm across the other
+        makes the boxes overlap every way, their heads do not.
         """
         sigs = list(signatures) if signatures is not None else [None] * len(boxes)
+        self._heads = list(heads) if heads is not None else [None] * len(boxes)
         ids: list[int | None] = [None] * len(boxes)
         used: set[int] = set()
         for stage in (self._by_position, self._by_appearance):
@@ -621,7 +629,7 @@ class PersonTracker:
                     continue
                 used.add(t_i)
                 ids[b_i] = self._tracks[t_i].id
-                self._tracks[t_i].follow(boxes[b_i], sigs[b_i])
+                self._tracks[t_i].follow(boxes[b_i], sigs[b_i], self._heads[b_i])
         for t_i, track in enumerate(self._tracks):
             if t_i not in used:
                 track.missed += 1
@@ -630,7 +638,8 @@ class PersonTracker:
         for b_i, box in enumerate(boxes):
             if ids[b_i] is None:
                 ids[b_i] = self._next
-                self._tracks.append(_Track(self._next, box, signature=sigs[b_i]))
+                self._tracks.append(_Track(self._next, box, signature=sigs[b_i],
+                                           head=self._heads[b_i]))  # fmt: skip
                 self._next += 1
         return [int(i) for i in ids]
 
@@ -644,6 +653,9 @@ class PersonTracker:
                 if track.missed and not self._looks_alike(track, sigs[b_i]):
                     continue  # unseen since: someone else where they were
                 score = track.box.iou(box)
+                head = self._heads[b_i]
+                if head is not None and track.head is not None:
+                    score += track.head.iou(head)
                 if score < self.min_iou:
                     (tx, ty), (bx, by) = track.box.center, box.center
                     reach = 0.5 * max(track.box.width, track.box.height, 1e-6)
