@@ -241,7 +241,9 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
     assert left_out >= 1
 
 
-def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(astronaut, tmp_path):
+def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(
+    astronaut, tmp_path, write_video
+):
     """She moves 2 px a frame behind his arm for 3.6 s (an MP4): no id passes to the other.
 
     Before, at the frames where her pose lay along his arm her box spanned his
@@ -250,7 +252,6 @@ def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(astronau
     """
     from people_media import crossing_frames
 
-    from conftest import write_video
     from sayhi.features import FeatureExtractor
     from sayhi.features.video import VideoReader
 
