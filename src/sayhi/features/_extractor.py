@@ -103,6 +103,11 @@ class ExtractorOptions:
         Side of the square crops the face, hand and pose landmarkers get
         (their detectors' input sizes: 256 for the face model, 192 for the
         palm detector, 224 for the pose detector, with some margin).
+    min_hand_px : int
+        A wrist's crop smaller than this (pixels of the frame) is not looked
+        in: the hand in it (about 0.4 of the crop) is too small for the palm
+        detector, which then runs on every frame for nothing (a walker far
+        away on ``vtest.avi``: about 10 ms a wrist).
     find_faces : bool
         Look for faces on tiles of the frame to find people the pose
         detector misses (a second or third person). Off: people are only
@@ -161,6 +166,7 @@ class ExtractorOptions:
     mirrored: bool = option(False, "Frames are mirrored (selfie view).", flag="--mirrored")
     face_crop_px: int = 256
     hand_crop_px: int = 224
+    min_hand_px: int = 40
     body_crop_px: int = 256
     find_faces: bool = True
     min_new_face_confidence: float = 0.6
@@ -181,6 +187,7 @@ class ExtractorOptions:
             "face_crop_px",
             "hand_crop_px",
             "body_crop_px",
+            "min_hand_px",
             "scan_every",
             "alone_scan_every",
         ):
@@ -902,7 +909,7 @@ class FeatureExtractor:
             if hc is not None and video:
                 hc = _follow_hand(slot.hand_at.get(side), hc)
             slot.hand_at.pop(side, None)
-            if hc is None:
+            if hc is None or hc.side < o.min_hand_px:
                 continue
             found = self._detect(slot.hands[side], self._crop(rgb, hc), ms, video=video)
             hands = [hc.to_frame(_points(lm), w, h) for lm in found.hand_landmarks]
