@@ -379,7 +379,7 @@ class _Slot:
         self.face, self.hands = face, {"left": left, "right": right}
         self.body = None  # a PoseLandmarker for a person found by face, made when needed
         self.person_id: int | None = None
-        # by side, the crop centred on the hand found in the last frame (VIDEO mode)
+        # by side, the crop that follows the hand found in the last frame (VIDEO mode)
         self.hand_at: dict[str, Crop] = {}
 
     def close(self) -> None:
@@ -449,8 +449,8 @@ class FeatureExtractor:
         self._last_poses: dict[int, np.ndarray] = {}
         self._walkers: tuple = ()  # the person detector's last boxes
         # the bodies the tracking landmarker does not follow, found in the last frame
-        # (by the 2-body scan, on a crop): (box, head box), looked for again in this one
-        self._followed: list[tuple[Box, Box]] = []
+        # (by the 2-body scan, on a crop): (box, head box or None), looked for again
+        self._followed: list[tuple[Box, Box | None]] = []
         self._detector = PersonDetector(options.detector) if options.people_stride else None
         try:
             with native_logs_silenced():
@@ -895,8 +895,8 @@ class FeatureExtractor:
         that moves with the hand, by small steps, as long as it is still near
         the wrist: the HandLandmarker tracks it in the crop's coordinates,
         and a crop that moves with the pose's wrist (which lags or jumps when
-        arms cross) loses it and pays for the palm detector again. Whose hand each is,
-        is decided later, over everyone
+        arms cross) loses it and pays for the palm detector again. Whose hand
+        each is, is decided later, over everyone
         (:func:`~sayhi.features._people.assign_hands`).
         """
         if pose is None:
@@ -971,14 +971,14 @@ def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[tuple
 
 
 def _people_from(
-    poses: list, followed: list[tuple[Box, Box]], faces: list[tuple[Box, float]],
+    poses: list, followed: list[tuple[Box, Box | None]], faces: list[tuple[Box, float]],
     w: int, h: int, thr: float, min_new: float,
 ) -> list[dict]:  # fmt: skip
     """People from poses, followed bodies and (face box, score).
 
-    A followed body (``(box, head box or None)`` of a body found in the last frame that no
-    pose of this frame continues: overlaps by IoU above 0.5 or has its head
-    where the followed head was) is a person whose body is
+    A followed body (``(box, head box or None)`` of a body found in the last
+    frame that no pose of this frame continues: overlaps by IoU above 0.5 or
+    has its head where the followed head was) is a person whose body is
     looked for again on a crop of that box. A face at a pose's or a followed
     body's head is that person's; a face at nobody's head is a person of its
     own if its score is at least ``min_new`` (faces followed from the last
