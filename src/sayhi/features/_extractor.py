@@ -623,8 +623,7 @@ class FeatureExtractor:
         lap = _Laps()
         people, poses, faces = self._find_people(rgb, ms, video, lap)
         boxes = [p["box"] for p in people]
-        thr = self.options.visibility_threshold
-        heads = [_tracking_head(p, *self._frame_size, thr) for p in people]
+        heads = [p.get("track_head") for p in people]
         ids = self._tracker.update(boxes, [appearance(rgb, b) for b in boxes], heads)
         chosen = self._row_person(people, ids, follow)
         found_parts, given = self._landmark_people(rgb, ms, video, people, ids, chosen, lap)
@@ -989,13 +988,15 @@ def _people_from(
         box = pose_box(pose, thr)
         if box is None:
             continue
-        people.append({"pose": pose, "face_box": None, "box": box,
-                       "head": _head_box(pose, w, h, thr) or box})  # fmt: skip
+        head = _head_box(pose, w, h, thr)
+        people.append({"pose": pose, "face_box": None, "box": box, "head": head or box,
+                       "track_head": head})  # fmt: skip
     for box, head in followed:
         centre = np.array([(head or box).center])
         if all(p["box"].iou(box) <= 0.5 and not p["head"].contains(centre).all() for p in people):
             people.append({"pose": None, "face_box": None, "box": box, "head": head or box,
-                           "walker": True, "follow": box, "follow_head": head})  # fmt: skip
+                           "walker": True, "follow": box, "follow_head": head,
+                           "track_head": head})  # fmt: skip
     for face, score in faces:
         centre = np.array([face.center])
         owner = next((p for p in people if p["head"].contains(centre).all()), None)
@@ -1003,9 +1004,12 @@ def _people_from(
             if owner["face_box"] is None:
                 owner["face_box"] = face
                 owner["box"] = owner["box"].union(face)
+                if owner["pose"] is None and owner["track_head"] is None:  # a walker's face
+                    owner["track_head"] = face_crop_from_box(face, w, h, 1).box(w, h)
             continue
         if score >= min_new:
-            people.append({"pose": None, "face_box": face, "box": _body_box(face), "head": face})
+            people.append({"pose": None, "face_box": face, "box": _body_box(face), "head": face,
+                           "track_head": face_crop_from_box(face, w, h, 1).box(w, h)})  # fmt: skip
     return people
 
 
@@ -1044,7 +1048,7 @@ def _heads_of_others(person: dict, people: list) -> list[Box]:
         if p is person or (p["pose"] is None and p["face_box"] is None):
             continue
         head = p["face_box"] or _shrunk(p["head"], 0.6)
-        if not _overlaps(head, mine):
+        if head.intersection(mine) == 0.0:
             heads.append(head)
     return heads
 
@@ -1053,10 +1057,6 @@ def _shrunk(box: Box, factor: float) -> Box:
     """The box scaled by ``factor`` about its centre."""
     (cx, cy), hw, hh = box.center, box.width * factor / 2, box.height * factor / 2
     return Box(cx - hw, cy - hh, cx + hw, cy + hh)
-
-
-def _overlaps(a: Box, b: Box) -> bool:
-    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
 def _grey_heads(image: np.ndarray, crop: Crop, heads: list[Box], w: int, h: int) -> np.ndarray:
@@ -1095,17 +1095,6 @@ def _rough_distance(person: dict, thr: float) -> float:
         return o.max_m  # a walker: far (the person detector finds people too small for pose)
     width = max(person["face_box"].width, 1e-6)
     return float(np.clip(o.fx * o.face_width_m / width, o.min_m, o.max_m))  # as distance_m
-
-
-def _tracking_head(person: dict, h: int, w: int, thr: float) -> Box | None:
-    """A person's head for the tracker: of their pose, followed body or face; None for a walker."""
-    if person["pose"] is not None:
-        return _head_box(person["pose"], w, h, thr)
-    if person.get("follow_head") is not None:
-        return person["follow_head"]
-    if person["face_box"] is not None:
-        return face_crop_from_box(person["face_box"], w, h, 1).box(w, h)
-    return None
 
 
 def _head_box(pose: np.ndarray, w: int, h: int, thr: float) -> Box | None:

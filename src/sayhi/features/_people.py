@@ -94,10 +94,14 @@ class Box:
     def center(self) -> tuple[float, float]:
         return (self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2
 
-    def iou(self, other: Box) -> float:
+    def intersection(self, other: Box) -> float:
+        """The area the two boxes share."""
         w = min(self.x1, other.x1) - max(self.x0, other.x0)
         h = min(self.y1, other.y1) - max(self.y0, other.y0)
-        inter = max(0.0, w) * max(0.0, h)
+        return max(0.0, w) * max(0.0, h)
+
+    def iou(self, other: Box) -> float:
+        inter = self.intersection(other)
         union = self.area + other.area - inter
         return inter / union if union > 0 else 0.0
 
@@ -565,9 +569,7 @@ class _Track:
 
 def _within(a: Box, b: Box) -> float:
     """The share of the smaller box inside the other (1: one holds the other)."""
-    w = min(a.x1, b.x1) - max(a.x0, b.x0)
-    h = min(a.y1, b.y1) - max(a.y0, b.y0)
-    return max(0.0, w) * max(0.0, h) / max(min(a.area, b.area), 1e-12)
+    return a.intersection(b) / max(min(a.area, b.area), 1e-12)
 
 
 class PersonTracker:
