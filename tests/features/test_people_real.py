@@ -165,32 +165,66 @@ def _need_messi():
         pytest.skip("Debian's opencv-doc is not installed (messi5.jpg)")
 
 
-def test_a_hand_two_arms_claim_goes_to_nobody_and_is_counted(astronaut):
-    """Her pose folds an arm onto his sleeve: his hand is not hers (it was her right hand).
+def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
+    """Her pose folds an arm onto his sleeve: his hand is never hers (it was her right hand).
 
     Three stills 2 px apart; both people are found in each (the same on every
     run: the run-to-run variation once seen here was the test's own cutout
     mask read from freed memory, see
     ``test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes``, slow).
+    In each still his hand on her chest is either his left hand (his second
+    look, alone in his crop, finds his wrist on it) or left out and counted.
     """
     from people_media import crossing_frames
 
     _need_messi()
     spec = _crossing_spec()
     crossing = np.array(spec["hands"][0]["xy"], dtype=float)  # his left hand, on her chest
-    both, left_out = 0, 0
+    messi = np.array(spec["faces"]["messi"]["xy"], dtype=float)
+    both, placed = 0, 0
     for rgb in crossing_frames(astronaut, shifts=(-40, -42, -38)):
         f = extract_image(rgb)
         if f.n_people < 2:
             continue
         both += 1
+        here = 0
         for p in f.people:
-            for sl, on in ((LEFT_HAND_SLICE, p.detected[2]), (RIGHT_HAND_SLICE, p.detected[3])):
-                if on:
-                    wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
-                    assert np.linalg.norm(wrist - crossing) > 40, (p.person_id, wrist)
-        left_out += f.n_ambiguous_hands
-    assert both == 3 and left_out >= 1  # found, and counted as left out
+            his = np.linalg.norm(p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480) - messi) < 30
+            for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
+                                 ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
+                wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
+                if on and np.linalg.norm(wrist - crossing) < 40:
+                    assert his and side == "left", (p.person_id, side, wrist)
+                    here += 1
+        assert here == 1 or f.n_ambiguous_hands >= 1  # placed in his row, or counted
+        placed += here
+    # measured: placed in 1 of the 3 stills, left out and counted in the other 2
+    assert both == 3 and placed >= 1
+
+
+def _owner_and_hands(p, spec: dict, dx: int, where) -> tuple[str, float, list[dict]]:
+    """(whose face the row's nose is on, how far, the spec's hands placed in the row).
+
+    Asserts that every hand in the row is its owner's, on the right side, and
+    that one hand is never stored as both.
+    """
+    scale = np.array([640, 480])
+    nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * scale
+    gaps = {n: float(np.linalg.norm(_at(f, dx) - nose)) for n, f in spec["faces"].items()}
+    owner = min(gaps, key=gaps.get)
+    placed, wrists = [], {}
+    for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
+                         ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
+        if not on:
+            continue
+        wrist = wrists[side] = p.features[sl].reshape(21, 3)[0, :2] * scale
+        hand = min(spec["hands"], key=lambda h: np.linalg.norm(_at(h, dx) - wrist))
+        assert np.linalg.norm(_at(hand, dx) - wrist) < 40, (where, owner, side, wrist)
+        assert (hand["owner"], hand["side"]) == (owner, side), (where, owner, side, wrist)
+        placed.append(hand)
+    if len(wrists) == 2:
+        assert np.linalg.norm(wrists["left"] - wrists["right"]) > 40, where
+    return owner, gaps[owner], placed
 
 
 def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut):
@@ -201,8 +235,8 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
 
     _need_messi()
     spec = _crossing_spec()
-    scale = np.array([640, 480])
-    placed, found, left_out, ids = 0, 0, 0, {}
+    chest = spec["hands"][0]  # his left hand, on her chest
+    placed, on_chest, found, left_out, ids = 0, 0, 0, 0, {}
     with FeatureExtractor() as ex:
         for k, (rgb, dx) in enumerate(
             zip(crossing_frames(astronaut), CROSSING_SHIFTS, strict=True)
@@ -211,33 +245,20 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
             found += ff.n_people == 2  # both bodies compete for the hands
             left_out += ff.n_ambiguous_hands
             for p in ff.people:
-                nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * scale
-                owner = min(
-                    spec["faces"], key=lambda n: np.linalg.norm(_at(spec["faces"][n], dx) - nose)
-                )
+                owner, _, hands = _owner_and_hands(p, spec, dx, k)
                 ids.setdefault(owner, set()).add(p.person_id)
-                wrists = {}
-                for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
-                                     ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
-                    if not on:
-                        continue
-                    wrist = p.features[sl].reshape(21, 3)[0, :2] * scale
-                    wrists[side] = wrist
-                    hand = min(spec["hands"], key=lambda h: np.linalg.norm(_at(h, dx) - wrist))
-                    assert np.linalg.norm(_at(hand, dx) - wrist) < 40, (k, owner, side, wrist)
-                    assert (hand["owner"], hand["side"]) == (owner, side), (k, owner, side, wrist)
-                    placed += 1
-                if len(wrists) == 2:  # one hand is never stored as both
-                    assert np.linalg.norm(wrists["left"] - wrists["right"]) > 40, k
+                placed += len(hands)
+                on_chest += sum(h is chest for h in hands)
     # the ownership above is asserted on every frame. Measured (issue 21): both people
     # in all 8 frames, each under one id throughout (his id once changed mid-clip: a
     # body followed on a crop and his face were two candidates); his far (right) hand
-    # placed in 6 frames; his hand on her chest found in 2 and left out, counted (her
-    # pose reaches it as well as his does), and in 2 more frames his right hand is
-    # left out because his pose's wrist lags behind it
+    # placed in 6 frames; his hand on her chest found in 2 and placed in both (his
+    # second look, alone in his crop with her head greyed, finds his wrist on it; it
+    # was left out before), and in 2 frames his right hand is left out because his
+    # pose's wrist lags behind it
     assert found >= 7
     assert ids.keys() == {"messi", "astronaut"} and all(len(v) == 1 for v in ids.values()), ids
-    assert placed >= 5
+    assert placed >= 6 and on_chest >= 1
     assert left_out >= 1
 
 
@@ -248,7 +269,8 @@ def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(
 
     Before, at the frames where her pose lay along his arm her box spanned his
     and the ids swapped for two frames: his row (with his hand) under her id
-    (on the encoded clip; the frames before encoding did not show it).
+    (on the encoded clip; the frames before encoding did not show it). Every
+    hand placed is its owner's, in every frame.
     """
     from people_media import crossing_frames
 
@@ -260,15 +282,19 @@ def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(
     shifts = tuple(range(-30, 41, 2))
     path = write_video(tmp_path / "crossing.mp4", crossing_frames(astronaut, shifts), 10.0)
     owners: dict[int, set] = {}
+    placed: dict[str, int] = {}
     with VideoReader(path) as video, FeatureExtractor() as ex:
         for (t, _, rgb), dx in zip(video, shifts, strict=True):
             for p in ex.process(rgb, t).people:
-                nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
-                gaps = {n: np.linalg.norm(_at(f, dx) - nose) for n, f in spec["faces"].items()}
-                owner = min(gaps, key=gaps.get)
-                if p.detected[0] and gaps[owner] < 30:  # a pose with its nose on a face
+                owner, gap, hands = _owner_and_hands(p, spec, dx, t)
+                if p.detected[0] and gap < 30:  # a pose with its nose on a face
                     owners.setdefault(p.person_id, set()).add(owner)
+                for h in hands:
+                    placed[h["side"]] = placed.get(h["side"], 0) + 1
     assert sorted(map(len, owners.values())) == [1, 1], owners
+    # measured: his far (right) hand placed in 28 of the 36 frames, the one on her
+    # chest in 2 (always in his row: asserted above, frame by frame)
+    assert placed.get("right", 0) >= 20
 
 
 def test_check_refuses_a_street_crowd_the_pose_model_barely_sees(tmp_path):

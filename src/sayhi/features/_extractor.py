@@ -38,6 +38,7 @@ from sayhi._option import option
 from sayhi.errors import ConfigError, VideoError
 from sayhi.features._detector import DetectorOptions, PersonDetector
 from sayhi.features._people import (
+    ARM,
     Box,
     Crop,
     HandOptions,
@@ -688,6 +689,10 @@ class FeatureExtractor:
             found_parts.append((k, pid, landmark, parts))
         given = self._assign_hands(found_hands, people, ids, w, h)
         lap("hand")
+        if given.disputed and self._second_looks(rgb, people, given.disputed):
+            lap("body")
+            given = self._assign_hands(found_hands, people, ids, w, h)
+            lap("hand")
         return found_parts, given
 
     def _person_rows(self, people: list, found_parts: list, given) -> list[PersonFeatures]:
@@ -696,7 +701,7 @@ class FeatureExtractor:
         out, faces_seen = [], []
         for k, pid, landmark, parts in found_parts:
             person = people[k]
-            parts = replace(parts, left_hand=given.hands.get((k, "left")),
+            parts = replace(parts, pose=person["pose"], left_hand=given.hands.get((k, "left")),
                             right_hand=given.hands.get((k, "right")))  # fmt: skip
             row, detected = build_row(parts, visibility_threshold=o.visibility_threshold)
             if not detected.any() and (landmark or person.get("walker")):
@@ -788,6 +793,44 @@ class FeatureExtractor:
         for key in theirs:
             del given.hands[key]
         return replace(given, n_ambiguous=given.n_ambiguous + len(theirs))
+
+    def _second_looks(self, rgb: np.ndarray, people: list, disputed) -> bool:
+        """Better arms for the people who disputed a hand, each looked at alone in its crop.
+
+        In a crop that holds two people, a pose model can put one person's
+        wrist on the other's arm and lose the arm's own wrist (issue 21: her
+        wrist on his forearm, his wrist not in view). Each person in the
+        dispute is looked at again on the square around their box with the
+        other people's heads greyed (IMAGE mode); an arm whose wrist was not
+        in view and is in view there is taken from that pose (the rest of the
+        pose stays). Returns whether any arm was replaced (then the hands are
+        given again, once).
+        """
+        h, w = rgb.shape[:2]
+        task = self._tasks["pose"] if self.mode == "image" else self._tasks.get("bodies")
+        changed = False
+        for k in sorted(disputed) if task is not None else ():
+            if k >= len(people) or people[k]["pose"] is None:
+                continue  # someone seen in the last frame only, or without a body
+            again = self._alone_in_crop(task, rgb, people[k], people, w, h)
+            if again is not None:
+                pose = _with_arms_seen(people[k]["pose"], again, self.options.visibility_threshold)
+                changed |= pose is not people[k]["pose"]
+                people[k]["pose"] = pose
+        return changed
+
+    def _alone_in_crop(self, task, rgb: np.ndarray, person: dict, people: list, w: int, h: int):
+        """The person's pose on the square around their box, the others' heads greyed, or None."""
+        crop = _square_around(person["box"], w, h, self.options.body_crop_px)
+        image = _grey_heads(self._crop(rgb, crop), crop, _heads_of_others(person, people), w, h)
+        head = person["face_box"] or person["head"]
+        margin = 0.1 * max(head.width, head.height)
+        for lm in self._detect(task, image, 0, video=False).pose_landmarks:
+            pose = _points(lm, with_visibility=True)
+            pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
+            if head.contains(pose[:1], margin=margin).all():
+                return pose
+        return None
 
     def _row_person(self, people: list, ids: list[int], follow: int | None) -> int | None:
         """The person whose face and hands are landmarked in ``"nearest"`` mode."""
@@ -1069,6 +1112,20 @@ def _grey_heads(image: np.ndarray, crop: Crop, heads: list[Box], w: int, h: int)
         y0, y1 = ((np.array([head.y0, head.y1]) * h - crop.y0) * s).round().astype(int)
         image[max(y0, 0) : max(y1, 0), max(x0, 0) : max(x1, 0)] = 128
     return image
+
+
+def _with_arms_seen(pose: np.ndarray, again: np.ndarray, thr: float) -> np.ndarray:
+    """``pose`` with each arm whose wrist it does not see and ``again`` does taken from ``again``.
+
+    The same array when no arm is taken.
+    """
+    out = pose
+    for wrist, elbow, pinky, index in ARM.values():
+        if pose[wrist, 3] < thr <= again[wrist, 3]:
+            arm = [elbow, wrist, pinky, index, wrist + 6]  # + 6: the thumb of that side
+            out = out.copy() if out is pose else out
+            out[arm] = again[arm]
+    return out
 
 
 def _same_body(a: np.ndarray, b: np.ndarray) -> bool:

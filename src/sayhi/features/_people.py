@@ -327,10 +327,15 @@ class HandDetection:
 
 @dataclass(frozen=True)
 class HandAssignment:
-    """Which hand went where: ``hands[(person, side)]`` and the hands left out."""
+    """Which hand went where: ``hands[(person, side)]``, the hands left out, and by whom.
+
+    ``disputed`` holds the people (indices) whose arms competed for a hand
+    that was left out because two people's arms claimed it about equally.
+    """
 
     hands: dict
     n_ambiguous: int
+    disputed: frozenset = frozenset()
 
 
 def merge_hands(found: list[tuple[int, str, np.ndarray]], width: int, height: int,
@@ -448,7 +453,9 @@ def assign_hands(
     best, goes to nobody; the rest are matched greedily, cheapest first, one
     hand an arm. Every hand found and given to nobody (ambiguous, no arm
     continues it, or its arms all had a hand) is counted in
-    ``n_ambiguous``.
+    ``n_ambiguous``; the people whose arms disputed a hand are in
+    ``disputed`` (the extractor looks at them again, each alone in its crop,
+    and gives the hands once more).
 
     Parameters
     ----------
@@ -468,7 +475,7 @@ def assign_hands(
         ``hands[(person, side)]`` is an (21, 3) array.
     """
     costs = []  # (cost, hand, person, side)
-    n_ambiguous = 0
+    n_ambiguous, disputed = 0, set()
     for k, hand in enumerate(hands):
         arms = _arms_for(hand, poses, width, height, thr, options)
         if not arms:  # nobody's arm continues it (a pose that lost its wrist): left out
@@ -479,6 +486,8 @@ def assign_hands(
         margin = options.ambiguity_margin if rival is None or rival[1] else options.reach_margin
         if not best[1] or (rival is not None and rival[0] - best[0] < margin):
             n_ambiguous += 1
+            if rival is not None:  # two people's arms: a better look at them may settle it
+                disputed.update((best[2], rival[2]))
             continue
         costs.extend((c, k, person, side) for c, ok, person, side in arms
                      if ok and person == best[2])  # fmt: skip
@@ -490,7 +499,7 @@ def assign_hands(
         taken.add(k)
         out[(person, side)] = hands[k].points
     n_ambiguous += len({k for _, k, _, _ in costs} - taken)  # its arms all had a hand
-    return HandAssignment(out, n_ambiguous)
+    return HandAssignment(out, n_ambiguous, frozenset(disputed))
 
 
 def non_max_suppression(boxes: list[tuple[Box, float]], iou: float) -> list[tuple[Box, float]]:
