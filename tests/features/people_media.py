@@ -167,3 +167,36 @@ def behind_frames(astronaut: Path, shifts=BEHIND_SHIFTS) -> list[np.ndarray]:
             m[:, dx:] = 0
         frames.append((m * f + (1 - m) * wall).astype(np.uint8))
     return frames
+
+
+def away_frames(clip: Path, astronaut: Path, then: str, back: str = "home.jpg",
+                n: int = 40, away=range(10, 27)) -> list[np.ndarray]:  # fmt: skip
+    """The carphone man on the left leaves for ``away`` (1.7 s), then ``then`` is there.
+
+    640x480 on OpenCV's ``back`` photo (opencv-doc; the tests' other clips use
+    other backgrounds), the astronaut photo (220x220) on the right all along.
+    The man is his real video, 220x220, at (60, 150); ``then`` is
+    ``"carphone"`` (he comes back) or ``"messi"`` (Messi's cutout from
+    ``messi5.jpg``, his upper body, stands where the man was: a stranger).
+    """
+    import cv2
+
+    from sayhi.features.video import VideoReader, read_image
+
+    scene = cv2.resize(read_image(OPENCV_SAMPLES / back), (640, 480))
+    scene[150:370, 380:600] = cv2.resize(read_image(astronaut), (220, 220))
+    with VideoReader(clip) as video:
+        man = [cv2.resize(rgb, (268, 220))[:, 24:244] for _, _, rgb in video]
+    photo = cv2.resize(read_image(OPENCV_SAMPLES / "messi5.jpg"), (640, 400))
+    mask = cv2.resize(person_cutout(photo)[60:340, 120:400], (220, 220))[..., None]
+    messi = cv2.resize(photo[60:340, 120:400], (220, 220))
+    frames = []
+    for k in range(n):
+        frame = scene.copy()
+        spot = frame[150:370, 60:280]
+        if k < away.start or (k >= away.stop and then == "carphone"):
+            spot[:] = man[(3 * k) % len(man)]
+        elif k >= away.stop:
+            spot[:] = (mask * messi + (1 - mask) * spot).astype(np.uint8)
+        frames.append(frame)
+    return frames

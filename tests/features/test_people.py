@@ -162,6 +162,21 @@ def test_a_hidden_person_is_found_again_by_appearance_a_stranger_is_not():
     assert PersonTracker(max_missed=2).update([a], [red]) == [1]  # max_hidden 0: position only
 
 
+def test_a_hidden_person_is_found_where_last_seen_when_their_motion_led_elsewhere():
+    """The last frames before someone leaves can move their box (a shrinking pose on the
+    background): the motion carried on for 2 s ends far away, where they are not."""
+    red = np.zeros(40, np.float32)
+    red[[5, 36]] = 0.5
+    tracker = PersonTracker(max_missed=2, max_hidden=25)
+    still = Box(0.1, 0.4, 0.4, 0.9)
+    for _ in range(5):
+        assert tracker.update([still], [red]) == [1]
+    assert tracker.update([Box(0.2, 0.6, 0.35, 0.95)], [red]) == [1]  # a jump down
+    for _ in range(17):
+        assert tracker.update([], []) == []
+    assert tracker.update([still], [red]) == [1]  # back where last seen standing
+
+
 def test_heads_keep_ids_when_an_arm_makes_the_boxes_overlap_the_wrong_way():
     """His arm across her: his box grows over hers, and hers (her pose on his arm) over his."""
     tracker = PersonTracker()

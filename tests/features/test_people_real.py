@@ -189,7 +189,8 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
         both += 1
         here = 0
         for p in f.people:
-            his = np.linalg.norm(p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480) - messi) < 30
+            nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
+            his = np.linalg.norm(nose - messi) < 30
             for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
                                  ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
                 wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
@@ -386,6 +387,39 @@ def test_a_person_hidden_behind_another_for_two_seconds_keeps_their_id(astronaut
     hidden = [k for k in range(15, 48) if not hers[k]]
     assert len(before) == 1 and len(hidden) >= 20, (hers, hidden)  # 2 s unseen
     assert after == before, hers
+
+
+def _ids_on_the_left(frames) -> tuple[set, set]:
+    """The ids in the left half of the frame before frame 10 and from frame 27 on."""
+    from sayhi.features import FeatureExtractor
+
+    before, after = set(), set()
+    with FeatureExtractor() as ex:
+        for k, rgb in enumerate(frames):
+            for p in ex.process(rgb, k / 10).people:
+                if p.box.center[0] < 0.5 and (k < 10 or k >= 27):
+                    (before if k < 10 else after).add(p.person_id)
+    return before, after
+
+
+@pytest.mark.parametrize("back", ["home.jpg", "building.jpg"])
+def test_a_person_who_leaves_and_comes_back_keeps_their_id_a_stranger_does_not(
+    clip, astronaut, back
+):
+    """The carphone man leaves for 1.7 s on backgrounds no choice was made on.
+
+    Before, when he left the tracking PoseLandmarker went on with a pose
+    shrinking on the building behind him: his id went on with it, its motion
+    and colours became his, and on his return he got a new id.
+    """
+    from people_media import OPENCV_SAMPLES, away_frames
+
+    if not (OPENCV_SAMPLES / back).is_file():
+        pytest.skip(f"Debian's opencv-doc is not installed ({back})")
+    before, after = _ids_on_the_left(away_frames(clip, astronaut, "carphone", back))
+    assert len(before) == 1 and after == before, (before, after)
+    before, after = _ids_on_the_left(away_frames(clip, astronaut, "messi", back))
+    assert len(before) == 1 and after and not after & before, (before, after)
 
 
 def test_the_cutout_mask_is_a_copy_that_outlives_mediapipes_result():

@@ -755,6 +755,9 @@ class FeatureExtractor:
         if mine is None:
             found = self._detect(self._tasks["pose"], rgb, ms, video=video)
             poses = [_points(p, with_visibility=True) for p in found.pose_landmarks]
+            box = pose_box(poses[0], thr) if poses else None
+            if video and box is not None and not _continues(box, self._tracked_box):
+                poses = self._lost_track()
         else:
             poses = [scanned.pop(mine)]
         self._tracked_box = pose_box(poses[0], thr) if poses else None
@@ -767,6 +770,19 @@ class FeatureExtractor:
                 extra.append(pose)
                 known.append(box)
         return poses, extra
+
+    def _lost_track(self) -> list:
+        """No tracked body this frame: the tracking PoseLandmarker kept one that is not a body.
+
+        After the person it tracked has left, MediaPipe's landmarker can go on
+        with a pose shrinking on the background (its presence score stays
+        high) and never looks for a body again; a new one (about 80 ms, once
+        a departure) detects afresh from the next frame.
+        """
+        with native_logs_silenced():
+            self._tasks.pop("pose").close()
+            self._tasks["pose"] = self._make("pose", num=1, video=True)
+        return []
 
     def _scan_bodies(self, rgb: np.ndarray) -> list[np.ndarray]:
         """Every body of the frame: the PoseLandmarker for several, in IMAGE mode."""
@@ -900,7 +916,7 @@ class FeatureExtractor:
             if not anchor.contains(probe, margin=margin).all():
                 continue
             body = pose_box(pose, o.visibility_threshold)
-            if body is None:
+            if body is None or not _continues(body, person.get("follow")):
                 continue
             others = [p for p in people if p is not person and p["pose"] is not None]
             if any(body.iou(p["box"]) > 0.5 or _same_body(pose, p["pose"]) for p in others):
@@ -1081,6 +1097,18 @@ def _body_search(person: dict, w: int, h: int, size: int) -> tuple[Crop, Box, bo
     if face is not None:
         return body_crop_from_face(face, w, h, size), face, True
     return _square_around(person["box"], w, h, size), person["box"], False
+
+
+def _continues(body: Box, follow: Box | None) -> bool:
+    """Whether a body found on the crop of one followed from the last frame can be it.
+
+    Not when it has under half the area of the followed box and overlaps it
+    by an IoU under 0.3: the PoseLandmarker in VIDEO mode keeps a pose going
+    after the person has left, shrinking on the background (a tower in
+    ``home.jpg``), and the id would go on with it. On the test media a
+    followed body's box kept at least 0.55 of its area, and an IoU of 0.24.
+    """
+    return follow is None or body.iou(follow) >= 0.3 or body.area >= 0.5 * follow.area
 
 
 def _heads_of_others(person: dict, people: list) -> list[Box]:

@@ -19,7 +19,10 @@ frames by box overlap (greedy, largest overlap first), with a centre-distance
 fallback for fast movers. A person unseen for up to ``max_hidden`` frames
 (hidden behind someone) is found again by a cheap appearance signature of
 their box (colour histograms) where their motion, carried on, would have
-taken them; after that they are gone and a newcomer gets a fresh id.
+taken them, or where they were last seen (someone hidden behind another
+person often waits there, and the last frames of a person going out of
+view give a motion that is not theirs); after that they are gone and a
+newcomer gets a fresh id.
 
 The person the paper means
 --------------------------
@@ -600,7 +603,7 @@ class PersonTracker:
         found again by appearance: a box that continues no track takes the
         id of a hidden track whose :func:`appearance` signature is at least
         ``min_similarity`` alike and whose motion, carried on, ends near
-        it. 0: no re-identification.
+        it, or who was last seen near it. 0: no re-identification.
     min_similarity : float
         Least :func:`similarity` of signatures for a re-identification.
     """
@@ -688,10 +691,11 @@ class PersonTracker:
         for t_i, track in enumerate(self._tracks):
             if track.missed == 0 or track.signature is None or not self.max_hidden:
                 continue
-            px, py = track.predicted()
+            places = (track.predicted(), track.box.center)
             reach = 0.5 * max(track.box.width, track.box.height) + 0.01 * track.missed
             for b_i, (box, sig) in enumerate(zip(boxes, sigs, strict=True)):
-                if sig is None or np.hypot(box.center[0] - px, box.center[1] - py) > reach:
+                bx, by = box.center
+                if sig is None or min(np.hypot(bx - x, by - y) for x, y in places) > reach:
                     continue
                 score = similarity(track.signature, sig)
                 if score >= self.min_similarity:
