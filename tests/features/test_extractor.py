@@ -221,3 +221,21 @@ def test_silencing_native_logs_from_many_threads_restores_stderr(capfd):
     os.write(2, b"visible\n")
     err = capfd.readouterr().err
     assert "visible" in err and "hidden" not in err
+
+
+def test_the_face_scan_looks_at_every_small_tile_in_turn():
+    from sayhi.features._extractor import _scan_tiles
+
+    whole, _ = _scan_tiles(640, 480, 0, 0)
+    assert whole == [(0, 0, 480), (160, 0, 480)]  # the short side, half overlapping
+    everything, _ = _scan_tiles(640, 480, -1, 0)
+    small = everything[2:]
+    assert len(small) == 15 and {s for _, _, s in small} == {240}
+    seen, start = [], 0
+    for _ in range(5):  # 3 a scan: all 15 in 5 scans, none twice
+        tiles, start = _scan_tiles(640, 480, 3, start)
+        assert tiles[:2] == whole and len(tiles) == 5
+        seen += tiles[2:]
+    assert sorted(seen) == sorted(small) and start == 0
+    tiles, start = _scan_tiles(640, 480, 4, 13)  # wraps round
+    assert tiles[2:] == small[13:] + small[:2] and start == 2

@@ -422,6 +422,27 @@ def test_a_person_who_leaves_and_comes_back_keeps_their_id_a_stranger_does_not(
     assert len(before) == 1 and after and not after & before, (before, after)
 
 
+def test_a_person_whose_face_is_too_small_for_the_whole_frame_tiles_is_found(clip, astronaut):
+    """The astronaut (her face 55 px, 640x480) beside the carphone man on ``home.jpg``.
+
+    The face detector finds no face under about 80 px on the tiles of the
+    frame's short side, and the pose detector scores both people under 0.3
+    here: before the small tiles she was found in none of the 10 frames.
+    """
+    from people_media import OPENCV_SAMPLES, away_frames
+
+    from sayhi.features import ExtractorOptions, FeatureExtractor
+
+    if not (OPENCV_SAMPLES / "home.jpg").is_file():
+        pytest.skip("Debian's opencv-doc is not installed (home.jpg)")
+    frames = away_frames(clip, astronaut, "carphone", "home.jpg")[:10]
+    with FeatureExtractor(ExtractorOptions(small_face_tiles=3)) as ex:
+        both = [ex.process(rgb, k / 10).n_people == 2 for k, rgb in enumerate(frames)]
+    # measured: from frame 5 on (the small tile over her face comes round at the
+    # second face scan), 5 of 10
+    assert sum(both) >= 4 and all(both[6:]), both
+
+
 def test_the_cutout_mask_is_a_copy_that_outlives_mediapipes_result():
     """``numpy_view()`` keeps no reference to MediaPipe's buffer: a mask left a view was freed memory."""
     import cv2

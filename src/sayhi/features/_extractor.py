@@ -117,6 +117,15 @@ class ExtractorOptions:
         A face at no body's head is a person of its own only with at least
         this detection score (the face detector's false alarms on clutter
         score about 0.5-0.55; real faces 0.5-0.95).
+    small_face_tiles : int
+        The face detector (MediaPipe's short-range model, 128 px input) finds
+        no face under about a sixth of its tile: on tiles of the frame's
+        short side, none under about 80 px in a 640x480 frame, a person
+        more than about 1.2 m from a webcam. Tiles of half that side (15 on
+        640x480, overlapping by half) find faces down to about 40 px (2 m);
+        in ``"video"`` mode this many of them are looked at on each face
+        scan, in turn (all of them every 5 scans, 2.5 s at 10 fps, with the
+        default 3); in ``"image"`` mode all of them. 0: none.
     scan_every : int
         In ``"video"`` mode the face detector runs on every this many frames
         (at 10 fps, 5 is twice a second); in between, the faces of the
@@ -171,6 +180,7 @@ class ExtractorOptions:
     body_crop_px: int = 256
     find_faces: bool = True
     min_new_face_confidence: float = 0.6
+    small_face_tiles: int = 3
     scan_every: int = 5
     max_missed: int = 10
     max_hidden: int = 30
@@ -195,7 +205,8 @@ class ExtractorOptions:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("max_missed", "max_hidden", "alone_frames", "detect_people_every"):
+        for name in ("max_missed", "max_hidden", "alone_frames", "detect_people_every",
+                     "small_face_tiles"):  # fmt: skip
             value = getattr(self, name)
             if name == "detect_people_every" and value is None:
                 continue
@@ -446,6 +457,7 @@ class FeatureExtractor:
         self._last_chosen: int | None = None  # the row's person in "nearest" mode
         # faces of the last frame, (box, score), followed between scans
         self._last_faces: list[tuple[Box, float]] = []
+        self._small_tile = 0  # the next of the small face tiles to look at
         # poses of the last frame by person id: an absent body still competes for hands
         self._last_poses: dict[int, np.ndarray] = {}
         self._walkers: tuple = ()  # the person detector's last boxes
@@ -866,12 +878,18 @@ class FeatureExtractor:
         return nearest
 
     def _scan_faces(self, rgb: np.ndarray) -> list[tuple[Box, float]]:
-        """Faces on square tiles (side = the frame's short side, half overlapping), merged."""
+        """Faces on square tiles (side = the frame's short side, half overlapping), merged.
+
+        And on some of the tiles of half that side (``small_face_tiles``), in turn.
+        """
         h, w = rgb.shape[:2]
-        side = min(h, w)
+        n = self.options.small_face_tiles
+        if self.mode == "image" and n:
+            n = -1  # a still: all of them
+        tiles, self._small_tile = _scan_tiles(w, h, n, self._small_tile)
         boxes: list[tuple[Box, float]] = []
-        for x0, y0 in _tiles(w, h, side):
-            tile = np.ascontiguousarray(rgb[y0 : y0 + side, x0 : x0 + side])
+        for x0, y0, size in tiles:
+            tile = np.ascontiguousarray(rgb[y0 : y0 + size, x0 : x0 + size])
             for d in self._detect(self._tasks["scan"], tile, 0, video=False).detections:
                 bb = d.bounding_box
                 box = Box((x0 + bb.origin_x) / w, (y0 + bb.origin_y) / h,
@@ -1021,6 +1039,22 @@ def _tiles(w: int, h: int, side: int) -> list[tuple[int, int]]:
         return sorted({int(round(v)) for v in np.linspace(0, length - side, n)})
 
     return [(x, y) for y in starts(h) for x in starts(w)]
+
+
+def _scan_tiles(w: int, h: int, n_small: int, start: int) -> tuple[list, int]:
+    """The face scan's tiles ``(x0, y0, side)`` of a w×h frame, and the next ``start``.
+
+    Every tile of the frame's short side, and ``n_small`` of the tiles of
+    half that side from the ``start``-th on, in turn (all of them if
+    ``n_small`` is negative or at least their number; none if 0).
+    """
+    side = min(w, h)
+    tiles = [(x0, y0, side) for x0, y0 in _tiles(w, h, side)]
+    small = [(x0, y0, side // 2) for x0, y0 in _tiles(w, h, side // 2)]
+    if n_small < 0 or n_small >= len(small):
+        return tiles + small, start
+    start %= len(small)
+    return tiles + (small + small)[start : start + n_small], (start + n_small) % len(small)
 
 
 def _merge_boxes(boxes: list[tuple[Box, float]], iou: float = 0.3) -> list[tuple[Box, float]]:
