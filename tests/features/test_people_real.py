@@ -174,6 +174,9 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
     ``test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes``, slow).
     In each still his hand on her chest is either his left hand (his second
     look, alone in his crop, finds his wrist on it) or left out and counted.
+    At -50 px her pose puts its wrist on his hand and his falls 29 px short
+    of it, along his forearm: his arm once did not compete at all (its wrist
+    was in view), and the hand was hers.
     """
     from people_media import crossing_frames
 
@@ -182,7 +185,7 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
     crossing = np.array(spec["hands"][0]["xy"], dtype=float)  # his left hand, on her chest
     messi = np.array(spec["faces"]["messi"]["xy"], dtype=float)
     both, placed = 0, 0
-    for rgb in crossing_frames(astronaut, shifts=(-40, -42, -38)):
+    for rgb in crossing_frames(astronaut, shifts=(-40, -42, -38, -50)):
         f = extract_image(rgb)
         if f.n_people < 2:
             continue
@@ -199,8 +202,8 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
                     here += 1
         assert here == 1 or f.n_ambiguous_hands >= 1  # placed in his row, or counted
         placed += here
-    # measured: placed in 1 of the 3 stills, left out and counted in the other 2
-    assert both == 3 and placed >= 1
+    # measured: placed in 2 of the 4 stills, left out and counted in the other 2
+    assert both == 4 and placed >= 1
 
 
 def _owner_and_hands(p, spec: dict, dx: int, where) -> tuple[str, float, list[dict]]:
@@ -253,10 +256,11 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
     # the ownership above is asserted on every frame. Measured (issue 21): both people
     # in all 8 frames, each under one id throughout (his id once changed mid-clip: a
     # body followed on a crop and his face were two candidates); his far (right) hand
-    # placed in 6 frames; his hand on her chest found in 2 and placed in both (his
+    # placed in 5 frames; his hand on her chest found in 2, placed in frame 7 (his
     # second look, alone in his crop with her head greyed, finds his wrist on it; it
-    # was left out before), and in 2 frames his right hand is left out because his
-    # pose's wrist lags behind it
+    # was left out before) and left out in frame 0 (his short wrist now disputes it),
+    # and in 2 frames his right hand is left out because his pose's wrist lags
+    # behind it
     assert found >= 7
     assert ids.keys() == {"messi", "astronaut"} and all(len(v) == 1 for v in ids.values()), ids
     assert placed >= 6 and on_chest >= 1
@@ -294,7 +298,7 @@ def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(
                     placed[h["side"]] = placed.get(h["side"], 0) + 1
     assert sorted(map(len, owners.values())) == [1, 1], owners
     # measured: his far (right) hand placed in 28 of the 36 frames, the one on her
-    # chest in 2 (always in his row: asserted above, frame by frame)
+    # chest in 1 (always in his row: asserted above, frame by frame)
     assert placed.get("right", 0) >= 20
 
 

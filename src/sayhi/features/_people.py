@@ -295,7 +295,8 @@ class HandOptions:
         fraction of the hand's size of each other (the same hand found in
         two crops).
     max_reach : float
-        An arm whose elbow (not its wrist) is in view reaches a hand whose
+        An arm whose elbow (not its wrist) is in view, or whose wrist fell
+        short of a hand ahead of it along the forearm, reaches a hand whose
         wrist lies within this many upper-arm lengths of the elbow: it can
         claim no hand, but it makes a hand it reaches as well as another
         arm does ambiguous (a pose that put its wrist on someone else's
@@ -416,6 +417,32 @@ def _reach_cost(hand: HandDetection, pose: np.ndarray, side: str, width: int, he
     return o.other_crop_cost + 0.5 * abs(reach - 1.0)
 
 
+def _falls_short(hand: HandDetection, pose: np.ndarray, side: str, width: int, height: int,
+                 thr: float) -> bool:  # fmt: skip
+    """Whether a hand lies ahead of an arm's wrist, along its forearm: the pose's wrist fell short.
+
+    Ahead: within 2 forearm lengths of the wrist (a forearm at least 1.4
+    palms), in the forearm's direction (cosine at least 0.8). A pose that
+    loses an outstretched arm over another person puts the wrist short of
+    the hand (issue 21: Messi's, 29 px short, 1.3 of his foreshortened
+    forearm, while her pose put its wrist on his hand).
+    """
+    wrist, elbow, _, _ = ARM[side]
+    if pose[elbow, 3] < thr * 0.5:
+        return False
+    scale = np.array([width, height], dtype=np.float64)
+    w_px, e_px = pose[wrist, :2] * scale, pose[elbow, :2] * scale
+    h_px = hand.points[:, :2] * scale
+    palm = float(np.linalg.norm(h_px[HAND_MIDDLE_MCP] - h_px[HAND_WRIST]))
+    forearm = w_px - e_px
+    length = max(float(np.linalg.norm(forearm)), 1.4 * palm, 1.0)
+    ahead = h_px[HAND_WRIST] - w_px
+    gap = float(np.linalg.norm(ahead))
+    if gap > 2.0 * length or gap == 0.0 or np.linalg.norm(forearm) == 0.0:
+        return False
+    return float(forearm @ ahead) / (np.linalg.norm(forearm) * gap) >= 0.8
+
+
 def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: float,
               o: HandOptions) -> list[tuple[float, bool, int, str]]:  # fmt: skip
     """Every arm that could be a hand's: (cost, can receive it, person, side), cheapest first."""
@@ -428,7 +455,9 @@ def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: fl
             if cost is not None:
                 arms.append((cost, True, person, side))
                 continue
-            if len(_visible(pose, [ARM[side][0]], thr)):
+            if len(_visible(pose, [ARM[side][0]], thr)) and not _falls_short(
+                hand, pose, side, width, height, thr
+            ):
                 continue  # its wrist is in view elsewhere: its hand is there
             reach = _reach_cost(hand, pose, side, width, height, thr, o)
             if reach is not None:
@@ -449,8 +478,9 @@ def assign_hands(
     Every visible wrist of every person competes for every hand: its cost is
     the wrist gap in forearm lengths, the bend from the forearm's direction
     to the hand's and whether it lies in the arm's own hand crop; an arm
-    whose wrist is not in view competes by its reach from the elbow, and
-    can only make a hand ambiguous (within the wider ``reach_margin``). A
+    whose wrist is not in view, or whose wrist fell short of the hand along
+    its forearm, competes by its reach from the elbow, and can only make a
+    hand ambiguous (within the wider ``reach_margin``). A
     hand that two people's arms claim about equally (within
     ``ambiguity_margin``), or that an arm without a wrist in view claims
     best, goes to nobody; the rest are matched greedily, cheapest first, one
