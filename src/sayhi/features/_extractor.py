@@ -125,7 +125,12 @@ class ExtractorOptions:
         640x480, overlapping by half) find faces down to about 40 px (2 m);
         in ``"video"`` mode this many of them are looked at on each face
         scan, in turn (all of them every 5 scans, 2.5 s at 10 fps, with the
-        default 3); in ``"image"`` mode all of them. 0: none.
+        default 3); in ``"image"`` mode all of them. 0: none. A face found
+        only there counts with a score of at least ``min_small_face_confidence``.
+    min_small_face_confidence : float
+        The small tiles' false alarms: up to 0.67 on 36 opencv-doc photos
+        without people (at 3 sizes; graffiti faces 0.79), where the tiles of
+        the short side gave none above 0.63; real faces there 0.63-0.96.
     scan_every : int
         In ``"video"`` mode the face detector runs on every this many frames
         (at 10 fps, 5 is twice a second); in between, the faces of the
@@ -181,6 +186,7 @@ class ExtractorOptions:
     find_faces: bool = True
     min_new_face_confidence: float = 0.6
     small_face_tiles: int = 3
+    min_small_face_confidence: float = 0.7
     scan_every: int = 5
     max_missed: int = 10
     max_hidden: int = 30
@@ -216,7 +222,7 @@ class ExtractorOptions:
             raise ConfigError(f"people must be one of {list(PEOPLE_MODES)}, got {self.people!r}")
         for name in ("min_detection_confidence", "min_presence_confidence",
                      "min_tracking_confidence", "visibility_threshold",
-                     "min_new_face_confidence"):  # fmt: skip
+                     "min_new_face_confidence", "min_small_face_confidence"):  # fmt: skip
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
@@ -887,14 +893,18 @@ class FeatureExtractor:
         if self.mode == "image" and n:
             n = -1  # a still: all of them
         tiles, self._small_tile = _scan_tiles(w, h, n, self._small_tile)
+        least = {min(h, w): 0.0, min(h, w) // 2: self.options.min_small_face_confidence}
         boxes: list[tuple[Box, float]] = []
         for x0, y0, size in tiles:
             tile = np.ascontiguousarray(rgb[y0 : y0 + size, x0 : x0 + size])
             for d in self._detect(self._tasks["scan"], tile, 0, video=False).detections:
+                score = float(d.categories[0].score) if d.categories else 0.0
+                if score < least[size]:
+                    continue
                 bb = d.bounding_box
                 box = Box((x0 + bb.origin_x) / w, (y0 + bb.origin_y) / h,
                           (x0 + bb.origin_x + bb.width) / w, (y0 + bb.origin_y + bb.height) / h)  # fmt: skip
-                boxes.append((box, float(d.categories[0].score) if d.categories else 0.0))
+                boxes.append((box, score))
         return _merge_boxes(boxes)
 
     def _crop(self, rgb: np.ndarray, crop: Crop) -> np.ndarray:
@@ -1050,8 +1060,8 @@ def _scan_tiles(w: int, h: int, n_small: int, start: int) -> tuple[list, int]:
     """
     side = min(w, h)
     tiles = [(x0, y0, side) for x0, y0 in _tiles(w, h, side)]
-    small = [(x0, y0, side // 2) for x0, y0 in _tiles(w, h, side // 2)]
-    if n_small < 0 or n_small >= len(small):
+    small = [(x0, y0, side // 2) for x0, y0 in _tiles(w, h, side // 2)] if side >= 64 else []
+    if n_small < 0 or n_small >= len(small) or not small:
         return tiles + small, start
     start %= len(small)
     return tiles + (small + small)[start : start + n_small], (start + n_small) % len(small)
