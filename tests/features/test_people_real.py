@@ -447,6 +447,27 @@ def test_a_person_whose_face_is_too_small_for_the_whole_frame_tiles_is_found(cli
     assert sum(both) >= 4 and all(both[6:]), both
 
 
+@pytest.mark.parametrize(
+    ("name", "size"),
+    [("pic1.png", (800, 600)), ("rubberwhale2.png", (480, 360)),
+     ("rubberwhale2.png", (800, 600)), ("left01.jpg", (640, 480))],
+)  # fmt: skip
+def test_the_small_face_tiles_see_nobody_on_photos_without_people(name, size):
+    """opencv-doc photos without people where the small tiles' false alarms scored 0.6-0.67.
+
+    Counted as faces they would be people (``n_seen``: ``--check`` refuses a
+    clip with two people in more than 5 % of its frames).
+    """
+    import cv2
+    from people_media import OPENCV_SAMPLES
+
+    from sayhi.features.video import read_image
+
+    if not (OPENCV_SAMPLES / name).is_file():
+        pytest.skip(f"Debian's opencv-doc is not installed ({name})")
+    assert extract_image(cv2.resize(read_image(OPENCV_SAMPLES / name), size)).n_seen == 0
+
+
 def test_the_cutout_mask_is_a_copy_that_outlives_mediapipes_result():
     """``numpy_view()`` keeps no reference to MediaPipe's buffer: a mask left a view was freed memory."""
     import cv2
