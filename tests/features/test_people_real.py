@@ -468,6 +468,16 @@ def test_the_small_face_tiles_see_nobody_on_photos_without_people(name, size):
     assert extract_image(cv2.resize(read_image(OPENCV_SAMPLES / name), size)).n_seen == 0
 
 
+def test_the_mission_patch_on_her_suit_is_not_a_third_person(astronaut):
+    """The small face tiles score the patch 0.71-0.73 at these shifts, and the pose
+    model finds "a body" under it: with a 0.7 bar the still at -20 had 3 people."""
+    from people_media import crossing_frames
+
+    _need_messi()
+    for rgb in crossing_frames(astronaut, shifts=(-20, -10)):
+        assert extract_image(rgb).n_people == 2
+
+
 def test_the_cutout_mask_is_a_copy_that_outlives_mediapipes_result():
     """``numpy_view()`` keeps no reference to MediaPipe's buffer: a mask left a view was freed memory."""
     import cv2

@@ -129,8 +129,10 @@ class ExtractorOptions:
         only there counts with a score of at least ``min_small_face_confidence``.
     min_small_face_confidence : float
         The small tiles' false alarms: up to 0.67 on 36 opencv-doc photos
-        without people (at 3 sizes; graffiti faces 0.79), where the tiles of
-        the short side gave none above 0.63; real faces there 0.63-0.96.
+        without people (at 3 sizes; graffiti faces 0.79), up to 0.76 on
+        people (the mission patch on the astronaut's suit, which the pose
+        model then "confirmed" with a body: a third person), where the tiles
+        of the short side gave none above 0.63; real faces there 0.63-0.98.
     scan_every : int
         In ``"video"`` mode the face detector runs on every this many frames
         (at 10 fps, 5 is twice a second); in between, the faces of the
@@ -186,7 +188,7 @@ class ExtractorOptions:
     find_faces: bool = True
     min_new_face_confidence: float = 0.6
     small_face_tiles: int = 3
-    min_small_face_confidence: float = 0.7
+    min_small_face_confidence: float = 0.8
     scan_every: int = 5
     max_missed: int = 10
     max_hidden: int = 30
