@@ -858,15 +858,26 @@ class FeatureExtractor:
     def _alone_in_crop(self, task, rgb: np.ndarray, person: dict, people: list, w: int, h: int):
         """The person's pose on the square around their box, the others' heads greyed, or None."""
         crop = _square_around(person["box"], w, h, self.options.body_crop_px)
-        image = _grey_heads(self._crop(rgb, crop), crop, _heads_of_others(person, people), w, h)
         head = person["face_box"] or person["head"]
         margin = 0.1 * max(head.width, head.height)
-        for lm in self._detect(task, image, 0, video=False).pose_landmarks:
+        poses = self._poses_on_crop(task, rgb, crop, person, people, 0, False)
+        return next((p for p in poses if head.contains(p[:1], margin=margin).all()), None)
+
+    def _poses_on_crop(self, task, rgb: np.ndarray, crop: Crop, person: dict, people: list,
+                       ms: int, video: bool) -> list[np.ndarray]:  # fmt: skip
+        """The poses ``task`` finds on a crop, the heads of everyone but ``person`` greyed.
+
+        In frame coordinates. The pose detector keys on faces, and a crop
+        around one person often holds another.
+        """
+        h, w = rgb.shape[:2]
+        image = _grey_heads(self._crop(rgb, crop), crop, _heads_of_others(person, people), w, h)
+        poses = []
+        for lm in self._detect(task, image, ms, video=video).pose_landmarks:
             pose = _points(lm, with_visibility=True)
             pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
-            if head.contains(pose[:1], margin=margin).all():
-                return pose
-        return None
+            poses.append(pose)
+        return poses
 
     def _row_person(self, people: list, ids: list[int], follow: int | None) -> int | None:
         """The person whose face and hands are landmarked in ``"nearest"`` mode."""
@@ -895,14 +906,13 @@ class FeatureExtractor:
         if self.mode == "image" and n:
             n = -1  # a still: all of them
         tiles, self._small_tile = _scan_tiles(w, h, n, self._small_tile)
-        least = {min(h, w): 0.0, min(h, w) // 2: self.options.min_small_face_confidence}
         boxes: list[tuple[Box, float]] = []
         for x0, y0, size in tiles:
             tile = np.ascontiguousarray(rgb[y0 : y0 + size, x0 : x0 + size])
             for d in self._detect(self._tasks["scan"], tile, 0, video=False).detections:
                 score = float(d.categories[0].score) if d.categories else 0.0
-                if score < least[size]:
-                    continue
+                if size < min(h, w) and score < self.options.min_small_face_confidence:
+                    continue  # found on a small tile only: its false alarms score higher
                 bb = d.bounding_box
                 box = Box((x0 + bb.origin_x) / w, (y0 + bb.origin_y) / h,
                           (x0 + bb.origin_x + bb.width) / w, (y0 + bb.origin_y + bb.height) / h)  # fmt: skip
@@ -936,11 +946,7 @@ class FeatureExtractor:
             with native_logs_silenced():
                 slot.body = self._make("pose", video=video)
         crop, anchor, by_nose = _body_search(person, w, h, o.body_crop_px)
-        image = _grey_heads(self._crop(rgb, crop), crop, _heads_of_others(person, people), w, h)
-        found = self._detect(slot.body, image, ms, video=video)
-        for lm in found.pose_landmarks:
-            pose = _points(lm, with_visibility=True)
-            pose[:, :3] = crop.to_frame(pose[:, :3], w, h)
+        for pose in self._poses_on_crop(slot.body, rgb, crop, person, people, ms, video):
             probe = pose[:1] if by_nose else np.array([Box.around(pose).center])
             margin = 0.1 * max(anchor.width, anchor.height) if by_nose else 0.0
             if not anchor.contains(probe, margin=margin).all():

@@ -434,13 +434,11 @@ def _falls_short(hand: HandDetection, pose: np.ndarray, side: str, width: int, h
     w_px, e_px = pose[wrist, :2] * scale, pose[elbow, :2] * scale
     h_px = hand.points[:, :2] * scale
     palm = float(np.linalg.norm(h_px[HAND_MIDDLE_MCP] - h_px[HAND_WRIST]))
-    forearm = w_px - e_px
-    length = max(float(np.linalg.norm(forearm)), 1.4 * palm, 1.0)
-    ahead = h_px[HAND_WRIST] - w_px
-    gap = float(np.linalg.norm(ahead))
-    if gap > 2.0 * length or gap == 0.0 or np.linalg.norm(forearm) == 0.0:
+    forearm, ahead = w_px - e_px, h_px[HAND_WRIST] - w_px
+    norm, gap = float(np.linalg.norm(forearm)), float(np.linalg.norm(ahead))
+    if norm == 0.0 or gap == 0.0 or gap > 2.0 * max(norm, 1.4 * palm, 1.0):
         return False
-    return float(forearm @ ahead) / (np.linalg.norm(forearm) * gap) >= 0.8
+    return float(forearm @ ahead) / (norm * gap) >= 0.8
 
 
 def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: float,
