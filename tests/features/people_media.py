@@ -65,14 +65,16 @@ def person_cutout(rgb: np.ndarray) -> np.ndarray:
 CROSSING_SHIFTS = tuple(range(-30, 41, 10))
 
 
-def crossing_frames(astronaut: Path, shifts=CROSSING_SHIFTS) -> list[np.ndarray]:
+def crossing_frames(astronaut: Path, shifts=CROSSING_SHIFTS, size: int = 240, top: int = 80,
+                    mirror: bool = False) -> list[np.ndarray]:  # fmt: skip
     """Messi's outstretched left arm crossing in front of the astronaut, 640x480.
 
     OpenCV's ``messi5.jpg`` (opencv-doc) scaled to 640 wide and letterboxed,
-    with scikit-image's astronaut photo pasted behind him (240x240, top-left
-    at ``(300 + dx, 80)``) and Messi cut out by MediaPipe's pose segmentation
-    and pasted back on top: his left hand lies on her chest. One frame per
-    of ``shifts`` (by default she moves 10 px a frame behind his arm).
+    with scikit-image's astronaut photo pasted behind him (``size`` square,
+    top-left at ``(300 + dx, top)``, mirrored if asked; any other photo may
+    stand for her) and Messi cut out by MediaPipe's pose segmentation and
+    pasted back on top: his left hand lies on her chest. One frame per of
+    ``shifts`` (by default she moves 10 px a frame behind his arm).
     """
     import cv2
 
@@ -81,11 +83,13 @@ def crossing_frames(astronaut: Path, shifts=CROSSING_SHIFTS) -> list[np.ndarray]
     photo = cv2.resize(read_image(OPENCV_SAMPLES / "messi5.jpg"), (640, 400))
     mask = np.pad(person_cutout(photo), ((40, 40), (0, 0), (0, 0)))
     front = cv2.copyMakeBorder(photo, 40, 40, 0, 0, cv2.BORDER_REFLECT)
-    her = cv2.resize(read_image(astronaut), (240, 240))
+    her = cv2.resize(read_image(astronaut), (size, size))
+    her = her[:, ::-1] if mirror else her
     frames = []
     for dx in shifts:
-        back = front.copy()
-        back[80:320, 300 + dx : 540 + dx] = her
+        back, x = front.copy(), 300 + dx
+        x0, x1 = max(x, 0), min(x + size, 640)
+        back[top : top + size, x0:x1] = her[: 480 - top, x0 - x : x1 - x]
         frames.append((mask * front + (1 - mask) * back).astype(np.uint8))
     return frames
 

@@ -166,17 +166,18 @@ def _need_messi():
 
 
 def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
-    """Her pose folds an arm onto his sleeve: his hand is never hers (it was her right hand).
+    """Her pose folds an arm onto his sleeve: his hand on her chest is never hers.
 
-    Three stills 2 px apart; both people are found in each (the same on every
+    Stills 2 to 8 px apart; both people are found in each (the same on every
     run: the run-to-run variation once seen here was the test's own cutout
     mask read from freed memory, see
     ``test_the_crossing_clip_gives_the_same_rows_in_two_fresh_processes``, slow).
-    In each still his hand on her chest is either his left hand (his second
-    look, alone in his crop, finds his wrist on it) or left out and counted.
-    At -50 px her pose puts its wrist on his hand and his falls 29 px short
-    of it, along his forearm: his arm once did not compete at all (its wrist
-    was in view), and the hand was hers.
+    In each still his hand on her chest is either his left hand or left out
+    and counted. At -44 and -46 px it was hers: at -44 her pose put its
+    right wrist on his hand (a cost of 0.21) and his second look put his
+    wrist 23 px short (0.66), beyond the margin of 0.15 that two wrists in
+    view then had; at -46 his elbow was seen at 0.47 and his arm did not
+    reach at all. At -50 px the pose model finds Messi twice (three rows).
     """
     from people_media import crossing_frames
 
@@ -184,8 +185,9 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
     spec = _crossing_spec()
     crossing = np.array(spec["hands"][0]["xy"], dtype=float)  # his left hand, on her chest
     messi = np.array(spec["faces"]["messi"]["xy"], dtype=float)
+    shifts = (-58, -50, -46, -44, -42, -40, -38, -30)
     both, placed = 0, 0
-    for rgb in crossing_frames(astronaut, shifts=(-40, -42, -38, -50)):
+    for dx, rgb in zip(shifts, crossing_frames(astronaut, shifts=shifts), strict=True):
         f = extract_image(rgb)
         if f.n_people < 2:
             continue
@@ -198,12 +200,61 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
                                  ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
                 wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
                 if on and np.linalg.norm(wrist - crossing) < 40:
-                    assert his and side == "left", (p.person_id, side, wrist)
+                    assert his and side == "left", (dx, p.person_id, side, wrist)
                     here += 1
-        assert here == 1 or f.n_ambiguous_hands >= 1  # placed in his row, or counted
+        assert here == 1 or f.n_ambiguous_hands >= 1, dx  # placed in his row, or counted
         placed += here
-    # measured: placed in 2 of the 4 stills, left out and counted in the other 2
-    assert both == 4 and placed >= 1
+    # measured: placed in his row at -58 and -30, left out and counted in the other 6
+    assert both == len(shifts) and placed >= 1
+
+
+#: Where the photo behind Messi is, in the sweeps: (photo, size, top, mirrored, shifts).
+#: The margin of 0.5 (HandOptions.ambiguity_margin) was chosen on the first.
+_SWEEPS = {
+    "astronaut": ("astronaut.png", 240, 80, False, range(-60, 61, 2)),
+    "astronaut mirrored": ("astronaut.png", 240, 80, True, range(-60, 61, 6)),
+    "astronaut smaller": ("astronaut.png", 200, 100, False, range(-60, 61, 6)),
+    "astronaut larger": ("astronaut.png", 280, 60, False, range(-60, 61, 6)),
+    "cameraman": ("camera.png", 240, 80, False, range(-60, 61, 6)),
+}
+
+
+@pytest.mark.slow  # 61 + 4 x 21 stills, about 2 minutes
+@pytest.mark.parametrize("name", list(_SWEEPS))
+def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
+    """Messi's hands are only ever in his row, on their side, wherever the photo behind him is.
+
+    Measured before the margin of 0.5 (it was 0.15 between two wrists in
+    view): 2 wrong rows in the 61 astronaut stills (-46, -44 px) and 1 in the
+    smaller astronaut's (-48 px); none now. Prints how often his hand on her
+    chest is placed and how many hands were left out.
+    """
+    from conftest import package_file
+    from people_media import crossing_frames
+
+    _need_messi()
+    photo, size, top, mirror, shifts = _SWEEPS[name]
+    frames = crossing_frames(package_file("skimage", "data", photo), tuple(shifts), size, top,
+                             mirror)  # fmt: skip
+    his_hands = {"left": np.array([404.0, 233.0]), "right": np.array([118.0, 157.0])}
+    messi = np.array(_crossing_spec()["faces"]["messi"]["xy"], dtype=float)
+    wrong, chest, left_out = [], 0, 0
+    for dx, rgb in zip(shifts, frames, strict=True):
+        f = extract_image(rgb)
+        left_out += f.n_ambiguous_hands
+        for p in f.people:
+            his = np.linalg.norm(p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480) - messi) < 30
+            for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
+                                 ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
+                wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
+                near = {s: bool(np.linalg.norm(wrist - xy) < 40) for s, xy in his_hands.items()}
+                if on and (near[side] if his else not any(near.values())):
+                    chest += his and side == "left"
+                elif on:
+                    wrong.append((dx, "his" if his else "not his", side, wrist.round()))
+    print(f"{name}: {len(shifts)} stills, his hand on her chest placed in {chest}, "
+          f"{left_out} hands left out, wrong rows {wrong}")
+    assert wrong == []
 
 
 def _owner_and_hands(p, spec: dict, dx: int, where) -> tuple[str, float, list[dict]]:

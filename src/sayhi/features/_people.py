@@ -288,8 +288,14 @@ class HandOptions:
     other_crop_cost : float
         Added to the cost of an arm whose own crop did not find the hand.
     ambiguity_margin : float
-        A hand whose best arm and best arm of another person cost within
-        this of each other is left out (counted as ambiguous).
+        A hand whose best arm and the best arm of another person cost within
+        this of each other is left out (counted as ambiguous). Wide, because
+        in a crossing the other person's pose can put its wrist on the
+        sleeve of the arm the hand continues, and then the poses say the
+        opposite of the truth as well as they say it (issue 21: her wrist
+        on his hand at a cost of 0.06 against his wrist's 0.51, in a still
+        where 0.15 was the margin; 0.5 was the margin against a reaching
+        arm before, and is now the margin against any other person's arm).
     same_hand_frac : float
         Two detections are one hand when their landmarks lie within this
         fraction of the hand's size of each other (the same hand found in
@@ -301,20 +307,14 @@ class HandOptions:
         claim no hand, but it makes a hand it reaches as well as another
         arm does ambiguous (a pose that put its wrist on someone else's
         sleeve is not believed).
-    reach_margin : float
-        The ambiguity margin against such a reaching arm: wider, because the
-        other person's pose can put its wrist on the sleeve of the arm that
-        reaches (a real crossing, issue 21), and then the poses say the
-        opposite of the truth equally well.
     """
 
     max_wrist_forearms: float = 0.6
     min_alignment: float = -0.2
     other_crop_cost: float = 0.25
-    ambiguity_margin: float = 0.15
+    ambiguity_margin: float = 0.5
     same_hand_frac: float = 0.3
     max_reach: float = 2.0
-    reach_margin: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -406,7 +406,7 @@ def _reach_cost(hand: HandDetection, pose: np.ndarray, side: str, width: int, he
     """How well an arm could reach a hand from its elbow (shoulder to elbow continued)."""
     _, elbow, _, _ = ARM[side]
     shoulder = SHOULDER[side]
-    if len(_visible(pose, [elbow, shoulder], thr)) < 2:
+    if pose[shoulder, 3] < thr or pose[elbow, 3] < thr * 0.5:  # an elbow as in _arm_cost
         return None
     scale = np.array([width, height], dtype=np.float64)
     e_px, s_px = pose[elbow, :2] * scale, pose[shoulder, :2] * scale
@@ -478,10 +478,9 @@ def assign_hands(
     to the hand's and whether it lies in the arm's own hand crop; an arm
     whose wrist is not in view, or whose wrist fell short of the hand along
     its forearm, competes by its reach from the elbow, and can only make a
-    hand ambiguous (within the wider ``reach_margin``). A
-    hand that two people's arms claim about equally (within
-    ``ambiguity_margin``), or that an arm without a wrist in view claims
-    best, goes to nobody; the rest are matched greedily, cheapest first, one
+    hand ambiguous. A hand that two people's arms claim about equally
+    (within ``ambiguity_margin``), or that an arm without a wrist in view
+    claims best, goes to nobody; the rest are matched greedily, cheapest first, one
     hand an arm. Every hand found and given to nobody (ambiguous, no arm
     continues it, or its arms all had a hand) is counted in
     ``n_ambiguous``; the people whose arms disputed a hand are in
@@ -514,8 +513,7 @@ def assign_hands(
             continue
         best = arms[0]
         rival = next((a for a in arms if a[2] != best[2]), None)
-        margin = options.ambiguity_margin if rival is None or rival[1] else options.reach_margin
-        if not best[1] or (rival is not None and rival[0] - best[0] < margin):
+        if not best[1] or (rival is not None and rival[0] - best[0] < options.ambiguity_margin):
             n_ambiguous += 1
             if rival is not None:  # two people's arms: a better look at them may settle it
                 disputed.update((best[2], rival[2]))
