@@ -229,8 +229,9 @@ def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
     smaller astronaut's (-48 px); none now. Prints how often his hand on her
     chest is placed and how many hands were left out.
     """
-    from conftest import package_file
     from people_media import crossing_frames
+
+    from conftest import package_file
 
     _need_messi()
     photo, size, top, mirror, shifts = _SWEEPS[name]
@@ -243,7 +244,8 @@ def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
         f = extract_image(rgb)
         left_out += f.n_ambiguous_hands
         for p in f.people:
-            his = np.linalg.norm(p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480) - messi) < 30
+            nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
+            his = np.linalg.norm(nose - messi) < 30
             for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
                                  ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
                 wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
@@ -252,8 +254,10 @@ def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
                     chest += his and side == "left"
                 elif on:
                     wrong.append((dx, "his" if his else "not his", side, wrist.round()))
-    print(f"{name}: {len(shifts)} stills, his hand on her chest placed in {chest}, "
-          f"{left_out} hands left out, wrong rows {wrong}")
+    print(
+        f"{name}: {len(shifts)} stills, his hand on her chest placed in {chest}, "
+        f"{left_out} hands left out, wrong rows {wrong}"
+    )
     assert wrong == []
 
 
