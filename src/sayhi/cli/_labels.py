@@ -21,7 +21,7 @@ labels_app = typer.Typer(
 app.add_typer(labels_app, name="labels")
 
 console = Console(stderr=True)
-out_console = Console()
+out_console = Console(soft_wrap=True)  # one line a recording, paths unbroken
 
 _MAP_HELP = (
     "Label mapping: a YAML/JSON file ({tool: ours} or {labels: {...}, opener: {...}}) or a "
