@@ -177,7 +177,8 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
     right wrist on his hand (a cost of 0.21) and his second look put his
     wrist 23 px short (0.66), beyond the margin of 0.15 that two wrists in
     view then had; at -46 his elbow was seen at 0.47 and his arm did not
-    reach at all. At -50 px the pose model finds Messi twice (three rows).
+    reach at all. At -50 px the pose model (IMAGE mode, 2 poses) landed
+    twice on Messi, noses 33 px apart, shoulders 7 px: a third row, his.
     """
     from people_media import crossing_frames
 
@@ -193,8 +194,10 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
             continue
         both += 1
         here = 0
-        for p in f.people:
-            nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
+        noses = [p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480) for p in f.people]
+        his_rows = sum(np.linalg.norm(nose - messi) < 60 for nose in noses)
+        assert f.n_people == 2 and his_rows == 1, (dx, noses)  # one row a person
+        for p, nose in zip(f.people, noses, strict=True):
             his = np.linalg.norm(nose - messi) < 30
             for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
                                  ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
@@ -204,7 +207,7 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
                     here += 1
         assert here == 1 or f.n_ambiguous_hands >= 1, dx  # placed in his row, or counted
         placed += here
-    # measured: placed in his row at -58 and -30, left out and counted in the other 6
+    # measured: placed in his row at -30, left out and counted in the other 7
     assert both == len(shifts) and placed >= 1
 
 

@@ -780,6 +780,7 @@ class FeatureExtractor:
                 poses = self._lost_track()
         else:
             poses = [scanned.pop(mine)]
+        poses = _distinct(poses)  # IMAGE mode: two of the poses can be one body's
         self._tracked_box = pose_box(poses[0], thr) if poses else None
         self._tracked_pose = poses[0] if poses else None
         known = [b for b in (pose_box(p, thr) for p in poses) if b is not None]
@@ -1206,6 +1207,28 @@ def _with_arms_seen(pose: np.ndarray, again: np.ndarray, thr: float) -> np.ndarr
             out = out.copy() if out is pose else out
             out[arm] = again[arm]
     return out
+
+
+def _distinct(poses: list) -> list:
+    """The poses in order, less each that lies on the body of one before it.
+
+    On it: :func:`_same_body`, or both shoulders within a quarter of the
+    shoulder width of the other's. The multi-pose landmarker (IMAGE mode)
+    can land twice on one body (issue 21: on Messi in crossing stills, noses
+    33 px apart and shoulders 7 px, or noses 13 px and shoulders 6 and 17
+    px: a second row of his, and the astronaut's body then taken for his).
+    """
+    kept: list[np.ndarray] = []
+    for pose in poses:
+        if not any(_same_body(pose, k) or _same_shoulders(pose, k) for k in kept):
+            kept.append(pose)
+    return kept
+
+
+def _same_shoulders(a: np.ndarray, b: np.ndarray) -> bool:
+    """Both shoulders of two poses within a quarter shoulder width of each other."""
+    width = max(float(np.linalg.norm(a[11, :2] - a[12, :2])), 1e-3)
+    return float(np.linalg.norm(a[[11, 12], :2] - b[[11, 12], :2], axis=1).max()) < 0.25 * width
 
 
 def _same_body(a: np.ndarray, b: np.ndarray) -> bool:
