@@ -239,3 +239,20 @@ def test_the_face_scan_looks_at_every_small_tile_in_turn():
     assert sorted(seen) == sorted(small) and start == 0
     tiles, start = _scan_tiles(640, 480, 4, 13)  # wraps round
     assert tiles[2:] == small[13:] + small[:2] and start == 2
+
+
+def test_a_second_pose_on_one_body_is_dropped_two_people_side_by_side_are_not():
+    """IMAGE mode's multi-pose landmarker can land twice on one body (issue 21)."""
+    from sayhi.features._extractor import _distinct
+
+    def pose(nose, left, right):  # pixels of a 640x480 frame
+        p = np.zeros((33, 4))
+        p[[0, 11, 12], :2] = np.array([nose, left, right], dtype=float) / (640, 480)
+        return p
+
+    messi = pose((292, 176), (339, 198), (272, 192))
+    again = pose((332, 182), (342, 192), (278, 195))  # noses 40 px apart, shoulders 7 px
+    beside = pose((405, 136), (450, 200), (360, 195))  # the astronaut next to him
+    kept = _distinct([messi, again, beside])
+    assert len(kept) == 2 and kept[0] is messi and kept[1] is beside
+    assert len(_distinct([messi, pose((330, 180), (380, 200), (310, 196))])) == 2  # half a body off

@@ -1216,7 +1216,7 @@ def _distinct(poses: list) -> list:
     shoulder width of the other's. The multi-pose landmarker (IMAGE mode)
     can land twice on one body (issue 21: on Messi in crossing stills, noses
     33 px apart and shoulders 7 px, or noses 13 px and shoulders 6 and 17
-    px: a second row of his, and the astronaut's body then taken for his).
+    px: a second row of his, which took the astronaut's face for its own).
     """
     kept: list[np.ndarray] = []
     for pose in poses:
