@@ -307,7 +307,7 @@ def from_audio(
             try:
                 samples = read_audio(video)
             except AudioError as exc:
-                console.print(f"[red]failed[/] {exc}", highlight=False)
+                console.print(f"[red]failed[/] {exc}", highlight=False, soft_wrap=True)
                 failed += 1
                 continue
             robot = _robot_speech(video.parent)
