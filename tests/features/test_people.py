@@ -101,6 +101,28 @@ def test_a_hand_two_peoples_wrists_claim_equally_goes_to_nobody():
     assert list(given.hands) == [(0, "left")] and given.n_ambiguous == 0
 
 
+def test_an_arm_with_no_hand_at_its_wrist_or_its_last_pose_disputes_another_persons_claim():
+    """Issue 21: Messi's pose put his wrist on his knee, or lost his arm, and her lone claim won."""
+    w, h = 640, 480
+    a, b = _body(0.27), _body(0.6)
+    hand = _hand_at(*b[16, :2])  # b's own right hand, at b's wrist
+    a[15, :2] = (0.36, 0.75)  # a's left wrist seen far below, a's elbow near b's hand
+    found = merge_hands([(1, "right", hand)], w, h, 0.3)
+    given = assign_hands(found, [a, b], w, h, 0.5)
+    assert given.hands == {} and given.n_ambiguous == 1 and given.disputed == {0, 1}
+    at_a = _hand_at(*a[15, :2])  # a hand found at a's wrist: a's arm holds it
+    both = merge_hands([(1, "right", hand), (0, "left", at_a)], w, h, 0.3)
+    given = assign_hands(both, [a, b], w, h, 0.5)
+    assert given.hands[(1, "right")] is hand and given.hands[(0, "left")] is at_a
+    lost, last = a.copy(), a.copy()  # a's arm lost this frame; in the last, a's wrist was there
+    lost[13, 3] = lost[15, 3] = 0.1
+    last[15, :2] = b[16, :2]
+    given = assign_hands(found, [lost, b], w, h, 0.5, previous=[last, b])
+    assert given.hands == {} and given.n_ambiguous == 1
+    given = assign_hands(found, [lost, b], w, h, 0.5, previous=[None, b])  # b's own last pose
+    assert given.hands[(1, "right")] is hand
+
+
 def test_tracker_keeps_ids_while_people_move_and_cross_and_gives_newcomers_new_ids():
     tracker = PersonTracker(max_missed=2)
     a, b = Box(0.1, 0.2, 0.3, 0.9), Box(0.6, 0.2, 0.8, 0.9)

@@ -207,8 +207,9 @@ def test_a_hand_two_arms_claim_is_never_given_to_the_wrong_arm(astronaut):
                     here += 1
         assert here == 1 or f.n_ambiguous_hands >= 1, dx  # placed in his row, or counted
         placed += here
-    # measured: placed in his row at -30, left out and counted in the other 7
-    assert both == len(shifts) and placed >= 1
+    # measured: left out and counted in all 8 (placed at -30 before an arm whose wrist
+    # is seen elsewhere, with no hand there, could dispute it; in 1 of the sweep's 61)
+    assert both == len(shifts)
 
 
 #: Where the photo behind Messi is, in the sweeps: (photo, size, top, mirrored, shifts).
@@ -222,7 +223,7 @@ _SWEEPS = {
 }
 
 
-@pytest.mark.slow  # 61 + 4 x 21 stills, about 2 minutes
+@pytest.mark.slow  # 61 + 4 x 21 stills, about 70 s
 @pytest.mark.parametrize("name", list(_SWEEPS))
 def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
     """Messi's hands are only ever in his row, on their side, wherever the photo behind him is.
@@ -240,28 +241,75 @@ def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
     photo, size, top, mirror, shifts = _SWEEPS[name]
     frames = crossing_frames(package_file("skimage", "data", photo), tuple(shifts), size, top,
                              mirror)  # fmt: skip
-    his_hands = {"left": np.array([404.0, 233.0]), "right": np.array([118.0, 157.0])}
-    messi = np.array(_crossing_spec()["faces"]["messi"]["xy"], dtype=float)
     wrong, chest, left_out = [], 0, 0
     for dx, rgb in zip(shifts, frames, strict=True):
         f = extract_image(rgb)
         left_out += f.n_ambiguous_hands
-        for p in f.people:
-            nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
-            his = np.linalg.norm(nose - messi) < 30
-            for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
-                                 ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
-                wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
-                near = {s: bool(np.linalg.norm(wrist - xy) < 40) for s, xy in his_hands.items()}
-                if on and (near[side] if his else not any(near.values())):
-                    chest += his and side == "left"
-                elif on:
-                    wrong.append((dx, "his" if his else "not his", side, wrist.round()))
-    print(
-        f"{name}: {len(shifts)} stills, his hand on her chest placed in {chest}, "
-        f"{left_out} hands left out, wrong rows {wrong}"
-    )
+        chest += _his_hands_placed(f, dx, wrong)
+    print(f"{name}: {len(shifts)} stills, his hand on her chest placed in {chest}, "
+          f"{left_out} hands left out, wrong rows {wrong}")  # fmt: skip
     assert wrong == []
+
+
+@pytest.mark.slow  # 6 clips of 43-61 frames, each as frames and as an MP4, about 2 minutes
+@pytest.mark.parametrize(("name", "back"), [("astronaut", False), ("astronaut", True),
+                                            ("astronaut larger", True),
+                                            ("astronaut mirrored", True)])  # fmt: skip
+def test_no_hand_goes_to_the_wrong_arm_in_video_of_the_crossing_either_way(name, back, tmp_path,
+                                                                          write_video):  # fmt: skip
+    """The sweep's stills as a clip (2 px a frame, and back), raw and written to an MP4.
+
+    In VIDEO mode, before an arm whose wrist is seen elsewhere (with no hand
+    there) and the last frame's poses could dispute a claim, her lone claim
+    took his hand in 5 frames of 20 such clips (astronaut back: -30 and -34
+    px; larger, back: -56 px): his pose had put his wrist on his knee, or
+    folded his elbow onto his shoulder.
+    """
+    from people_media import crossing_frames
+
+    from conftest import package_file
+    from sayhi.features import FeatureExtractor
+    from sayhi.features.video import VideoReader
+
+    _need_messi()
+    photo, size, top, mirror, _ = _SWEEPS[name]
+    shifts = tuple(range(-60, 61, 2))[:: -1 if back else 1]
+    frames = crossing_frames(package_file("skimage", "data", photo), shifts, size, top, mirror)
+    with VideoReader(write_video(tmp_path / "crossing.mp4", frames, 10.0)) as video:
+        encoded = [rgb for _, _, rgb in video]
+    for kind, clip in (("frames", frames), ("mp4", encoded)):
+        wrong, chest, left_out = [], 0, 0
+        with FeatureExtractor() as ex:
+            for k, (rgb, dx) in enumerate(zip(clip, shifts, strict=True)):
+                f = ex.process(rgb, k / 10)
+                left_out += f.n_ambiguous_hands
+                chest += _his_hands_placed(f, dx, wrong)
+        print(f"{name}{', back' if back else ''} ({kind}): his hand on her chest placed in "
+              f"{chest} of {len(shifts)} frames, {left_out} hands left out, wrong rows {wrong}")  # fmt: skip
+        assert wrong == [], kind
+
+
+def _his_hands_placed(f, dx: int, wrong: list) -> int:
+    """How often his hand on her chest is in his row; hands in a wrong row go to ``wrong``.
+
+    Wrong: in his row but not at his hand of that side, or at one of his
+    hands in a row whose nose is not on his face.
+    """
+    his_hands = {"left": np.array([404.0, 233.0]), "right": np.array([118.0, 157.0])}
+    messi = np.array(_crossing_spec()["faces"]["messi"]["xy"], dtype=float)
+    chest = 0
+    for p in f.people:
+        nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)
+        his = np.linalg.norm(nose - messi) < 30
+        for side, sl, on in (("left", LEFT_HAND_SLICE, p.detected[2]),
+                             ("right", RIGHT_HAND_SLICE, p.detected[3])):  # fmt: skip
+            wrist = p.features[sl].reshape(21, 3)[0, :2] * (640, 480)
+            near = {s: bool(np.linalg.norm(wrist - xy) < 40) for s, xy in his_hands.items()}
+            if on and (near[side] if his else not any(near.values())):
+                chest += his and side == "left"
+            elif on:
+                wrong.append((dx, "his" if his else "not his", side, wrist.round()))
+    return chest
 
 
 def _owner_and_hands(p, spec: dict, dx: int, where) -> tuple[str, float, list[dict]]:
@@ -314,15 +362,15 @@ def test_a_hand_reaching_across_another_person_stays_in_its_owners_row(astronaut
     # the ownership above is asserted on every frame. Measured (issue 21): both people
     # in all 8 frames, each under one id throughout (his id once changed mid-clip: a
     # body followed on a crop and his face were two candidates); his far (right) hand
-    # placed in 5 frames; his hand on her chest found in 2, placed in frame 7 (his
-    # second look, alone in his crop with her head greyed, finds his wrist on it; it
-    # was left out before) and left out in frame 0 (his short wrist now disputes it),
-    # and in 2 frames his right hand is left out because his pose's wrist lags
+    # placed in 5 frames; his hand on her chest found in 2 and left out, counted, in
+    # both (in frame 7 his second look finds his wrist on it, and her pose's arm, its
+    # wrist seen elsewhere with no hand there, disputes it: it was placed before that
+    # rule), and in 2 frames his right hand is left out because his pose's wrist lags
     # behind it
     assert found >= 7
     assert ids.keys() == {"messi", "astronaut"} and all(len(v) == 1 for v in ids.values()), ids
-    assert placed >= 6 and on_chest >= 1
-    assert left_out >= 1
+    assert placed >= 5
+    assert left_out >= 2
 
 
 def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(

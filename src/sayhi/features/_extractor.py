@@ -713,6 +713,8 @@ class FeatureExtractor:
             lap("body")
             given = self._assign_hands(found_hands, people, ids, w, h)
             lap("hand")
+        self._last_poses = {pid: p["pose"] for p, pid in zip(people, ids, strict=True)
+                            if p["pose"] is not None}  # fmt: skip
         return found_parts, given
 
     def _person_rows(self, people: list, found_parts: list, given) -> list[PersonFeatures]:
@@ -816,6 +818,9 @@ class FeatureExtractor:
         The people seen in the last frame but missed in this one compete too,
         with their last pose (a body the pose model loses for a frame still
         reaches across the others): a hand they claim is left out, counted.
+        In VIDEO mode so do the last poses of the people in view, whose arms
+        can only make another person's claim ambiguous. The last frame's
+        poses: ``_last_poses``, set once a frame (:meth:`_landmark_people`).
         """
         o = self.options
         poses = [p["pose"] for p in people]
@@ -823,10 +828,9 @@ class FeatureExtractor:
         given = assign_hands(
             merge_hands(found, w, h, o.hands.same_hand_frac),
             poses + absent, w, h, o.visibility_threshold, o.hands,
+            [self._last_poses.get(pid) for pid in ids] if self.mode == "video" else None,
         )  # fmt: skip
         theirs = [key for key in given.hands if key[0] >= len(people)]
-        self._last_poses = {pid: p["pose"] for p, pid in zip(people, ids, strict=True)
-                            if p["pose"] is not None}  # fmt: skip
         for key in theirs:
             del given.hands[key]
         return replace(given, n_ambiguous=given.n_ambiguous + len(theirs))

@@ -442,25 +442,50 @@ def _falls_short(hand: HandDetection, pose: np.ndarray, side: str, width: int, h
 
 
 def _arms_for(hand: HandDetection, poses: list, width: int, height: int, thr: float,
-              o: HandOptions) -> list[tuple[float, bool, int, str]]:  # fmt: skip
-    """Every arm that could be a hand's: (cost, can receive it, person, side), cheapest first."""
+              o: HandOptions, holding: set,
+              previous: list) -> list[tuple[float, bool | None, int, str]]:  # fmt: skip
+    """Every arm that could be a hand's: (cost, can receive it, person, side), cheapest first.
+
+    Can receive: True (its wrist continues the hand), False (it reaches the
+    hand from its elbow) or None: it can only make another person's claim
+    ambiguous. None is an arm that reaches while its wrist is in view
+    elsewhere with no hand found there (``holding`` names the arms whose
+    wrist continues some hand of the frame), and an arm of the person's pose
+    in the last frame (``previous``, by person) whose wrist continued the
+    hand. An arm whose wrist is in view elsewhere and holds a hand there
+    does not reach.
+    """
     arms = []
     for person, pose in enumerate(poses):
         if pose is None:
             continue
+        last = previous[person] if person < len(previous) else None
+        for side in ("left", "right") if last is not None else ():
+            cost = _arm_cost(hand, last, person, side, width, height, thr, o)
+            if cost is not None:
+                arms.append((cost, None, person, side))
         for side in ("left", "right"):
             cost = _arm_cost(hand, pose, person, side, width, height, thr, o)
             if cost is not None:
                 arms.append((cost, True, person, side))
                 continue
-            if len(_visible(pose, [ARM[side][0]], thr)) and not _falls_short(
+            elsewhere = bool(len(_visible(pose, [ARM[side][0]], thr))) and not _falls_short(
                 hand, pose, side, width, height, thr
-            ):
+            )
+            if elsewhere and (person, side) in holding:
                 continue  # its wrist is in view elsewhere: its hand is there
             reach = _reach_cost(hand, pose, side, width, height, thr, o)
             if reach is not None:
-                arms.append((reach, False, person, side))
+                arms.append((reach, None if elsewhere else False, person, side))
     return sorted(arms, key=lambda a: a[0])
+
+
+def _holding(hands: list[HandDetection], poses: list, width: int, height: int, thr: float,
+             o: HandOptions) -> set[tuple[int, str]]:  # fmt: skip
+    """The arms (person, side) whose wrist continues at least one of the hands."""
+    return {(person, side) for hand in hands for person, pose in enumerate(poses)
+            if pose is not None for side in ("left", "right")
+            if _arm_cost(hand, pose, person, side, width, height, thr, o) is not None}  # fmt: skip
 
 
 def assign_hands(
@@ -470,6 +495,7 @@ def assign_hands(
     height: int,
     thr: float,
     options: HandOptions = HandOptions(),
+    previous: list | None = None,
 ) -> HandAssignment:
     """Give each hand to the arm it continues; at most one arm a hand, one hand an arm.
 
@@ -498,6 +524,12 @@ def assign_hands(
     thr : float
         Visibility threshold of a wrist in view.
     options : HandOptions
+    previous : list of ndarray or None, optional
+        Each person's pose in the last frame (VIDEO mode): an arm of it that
+        continues a hand makes another person's claim on it ambiguous (a
+        pose that lost the arm this frame still reaches across the others;
+        issue 21: Messi's elbow fell onto his shoulder, and her lone claim
+        took his hand).
 
     Returns
     -------
@@ -506,8 +538,11 @@ def assign_hands(
     """
     costs = []  # (cost, hand, person, side)
     n_ambiguous, disputed = 0, set()
+    holding = _holding(hands, poses, width, height, thr, options)
     for k, hand in enumerate(hands):
-        arms = _arms_for(hand, poses, width, height, thr, options)
+        arms = _arms_for(hand, poses, width, height, thr, options, holding, previous or [])
+        mine = next((a[2] for a in arms if a[1]), None)  # a wrist seen elsewhere only rivals
+        arms = [a for a in arms if a[1] is not None or a[2] != mine]
         if not arms:  # nobody's arm continues it (a pose that lost its wrist): left out
             n_ambiguous += 1
             continue
