@@ -404,7 +404,7 @@ def test_every_row_of_a_slow_crossing_is_of_the_person_its_id_was_first(
                     placed[h["side"]] = placed.get(h["side"], 0) + 1
     assert sorted(map(len, owners.values())) == [1, 1], owners
     # measured: his far (right) hand placed in 28 of the 36 frames, the one on her
-    # chest in none (1 before a wrist seen elsewhere could dispute it; always in his
+    # chest in none (1 before a wrist seen elsewhere or the last pose could dispute it; in his
     # row: asserted above, frame by frame)
     assert placed.get("right", 0) >= 20
 
