@@ -251,7 +251,7 @@ def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
     assert wrong == []
 
 
-@pytest.mark.slow  # 6 clips of 43-61 frames, each as frames and as an MP4, about 2 minutes
+@pytest.mark.slow  # 4 clips of 61 frames, each as frames and as an MP4, about 2.5 minutes
 @pytest.mark.parametrize(("name", "back"), [("astronaut", False), ("astronaut", True),
                                             ("astronaut larger", True),
                                             ("astronaut mirrored", True)])  # fmt: skip
