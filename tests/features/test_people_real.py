@@ -241,11 +241,11 @@ def test_no_hand_goes_to_the_wrong_arm_over_a_sweep_of_crossing_stills(name):
     photo, size, top, mirror, shifts = _SWEEPS[name]
     frames = crossing_frames(package_file("skimage", "data", photo), tuple(shifts), size, top,
                              mirror)  # fmt: skip
-    wrong, chest, left_out = [], 0, 0
+    spec, wrong, chest, left_out = _crossing_spec(), [], 0, 0
     for dx, rgb in zip(shifts, frames, strict=True):
         f = extract_image(rgb)
         left_out += f.n_ambiguous_hands
-        chest += _his_hands_placed(f, dx, wrong)
+        chest += _his_hands_placed(f, dx, spec, wrong)
     print(f"{name}: {len(shifts)} stills, his hand on her chest placed in {chest}, "
           f"{left_out} hands left out, wrong rows {wrong}")  # fmt: skip
     assert wrong == []
@@ -277,26 +277,29 @@ def test_no_hand_goes_to_the_wrong_arm_in_video_of_the_crossing_either_way(name,
     frames = crossing_frames(package_file("skimage", "data", photo), shifts, size, top, mirror)
     with VideoReader(write_video(tmp_path / "crossing.mp4", frames, 10.0)) as video:
         encoded = [rgb for _, _, rgb in video]
+    spec = _crossing_spec()
     for kind, clip in (("frames", frames), ("mp4", encoded)):
         wrong, chest, left_out = [], 0, 0
         with FeatureExtractor() as ex:
             for k, (rgb, dx) in enumerate(zip(clip, shifts, strict=True)):
                 f = ex.process(rgb, k / 10)
                 left_out += f.n_ambiguous_hands
-                chest += _his_hands_placed(f, dx, wrong)
+                chest += _his_hands_placed(f, dx, spec, wrong)
         print(f"{name}{', back' if back else ''} ({kind}): his hand on her chest placed in "
               f"{chest} of {len(shifts)} frames, {left_out} hands left out, wrong rows {wrong}")  # fmt: skip
         assert wrong == [], kind
 
 
-def _his_hands_placed(f, dx: int, wrong: list) -> int:
+def _his_hands_placed(f, dx: int, spec: dict, wrong: list) -> int:
     """How often his hand on her chest is in his row; hands in a wrong row go to ``wrong``.
 
     Wrong: in his row but not at his hand of that side, or at one of his
-    hands in a row whose nose is not on his face.
+    hands in a row whose nose is not on his face (his hands and face do not
+    move: ``crossing_owners.json``).
     """
-    his_hands = {"left": np.array([404.0, 233.0]), "right": np.array([118.0, 157.0])}
-    messi = np.array(_crossing_spec()["faces"]["messi"]["xy"], dtype=float)
+    his_hands = {h["side"]: np.array(h["xy"], dtype=float) for h in spec["hands"]
+                 if h["owner"] == "messi"}  # fmt: skip
+    messi = np.array(spec["faces"]["messi"]["xy"], dtype=float)
     chest = 0
     for p in f.people:
         nose = p.features[POSE_SLICE].reshape(33, 4)[0, :2] * (640, 480)

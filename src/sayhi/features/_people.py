@@ -504,7 +504,9 @@ def assign_hands(
     to the hand's and whether it lies in the arm's own hand crop; an arm
     whose wrist is not in view, or whose wrist fell short of the hand along
     its forearm, competes by its reach from the elbow, and can only make a
-    hand ambiguous. A hand that two people's arms claim about equally
+    hand ambiguous; so, against another person's claim only, do an arm
+    whose wrist is in view where no hand was found and the arms of each
+    person's last pose (``previous``). A hand that two people's arms claim about equally
     (within ``ambiguity_margin``), or that an arm without a wrist in view
     claims best, goes to nobody; the rest are matched greedily, cheapest first, one
     hand an arm. Every hand found and given to nobody (ambiguous, no arm
